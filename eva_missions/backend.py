@@ -1,0 +1,134 @@
+"""The executive's view of a robot backend: state snapshots, actions and services.
+
+Every tick the executive calls ``advance(dt)``. Against a lockstep backend this asks the
+backend to simulate ``dt`` seconds and answer with the state at the end of it, so runs
+are deterministic; against a free-running backend (a real robot, or a simulator at a
+speed factor) it waits on the backend's clock until ``dt`` has passed and then fetches
+the state. Skills read the latest snapshot and never wait on the wall clock.
+"""
+
+from __future__ import annotations
+
+import itertools
+import queue
+import time
+from typing import Any
+
+import zenoh
+
+from eva_missions import protocol
+from eva_missions.protocol import Keys
+from eva_missions.transport.errors import BackendLost, BackendMissing, CallTimeout
+from eva_missions.transport.liveliness import LivelinessWatch
+from eva_missions.transport.rpc import RpcClient
+
+CLOCK_STALL_S = 2.0  # wall seconds without a clock tick before liveliness is consulted
+
+
+class Backend:
+    def __init__(
+        self, session: zenoh.Session, robot: str = protocol.DEFAULT_ROBOT, call_timeout_s: float = 2.0
+    ) -> None:
+        self.session = session
+        self.keys = Keys(robot)
+        self.rpc = RpcClient(session, call_timeout_s)
+        self.liveliness = LivelinessWatch(session, self.keys.alive)
+        self.snapshot: dict[str, Any] = {}
+        self.lockstep = False
+        self.info: dict[str, Any] = {}
+        self._clock: queue.Queue[float] = queue.Queue()
+        self._clock_sub: Any = None
+        self._goal_ids = itertools.count(1)
+        self._session_tag = f"{id(self) & 0xFFFF:04x}"
+
+    # -- connection -------------------------------------------------------------------
+    def connect(self, timeout_s: float = 10.0) -> None:
+        """Wait for the backend's liveliness token, then read its description."""
+        if not self.liveliness.wait_alive(timeout_s):
+            raise BackendLost(
+                f"no backend for robot '{self.keys.robot}' appeared within {timeout_s:g} s"
+            )
+        self.info = self.call("world_info")
+        self.lockstep = bool(self.info.get("lockstep", False))
+        if not self.lockstep:
+            self._clock_sub = self.session.declare_subscriber(
+                self.keys.clock, lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"])
+            )
+        self.snapshot = self.call("state")
+
+    def close(self) -> None:
+        if self._clock_sub is not None:
+            self._clock_sub.undeclare()
+            self._clock_sub = None
+        self.liveliness.close()
+
+    def check_alive(self) -> None:
+        self.liveliness.poll()
+        if self.liveliness.lost:
+            raise BackendLost(f"backend of robot '{self.keys.robot}' is gone (liveliness lost)")
+
+    # -- time ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.snapshot.get("t", 0.0))
+
+    def advance(self, dt: float) -> dict[str, Any]:
+        """Let ``dt`` seconds of backend time pass and refresh the snapshot."""
+        self.check_alive()
+        try:
+            if self.lockstep:
+                self.snapshot = self.call("step", {"dt": dt})
+                return self.snapshot
+            self._wait_clock(self.time + dt)
+            self.snapshot = self.call("state")
+        except (BackendMissing, CallTimeout) as exc:
+            self._confirm_lost(exc)
+        return self.snapshot
+
+    def _wait_clock(self, target: float) -> None:
+        stalled_since = time.monotonic()
+        while True:
+            try:
+                now = self._clock.get(timeout=CLOCK_STALL_S)
+            except queue.Empty:
+                self.check_alive()
+                if time.monotonic() - stalled_since > 2 * CLOCK_STALL_S:
+                    raise CallTimeout(f"{self.keys.clock}: the backend clock stopped") from None
+                continue
+            if now >= target - 1e-9:
+                return
+
+    def _confirm_lost(self, cause: Exception) -> None:
+        """Without state the mission cannot go on: report the loss, whatever its cause."""
+        self.check_alive()
+        raise BackendLost(f"backend of robot '{self.keys.robot}' stopped answering ({cause})")
+
+    # -- services and actions --------------------------------------------------------------
+    def call(self, service: str, request: dict[str, Any] | None = None, timeout_s: float | None = None) -> dict[str, Any]:
+        try:
+            return self.rpc.call(self.keys.service(service), request, timeout_s)
+        except CallTimeout:
+            self.check_alive()
+            raise
+
+    def call_raw(self, service: str, request: dict[str, Any] | None = None) -> tuple[bytes, dict[str, Any]]:
+        return self.rpc.call_raw(self.keys.service(service), protocol.encode(request or {}))
+
+    def send_goal(self, action: str, goal: dict[str, Any]) -> tuple[str, str | None]:
+        """Send a goal; return ``(goal_id, rejection reason or None)``."""
+        goal_id = f"{action}-{self._session_tag}-{next(self._goal_ids)}"
+        answer = self.rpc.call(self.keys.action(action, "send_goal"), {"goal_id": goal_id, "goal": goal})
+        return goal_id, None if answer.get("accepted") else str(answer.get("reason", "rejected"))
+
+    def cancel_goal(self, action: str, goal_id: str) -> None:
+        self.rpc.call(self.keys.action(action, "cancel"), {"goal_id": goal_id})
+
+    def goal_status(self, goal_id: str) -> dict[str, Any] | None:
+        """``{status, feedback, result}`` of a goal as of the latest snapshot."""
+        return self.snapshot.get("goals", {}).get(goal_id)
+
+    # -- convenience views of the snapshot ----------------------------------------------------
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        pose = self.snapshot.get("pose", {})
+        return (float(pose.get("x", 0.0)), float(pose.get("y", 0.0)), float(pose.get("yaw", 0.0)))

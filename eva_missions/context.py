@@ -1,0 +1,71 @@
+"""The run-time context a compiled mission shares: backend, blackboard, events, report data.
+
+The blackboard is a plain dict of JSON-like values: skills write their outputs and
+progress there (``<var>``, ``<node>.reason``), ``$name`` references and expressions read
+it. Every event goes to the in-memory list and, when a journal is attached, to
+``events.jsonl`` at once, so a crash loses nothing that had happened.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import IO, Any
+
+from eva_missions.backend import Backend
+
+
+class MissionContext:
+    def __init__(
+        self, backend: Backend | None = None, report_dir: Path | None = None,
+        params: dict[str, Any] | None = None,
+    ) -> None:
+        self.backend = backend
+        self.report_dir = report_dir
+        self.params: dict[str, Any] = dict(params or {})
+        self.blackboard: dict[str, Any] = {}
+        self.events: list[dict[str, Any]] = []
+        self.feedback: dict[str, dict[str, Any]] = {}  # node name -> latest feedback
+        self.active_skill: str | None = None
+        self.obstacles: dict[str, dict[str, Any]] = {}  # everything found, for the report
+        self.report_extra: dict[str, Any] = {}  # sections skills add to report.json
+        self.backend_lost = False
+        self._journal: IO[str] | None = None
+
+    # -- time ---------------------------------------------------------------------------
+    def now(self) -> float:
+        return self.backend.time if self.backend is not None else 0.0
+
+    # -- events ---------------------------------------------------------------------------
+    def open_journal(self, path: Path, append: bool = False) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._journal = path.open("a" if append else "w", encoding="utf-8")
+
+    def close_journal(self) -> None:
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+
+    def record(self, type_: str, node: str | None = None, **detail: Any) -> dict[str, Any]:
+        event = {"t": round(self.now(), 3), "type": type_, "node": node, "detail": detail}
+        self.events.append(event)
+        if self._journal is not None:
+            self._journal.write(json.dumps(event, default=str) + "\n")
+            self._journal.flush()
+        return event
+
+    # -- scope for $name references and expressions ------------------------------------------
+    def scope(self) -> dict[str, Any]:
+        snapshot = self.backend.snapshot if self.backend is not None else {}
+        robot = {
+            "battery": snapshot.get("battery", 1.0),
+            "pose": snapshot.get("pose", {}),
+            "gas": snapshot.get("gas"),
+            "t": snapshot.get("t", 0.0),
+        }
+        return {**self.params, **self.blackboard, "robot": robot, "battery": robot["battery"], "time": robot["t"]}
+
+    def add_obstacles(self, records: list[dict[str, Any]]) -> None:
+        for record in records:
+            key = str(record.get("id"))
+            self.obstacles[key] = {**self.obstacles.get(key, {}), **record}

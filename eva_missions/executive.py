@@ -1,0 +1,159 @@
+"""The executive: ticks a compiled mission on the backend's clock and keeps its record.
+
+Each cycle lets one tick period of backend time pass (``Backend.advance``), ticks the
+tree once, records every node's status change as an event, samples the estimated path
+and refreshes the progress line. It ends when the root succeeds or fails, when a
+cancel is requested (SIGINT, SIGTERM, the API or ``eva cancel``) or when the backend is
+lost. Nothing here sleeps on the wall clock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+from eva_missions.backend import Backend
+from eva_missions.context import MissionContext
+from eva_missions.language.compiler import CompiledMission
+from eva_missions.transport.errors import TransportError
+
+SUCCESS, FAILURE, CANCELLED = "SUCCESS", "FAILURE", "CANCELLED"
+PATH_PERIOD_S = 0.5
+STOP_WAIT_S = 0.5  # a halted skill's robot must be still within this much backend time
+
+
+@dataclass
+class RunResult:
+    status: str
+    sim_time_s: float
+    wall_time_s: float
+    path: list[list[float]] = field(default_factory=list)
+    reason: str | None = None
+
+
+class Executive:
+    def __init__(
+        self, compiled: CompiledMission, backend: Backend, context: MissionContext,
+        tick_s: float = 0.1, progress: Callable[[Executive], None] | None = None,
+    ) -> None:
+        self.compiled = compiled
+        self.tree = compiled.tree
+        self.backend = backend
+        self.ctx = context
+        self.tick_s = tick_s
+        self.progress = progress
+        self.path: list[list[float]] = []
+        self._cancel = threading.Event()
+        self._statuses: dict[int, Status] = {}
+        self._last_path_t = -1e9
+        self.started_t = 0.0
+
+    # -- control (thread-safe) ----------------------------------------------------------------
+    def request_cancel(self) -> None:
+        self._cancel.set()
+
+    # -- running ---------------------------------------------------------------------------------
+    def setup(self) -> None:
+        self.ctx.backend = self.backend
+        self.tree.setup(context=self.ctx)
+
+    def run(self, max_sim_s: float | None = None) -> RunResult:
+        wall_start = time.monotonic()
+        self.started_t = self.backend.time
+        self.ctx.record("mission_start", self.compiled.mission.name, params=self.compiled.mission.params)
+        self._sample_path(force=True)
+        status, reason = self._loop(max_sim_s)
+        self._sample_path(force=True)
+        self.ctx.record("mission_end", self.compiled.mission.name, status=status, reason=reason)
+        return RunResult(status, round(self.backend.time - self.started_t, 3), round(time.monotonic() - wall_start, 3), self.path, reason)
+
+    def _loop(self, max_sim_s: float | None) -> tuple[str, str | None]:
+        while True:
+            if self._cancel.is_set():
+                self._halt()
+                return CANCELLED, "cancelled"
+            try:
+                self.backend.advance(self.tick_s)
+            except TransportError as exc:
+                return self._backend_lost(exc)
+            self.tick()
+            root = self.tree.root.status
+            if root == Status.SUCCESS:
+                return SUCCESS, None
+            if root == Status.FAILURE:
+                failure = self.ctx.blackboard.get("last_failure") or {}
+                return FAILURE, failure.get("reason")
+            if max_sim_s is not None and self.backend.time - self.started_t >= max_sim_s:
+                self._halt()
+                return FAILURE, "mission_timeout"
+
+    def tick(self) -> None:
+        self.tree.tick()
+        self._record_changes()
+        self._sample_path()
+        if self.progress is not None:
+            self.progress(self)
+
+    def _backend_lost(self, exc: Exception) -> tuple[str, str]:
+        self.ctx.backend_lost = True
+        self.ctx.record("backend_lost", None, message=str(exc))
+        self.tree.tick()  # running skills fail with reason backend_lost
+        self._record_changes()
+        self._halt()
+        return FAILURE, "backend_lost"
+
+    def _halt(self) -> None:
+        """Stop every running node; skills cancel their backend goals (the robot stops)."""
+        self.tree.root.stop(Status.INVALID)
+        self._record_changes()
+        if not self.ctx.backend_lost:
+            self._wait_until_stopped()
+            self._sample_path(force=True)
+
+    def _wait_until_stopped(self) -> None:
+        """Let backend time pass until the robot reports zero velocity (at most STOP_WAIT_S)."""
+        halted_at = self.backend.time
+        try:
+            while self.backend.time - halted_at < STOP_WAIT_S:
+                self.backend.advance(self.tick_s)
+                velocity = self.backend.snapshot.get("velocity", {})
+                if not velocity.get("linear") and not velocity.get("angular"):
+                    self.ctx.record("robot_stopped", None, after_s=round(self.backend.time - halted_at, 3))
+                    return
+        except TransportError:
+            return
+        self.ctx.record("robot_not_stopped", None, after_s=STOP_WAIT_S)
+
+    # -- record ------------------------------------------------------------------------------------
+    def _record_changes(self) -> None:
+        for node in self.tree.root.iterate():
+            previous = self._statuses.get(id(node), Status.INVALID)
+            if node.status != previous:
+                self._statuses[id(node)] = node.status
+                self.ctx.record("status", node.name, status=node.status.name, previous=previous.name)
+
+    def _sample_path(self, force: bool = False) -> None:
+        t = self.backend.time
+        if force or t - self._last_path_t >= PATH_PERIOD_S - 1e-9:
+            self._last_path_t = t
+            x, y, yaw = self.backend.pose
+            self.path.append([round(t, 3), round(x, 4), round(y, 4), round(yaw, 4)])
+
+    # -- views ---------------------------------------------------------------------------------------
+    def tree_record(self) -> dict[str, Any]:
+        return _node_record(self.tree.root)
+
+
+def _node_record(node: py_trees.behaviour.Behaviour) -> dict[str, Any]:
+    return {
+        "name": node.name,
+        "type": type(node).__name__,
+        "status": node.status.name,
+        "children": [_node_record(child) for child in node.children],
+    }

@@ -1,0 +1,1 @@
+"""Mission language: YAML mission files compiled into py_trees behaviour trees."""

@@ -1,0 +1,72 @@
+"""Argument values with references: ``$name`` and ``$name.field`` resolved at run time.
+
+Parameters are substituted when a mission is compiled; a ``$name`` that is not a
+parameter is a ``Ref`` to a blackboard variable, read when the node starts.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Any
+
+REF_PATTERN = re.compile(r"^\$([A-Za-z][A-Za-z0-9_]*)((?:\.[A-Za-z0-9_]+)*)$")
+
+
+class ResolveError(LookupError):
+    """A reference that cannot be resolved at run time."""
+
+
+@dataclass(frozen=True)
+class Ref:
+    name: str
+    path: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        return "$" + ".".join((self.name, *self.path))
+
+    def lookup(self, scope: dict[str, Any]) -> Any:
+        if self.name not in scope:
+            raise ResolveError(f"{self} is not set")
+        value = scope[self.name]
+        for part in self.path:
+            if isinstance(value, dict) and part in value:
+                value = value[part]
+            elif isinstance(value, list) and part.isdigit() and int(part) < len(value):
+                value = value[int(part)]
+            else:
+                raise ResolveError(f"{self}: no field '{part}'")
+        return value
+
+
+def parse_ref(text: str) -> Ref | None:
+    """``$name`` or ``$name.a.b`` -> Ref; anything else -> None."""
+    match = REF_PATTERN.match(text)
+    if match is None:
+        return None
+    path = tuple(p for p in match.group(2).split(".") if p)
+    return Ref(match.group(1), path)
+
+
+def resolve(value: Any, scope: dict[str, Any]) -> Any:
+    """Replace every Ref (deeply) and render every template against ``scope``."""
+    if isinstance(value, Ref):
+        return value.lookup(scope)
+    if isinstance(value, list):
+        return [resolve(v, scope) for v in value]
+    if isinstance(value, dict):
+        return {k: resolve(v, scope) for k, v in value.items()}
+    render = getattr(value, "render", None)
+    if render is not None:
+        return render(scope)
+    return value
+
+
+def refs_in(value: Any) -> list[Ref]:
+    if isinstance(value, Ref):
+        return [value]
+    if isinstance(value, list):
+        return [r for v in value for r in refs_in(v)]
+    if isinstance(value, dict):
+        return [r for v in value.values() for r in refs_in(v)]
+    return []

@@ -1,0 +1,134 @@
+"""Key expressions and message shapes shared by the executive and every backend.
+
+Keys live under ``eva/<robot>/...``: slash-separated, lower case, no leading slash, so
+that they line up with ROS 2 names through a zenoh bridge. Payloads are JSON objects
+carrying the schema version ``v``. ``docs/protocol.md`` is the prose version of this
+module; keep the two in step.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import Any
+
+SCHEMA_VERSION = 1
+DEFAULT_ROBOT = "eva"
+SITE = "eva/site"
+
+_ROBOT_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
+
+# Long-running backend actions (ROS 2 action shape: send_goal, feedback, result, cancel).
+ACTIONS = ("navigate", "recovery", "rotate", "photograph", "circle", "dock")
+# Request/response services.
+SERVICES = ("state", "step", "camera/rgb", "camera/ir", "perception", "world_info", "kidnap")
+
+# Action states, as in ROS 2's action_msgs/GoalStatus.
+ACCEPTED, EXECUTING, SUCCEEDED, ABORTED, CANCELED = (
+    "accepted", "executing", "succeeded", "aborted", "canceled",
+)
+TERMINAL_STATES = (SUCCEEDED, ABORTED, CANCELED)
+
+
+class ProtocolError(ValueError):
+    """A message that does not follow this protocol."""
+
+
+def check_robot_name(name: str) -> str:
+    if not _ROBOT_NAME.match(name):
+        raise ProtocolError(
+            f"robot name '{name}' must be lower case letters, digits and '_', starting with a letter"
+        )
+    return name
+
+
+class Keys:
+    """All key expressions of one robot."""
+
+    def __init__(self, robot: str = DEFAULT_ROBOT) -> None:
+        self.robot = check_robot_name(robot)
+        self.root = f"eva/{robot}"
+
+    def key(self, *parts: str) -> str:
+        return "/".join((self.root, *parts))
+
+    # backend side
+    @property
+    def alive(self) -> str:
+        return self.key("backend", "alive")
+
+    def service(self, name: str) -> str:
+        return self.key("srv", name)
+
+    def action(self, name: str, part: str) -> str:
+        """``part`` is ``send_goal`` | ``cancel`` | ``result`` | ``feedback``."""
+        return self.key("action", name, part)
+
+    @property
+    def clock(self) -> str:
+        return self.key("clock")
+
+    @property
+    def pose(self) -> str:
+        return self.key("pose")
+
+    @property
+    def scan(self) -> str:
+        return self.key("scan")
+
+    @property
+    def odom(self) -> str:
+        return self.key("odom")
+
+    @property
+    def gas(self) -> str:
+        return self.key("gas")
+
+    @property
+    def battery(self) -> str:
+        return self.key("battery")
+
+    @property
+    def cmd_vel(self) -> str:
+        return self.key("cmd_vel")
+
+    @property
+    def teleop_takeover(self) -> str:
+        return self.key("teleop", "takeover")
+
+    # executive side
+    def mission(self, part: str) -> str:
+        """``part`` is ``pause`` | ``resume`` | ``cancel`` | ``status`` | ``tree`` | ..."""
+        return self.key("mission", part)
+
+    @property
+    def executive_alive(self) -> str:
+        return self.key("mission", "alive")
+
+
+def site_gas_key(detector_id: str) -> str:
+    return f"{SITE}/gas/{detector_id}"
+
+
+SITE_GAS_ALL = f"{SITE}/gas/*"
+
+
+def encode(message: dict[str, Any]) -> bytes:
+    """JSON with the schema version stamped in."""
+    return json.dumps({"v": SCHEMA_VERSION, **message}, separators=(",", ":")).encode()
+
+
+def decode(payload: bytes | None) -> dict[str, Any]:
+    """Parse a payload; a wrong version or a non-object is a ProtocolError."""
+    if not payload:
+        return {}
+    try:
+        message = json.loads(payload)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ProtocolError(f"payload is not JSON: {exc}") from None
+    if not isinstance(message, dict):
+        raise ProtocolError("payload must be a JSON object")
+    version = message.get("v", SCHEMA_VERSION)
+    if version != SCHEMA_VERSION:
+        raise ProtocolError(f"schema version {version} is not supported (expected {SCHEMA_VERSION})")
+    return message

@@ -1,0 +1,1 @@
+"""Mission reports: ``report.json`` (the record) and, from it, pictures and HTML."""

@@ -1,0 +1,135 @@
+"""``eva run``: compile, connect (or start the embedded simulator), execute, report."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+from eva_missions.backend import Backend
+from eva_missions.context import MissionContext
+from eva_missions.executive import CANCELLED, SUCCESS, Executive
+from eva_missions.language.compiler import CompiledMission, compile_mission
+from eva_missions.language.errors import MissionError
+from eva_missions.progress import ProgressLine
+from eva_missions.report.json_report import build_report, write_report
+from eva_missions.transport.errors import TransportError
+from eva_missions.transport.session import free_loopback_endpoint, open_session, validate_endpoint
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EMBEDDED_CONNECT_TIMEOUT_S = 30.0  # a fresh child process on a slow machine
+CONNECT_TIMEOUT_S = 10.0
+SIM_STOP_TIMEOUT_S = 10.0
+
+
+class EmbeddedSimulator:
+    """The simulator as a child process on a private loopback endpoint.
+
+    Started in its own process group so a Ctrl-C at the terminal reaches only the
+    executive, which then cancels the action and stops the child itself.
+    """
+
+    def __init__(self, world: str | None, robot: str, speed: float | None, seed: int, truth: Path) -> None:
+        self.endpoint = free_loopback_endpoint()
+        command = [
+            sys.executable, "-m", "sim_backend", "--listen", self.endpoint, "--robot", robot,
+            "--speed", "max" if speed is None else str(speed), "--seed", str(seed), "--truth", str(truth),
+        ]
+        if world is not None:
+            command += ["--world", world]
+        self.process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+    def failure(self) -> str | None:
+        """The child's own error line when it has exited already."""
+        if self.process.poll() is None:
+            return None
+        lines = (self.process.stderr.read() if self.process.stderr else "").strip().splitlines()
+        return lines[-1] if lines else f"simulator exited with status {self.process.returncode}"
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(SIM_STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        if self.process.stderr:
+            self.process.stderr.close()
+
+
+def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
+    try:
+        compiled = compile_mission(args.mission, params)
+    except MissionError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    report_dir = Path(args.report)
+    if args.world is not None and args.connect is not None:
+        print("eva run: --world applies to the embedded simulator only; drop it with --connect", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.tick <= 0 or args.tick > 1.0:
+        print("eva run: --tick must be in (0, 1] sim seconds", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.world is not None:
+        from sim_backend.world import WorldError, load_world
+
+        try:
+            load_world(args.world)
+        except WorldError as exc:
+            print(f"eva run: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    try:
+        endpoint = validate_endpoint(args.connect) if args.connect else None
+    except ValueError as exc:
+        print(f"eva run: --connect: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    with ExitStack() as stack:
+        if endpoint is None:
+            report_dir.mkdir(parents=True, exist_ok=True)
+            sim = EmbeddedSimulator(args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json")
+            stack.callback(sim.stop)
+            endpoint = sim.endpoint
+        else:
+            sim = None
+        return _execute(compiled, args, endpoint, sim, report_dir, stack)
+
+
+def _execute(
+    compiled: CompiledMission, args: argparse.Namespace, endpoint: str,
+    sim: EmbeddedSimulator | None, report_dir: Path, stack: ExitStack,
+) -> int:
+    session = stack.enter_context(open_session(connect=[endpoint]))
+    backend = Backend(session, args.robot)
+    stack.callback(backend.close)
+    try:
+        backend.connect(EMBEDDED_CONNECT_TIMEOUT_S if sim is not None else CONNECT_TIMEOUT_S)
+    except TransportError as exc:
+        failure = sim.failure() if sim is not None else None
+        print(f"eva run: {failure or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    context = MissionContext(backend, report_dir, compiled.mission.params)
+    context.open_journal(report_dir / "events.jsonl")
+    stack.callback(context.close_journal)
+    executive = Executive(compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr))
+    executive.setup()
+    previous = {sig: signal.signal(sig, lambda *_: executive.request_cancel()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        result = executive.run(args.max_time)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    report = build_report(compiled.mission.name, result, context, backend.info, backend.pose)
+    write_report(report_dir, report)
+    from eva_missions.progress import finish_line
+
+    finish_line(sys.stderr, f"{compiled.mission.name}: {result.status}"
+                + (f" ({result.reason})" if result.reason and result.status != SUCCESS else "")
+                + f" after {result.sim_time_s:.1f} s sim, report in {report_dir}/report.json")
+    if result.status == SUCCESS:
+        return EXIT_OK
+    return EXIT_INTERRUPTED if result.status == CANCELLED else EXIT_FAILURE

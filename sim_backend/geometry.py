@@ -1,0 +1,297 @@
+"""World obstacles (boxes and cylinders), exact ray intersection, and the solid-world raster.
+
+Obstacles are objects the world file places on top of the static map: parts that fell
+down, tools left behind, posts. They are kept as exact shapes so that sensors can hit
+them analytically (a 0.02 m chair leg is not lost in 0.05 m cells); :func:`rasterise`
+turns them into grid cells for whatever needs a grid (collision checks, costmaps).
+
+Frames: map coordinates in metres, yaw in radians counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from eva_missions.gridmap import FREE, GridMap
+
+SHAPES = ("box", "cylinder")
+Arr = np.ndarray | float  # arguments that broadcast
+
+# Direction components closer to zero than this are nudged away from zero, so that the
+# slab test never divides 0 by 0 (a ray exactly parallel to a face starting on it).
+_TINY = 1e-12
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A world obstacle standing on the floor, from 0 up to ``height`` metres.
+
+    ``shape`` is ``"box"`` (``size`` = length along its local x, width along local y,
+    rotated by ``yaw`` about ``center``) or ``"cylinder"`` (``radius`` about ``center``).
+    ``color`` is the RGB colour the camera renders it in. Invalid values raise
+    ``ValueError`` naming the field.
+    """
+
+    shape: str
+    center: tuple[float, float]
+    size: tuple[float, float] = (0.0, 0.0)
+    yaw: float = 0.0
+    radius: float = 0.0
+    height: float = 0.5
+    color: tuple[int, int, int] = (200, 200, 200)
+
+    def __post_init__(self) -> None:
+        if self.shape not in SHAPES:
+            raise ValueError(f"obstacle shape must be one of {SHAPES}, got {self.shape!r}")
+        # Normalise sequences (e.g. lists from YAML) to tuples so the object stays hashable.
+        object.__setattr__(self, "center", _pair("center", self.center))
+        object.__setattr__(self, "size", _pair("size", self.size))
+        object.__setattr__(self, "color", _colour(self.color))
+        for name in ("yaw", "radius", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"obstacle {name} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"obstacle {name} must be finite, got {value!r}")
+        if self.height <= 0:
+            raise ValueError(f"obstacle height must be > 0 m, got {self.height}")
+        if self.shape == "box" and min(self.size) <= 0:
+            raise ValueError(f"box size must be two lengths > 0 m, got {self.size}")
+        if self.shape == "cylinder" and self.radius <= 0:
+            raise ValueError(f"cylinder radius must be > 0 m, got {self.radius}")
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Boolean array: which map points ``(x, y)`` lie inside the shape (boundary included)."""
+        dx = np.asarray(x, dtype=float) - self.center[0]
+        dy = np.asarray(y, dtype=float) - self.center[1]
+        if self.shape == "cylinder":
+            return dx * dx + dy * dy <= self.radius**2
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        return (np.abs(lx) <= self.size[0] / 2) & (np.abs(ly) <= self.size[1] / 2)
+
+    def bounding_radius(self) -> float:
+        """Radius of the smallest circle about ``center`` that holds the whole shape."""
+        if self.shape == "cylinder":
+            return float(self.radius)
+        return math.hypot(*self.size) / 2
+
+    def corners(self) -> np.ndarray:
+        """A box's four corners in map coordinates, shape (4, 2), counter-clockwise."""
+        if self.shape != "box":
+            raise ValueError("only a box has corners")
+        hx, hy = self.size[0] / 2, self.size[1] / 2
+        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return local @ np.array([[c, s], [-s, c]]) + np.asarray(self.center)
+
+
+def _pair(name: str, value: Sequence[float]) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"obstacle {name} must be two numbers, got {value!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f"obstacle {name} must be finite, got {value!r}")
+    return (a, b)
+
+
+def _colour(value: Sequence[int]) -> tuple[int, int, int]:
+    try:
+        rgb = tuple(int(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"obstacle color must be three integers 0..255, got {value!r}") from None
+    if len(rgb) != 3 or not all(0 <= v <= 255 for v in rgb):
+        raise ValueError(f"obstacle color must be three integers 0..255, got {value!r}")
+    return rgb  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- rays
+
+
+def ray_box(
+    ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray,
+    cx: np.ndarray, cy: np.ndarray, yaw: np.ndarray, hx: np.ndarray, hy: np.ndarray,
+) -> np.ndarray:
+    """Distance along unit rays ``o + t d`` to rotated boxes (slab method), all broadcast.
+
+    Returns ``t >= 0`` of the first hit, ``0`` for a ray starting inside a box and
+    ``inf`` for a miss. Boxes are given by centre, yaw and half sizes ``hx, hy``.
+    """
+    return _ray_box(ox, oy, dx, dy, cx, cy, np.cos(yaw), np.sin(yaw), hx, hy)
+
+
+def _ray_box(
+    ox: Arr, oy: Arr, dx: Arr, dy: Arr, cx: Arr, cy: Arr, c: Arr, s: Arr, hx: Arr, hy: Arr
+) -> np.ndarray:
+    """:func:`ray_box` with the boxes' yaw given as cosine and sine."""
+    px, py = ox - cx, oy - cy
+    # Ray origin and direction in each box's own frame.
+    lox, loy = c * px + s * py, c * py - s * px
+    t_near, t_far = _slab(lox, dx * c + dy * s, hx)
+    near_y, far_y = _slab(loy, dy * c - dx * s, hy)
+    t_near, t_far = np.maximum(t_near, near_y), np.minimum(t_far, far_y)
+    hit = (t_near <= t_far) & (t_far >= 0)
+    return np.where(hit, np.maximum(t_near, 0.0), np.inf)
+
+
+def _slab(origin: Arr, direction: Arr, half: Arr) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit ``t`` of rays through the slab ``|u| <= half`` along one axis."""
+    direction = np.where(direction == 0.0, _TINY, direction)  # parallel: no 0 / 0
+    inv = 1.0 / direction
+    mid = -origin * inv
+    spread = half * np.abs(inv)
+    return mid - spread, mid + spread
+
+
+def ray_circle(
+    ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray,
+    cx: np.ndarray, cy: np.ndarray, r: np.ndarray,
+) -> np.ndarray:
+    """Distance along unit rays ``o + t d`` to circles, all broadcast.
+
+    Returns ``t >= 0`` of the first hit, ``0`` for a ray starting inside a circle and
+    ``inf`` for a miss.
+    """
+    px, py = ox - cx, oy - cy
+    b = px * dx + py * dy
+    disc = b * b - (px * px + py * py - r * r)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    hit = (disc >= 0) & (root >= b)  # t_out = root - b >= 0
+    return np.where(hit, np.maximum(-b - root, 0.0), np.inf)
+
+
+class ObstacleSet:
+    """Obstacles packed into arrays for fast exact ray casting against all of them.
+
+    Boxes and cylinders are each intersected in one broadcast pass, so the cost is a
+    few dozen array operations whatever their number.
+    """
+
+    def __init__(self, obstacles: Sequence[Obstacle]):
+        self.obstacles = list(obstacles)
+        self.boxes = [i for i, ob in enumerate(self.obstacles) if ob.shape == "box"]
+        self.cylinders = [i for i, ob in enumerate(self.obstacles) if ob.shape == "cylinder"]
+        b = np.array([(*self.obstacles[i].center, self.obstacles[i].yaw,
+                       *self.obstacles[i].size) for i in self.boxes]).reshape(-1, 5)
+        self._box = (b[:, 0], b[:, 1], np.cos(b[:, 2]), np.sin(b[:, 2]), b[:, 3] / 2, b[:, 4] / 2)
+        c = np.array([(*self.obstacles[i].center, self.obstacles[i].radius)
+                      for i in self.cylinders]).reshape(-1, 3)
+        self._cyl = (c[:, 0], c[:, 1], c[:, 2])
+        self.centers = np.array([ob.center for ob in self.obstacles]).reshape(-1, 2)
+        self.bounds = np.array([ob.bounding_radius() for ob in self.obstacles])
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    def distances(
+        self, ox: np.ndarray | float, oy: np.ndarray | float, angles: np.ndarray
+    ) -> np.ndarray:
+        """``(R, M)`` exact distances from ray origins along ``angles`` to each obstacle
+        (``inf`` = miss, ``0`` = origin inside). ``ox, oy`` are scalars (one origin for
+        all rays, the cheap case) or arrays broadcasting with ``angles``."""
+        angles = np.ravel(angles)
+        ox, oy = (np.ravel(v)[:, None] if np.ndim(v) else float(v) for v in (ox, oy))
+        dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
+        out = np.empty((angles.size, len(self)))
+        if self.boxes:
+            out[:, self.boxes] = _ray_box(ox, oy, dx, dy, *self._box)
+        if self.cylinders:
+            out[:, self.cylinders] = ray_circle(ox, oy, dx, dy, *self._cyl)
+        return out
+
+    def nearest(
+        self, ox: np.ndarray | float, oy: np.ndarray | float, angles: np.ndarray
+    ) -> np.ndarray:
+        """Distance to the nearest obstacle along each ray (``inf`` if none)."""
+        angles = np.ravel(angles)
+        if not self.obstacles:
+            return np.full(angles.size, np.inf)
+        ox, oy = (np.ravel(v)[:, None] if np.ndim(v) else float(v) for v in (ox, oy))
+        dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
+        best = np.full(angles.size, np.inf)
+        if self.boxes:
+            best = _ray_box(ox, oy, dx, dy, *self._box).min(axis=1)
+        if self.cylinders:
+            best = np.minimum(best, ray_circle(ox, oy, dx, dy, *self._cyl).min(axis=1))
+        return best
+
+    def reachable(self, x: np.ndarray, y: np.ndarray, reach: float) -> ObstacleSet:
+        """The obstacles that some point ``(x[i], y[i])`` has within ``reach``."""
+        if not self.obstacles:
+            return self
+        gap = np.hypot(np.ravel(x)[:, None] - self.centers[:, 0],
+                       np.ravel(y)[:, None] - self.centers[:, 1]) - self.bounds
+        keep = (gap <= reach).any(axis=0)
+        if keep.all():
+            return self
+        return ObstacleSet([ob for ob, k in zip(self.obstacles, keep, strict=True) if k])
+
+
+def ray_obstacles(
+    ox: np.ndarray, oy: np.ndarray, angles: np.ndarray, obstacles: Sequence[Obstacle]
+) -> np.ndarray:
+    """Exact distances from ray origins along ``angles`` to every obstacle.
+
+    ``ox, oy, angles`` broadcast to ``R`` rays; returns an ``(R, len(obstacles))`` array
+    (``inf`` = miss, ``0`` = origin inside).
+    """
+    ox, oy, angles = np.broadcast_arrays(ox, oy, angles)
+    if ox.size and np.all(ox == ox.flat[0]) and np.all(oy == oy.flat[0]):
+        ox, oy = float(ox.flat[0]), float(oy.flat[0])  # one origin: the cheap case
+    return ObstacleSet(obstacles).distances(ox, oy, angles)
+
+
+# --------------------------------------------------------------------------- raster
+
+# cv2 drawing takes fixed-point pixel coordinates with this many fractional bits.
+_SHIFT = 8
+
+
+def rasterise(
+    static: GridMap, obstacles: Sequence[Obstacle], min_height: float = 0.0
+) -> np.ndarray:
+    """Boolean solid mask ``[iy, ix]`` of the world: map cells that are not FREE
+    (OCCUPIED and UNKNOWN) plus every cell overlapped by an obstacle taller than
+    ``min_height``.
+
+    A cell counts as overlapped when its centre is inside the shape or the shape's
+    outline passes through it, so thin objects (a 0.02 m post) still mark a cell.
+    Use ``min_height=WAFFLE_PI.lidar_height`` for what the LiDAR can see.
+    """
+    solid = static.grid != FREE
+    canvas = np.zeros(solid.shape, dtype=np.uint8)
+    for ob in obstacles:
+        if ob.height > min_height:
+            _draw(canvas, static, ob)
+    return solid | (canvas > 0)
+
+
+def _draw(canvas: np.ndarray, static: GridMap, ob: Obstacle) -> None:
+    """Draw one obstacle into ``canvas`` (rows = iy): filled area plus its outline."""
+    scale = (1 << _SHIFT) / static.resolution
+
+    def to_px(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        # cv2 pixel (i, j) has its centre at integer coordinates: shift by half a cell.
+        px = (np.asarray(x) - static.origin[0]) * scale - (1 << (_SHIFT - 1))
+        py = (np.asarray(y) - static.origin[1]) * scale - (1 << (_SHIFT - 1))
+        return np.round(np.stack([px, py], axis=-1)).astype(np.int32)
+
+    if ob.shape == "box":
+        pts = to_px(*ob.corners().T).reshape(1, -1, 2)
+        cv2.fillPoly(canvas, pts, 1, lineType=cv2.LINE_8, shift=_SHIFT)
+        cv2.polylines(canvas, pts, True, 1, thickness=1, lineType=cv2.LINE_4, shift=_SHIFT)
+    else:
+        centre = tuple(int(v) for v in to_px(*ob.center))
+        radius = int(round(ob.radius * scale))
+        cv2.circle(canvas, centre, radius, 1, thickness=-1, lineType=cv2.LINE_8, shift=_SHIFT)
+        cv2.circle(canvas, centre, radius, 1, thickness=1, lineType=cv2.LINE_4, shift=_SHIFT)
+        # A circle smaller than a cell may draw nothing: always mark the cell holding it.
+        ix, iy = static.world_to_cell(*ob.center)
+        if static.in_bounds(ix, iy):
+            canvas[iy, ix] = 1

@@ -1,0 +1,291 @@
+"""The simulation: world, robot body, sensors, localisation, navigation and activities.
+
+Knows nothing of transport or trees. ``step(dt)`` advances time in fixed sub-steps;
+what the outside may see is the estimated state (``snapshot``) and the messages queued
+in ``outbox``; the ground truth stays in ``truth`` for ``sim_truth.json``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from eva_missions import protocol
+from eva_missions.robot import WAFFLE_PI
+from sim_backend.activities import ACTIVITIES, Activity, Progress
+from sim_backend.battery import Battery
+from sim_backend.gas import GasField
+from sim_backend.geometry import rasterise
+from sim_backend.lidar import Lidar
+from sim_backend.localisation import ParticleFilter
+from sim_backend.navigation import Navigator
+from sim_backend.odometry import Odometry
+from sim_backend.robot import Body
+from sim_backend.world import World
+
+STEP_S = 0.05  # physics and control step
+SCAN_PERIOD_S = 0.2  # LiDAR at 5 Hz
+POSE_PERIOD_S = 0.05  # pose at 20 Hz
+GAS_PERIOD_S = 0.5  # robot detector at 2 Hz
+SITE_PERIOD_S = 1.0  # mounted detectors at 1 Hz
+TRUTH_PERIOD_S = 0.1
+TELEOP_DEADMAN_S = 0.5
+RESULT_RETENTION_S = 5.0  # results stay in snapshots this long; `result` serves them after
+
+
+@dataclass
+class Goal:
+    goal_id: str
+    action: str
+    activity: Activity
+    status: str = protocol.ACCEPTED
+    feedback: dict[str, Any] = field(default_factory=dict)
+    result: dict[str, Any] = field(default_factory=dict)
+    started: float = 0.0
+    ended: float | None = None
+
+    def record(self) -> dict[str, Any]:
+        return {"action": self.action, "status": self.status, "feedback": self.feedback, "result": self.result}
+
+
+class Simulation:
+    def __init__(self, world: World, seed: int = 0) -> None:
+        self.world = world
+        self.spec = WAFFLE_PI
+        self.rng = np.random.default_rng(seed)
+        self.t = 0.0
+        self._steps = 0
+        solid = rasterise(world.grid, world.obstacles, min_height=0.0)
+        self.body = Body(world.start, solid, world.grid, world.obstacles, self.spec)
+        self.lidar = Lidar(world.grid, world.obstacles, world.lidar, self.rng)
+        self.odometry = Odometry(world.start, rng=self.rng, **_odometry_args(world.odometry))
+        self.localisation = ParticleFilter(world.grid, rng=self.rng)
+        self.localisation.initialise(world.start)
+        self.navigator = Navigator(world.grid, self.spec)
+        self.gas = GasField(world.gas_leaks, self.rng)
+        self.battery = Battery()
+        self.charging = False
+        self.goals: dict[str, Goal] = {}
+        self.motion_goal: str | None = None
+        self.teleop_active = False
+        self._teleop_cmd = (0.0, 0.0)
+        self._teleop_at = -math.inf
+        self.last_scan: dict[str, Any] | None = None
+        self.last_gas: float | None = None
+        self.last_gas_t: float | None = None
+        self.site_levels: dict[str, float | None] = {}
+        self.estimated_pose = tuple(world.start)
+        self.pose_cov = np.diag([1e-4, 1e-4, 1e-4])
+        self.outbox: list[tuple[str, dict[str, Any]]] = []
+        self.truth: list[list[float]] = []
+        self.events: list[dict[str, Any]] = []
+        self.scan_listeners: list[Any] = []  # callables(pose, scan_msg, pose_std, angular_speed)
+        self._record_truth()
+
+    # -- commands from outside --------------------------------------------------------
+    def send_goal(self, goal_id: str, action: str, goal: dict[str, Any]) -> str | None:
+        """Accept or reject a goal; a motion goal preempts the running one."""
+        cls = ACTIVITIES.get(action)
+        if cls is None:
+            return f"unknown action '{action}'"
+        if goal_id in self.goals:
+            return "duplicate goal id"
+        activity = cls(goal)
+        if self.motion_goal is not None:
+            self._finish(self.goals[self.motion_goal], protocol.ABORTED, {"reason": "preempted"})
+        reason = activity.start(self)
+        if reason is not None:
+            return reason
+        self.goals[goal_id] = Goal(goal_id, action, activity, protocol.EXECUTING, started=self.t)
+        self.motion_goal = goal_id
+        return None
+
+    def cancel_goal(self, goal_id: str) -> bool:
+        goal = self.goals.get(goal_id)
+        if goal is None or goal.status in protocol.TERMINAL_STATES:
+            return False
+        goal.activity.cancel(self)
+        self._finish(goal, protocol.CANCELED, {"reason": "canceled"})
+        return True
+
+    def teleop(self, linear: float, angular: float) -> None:
+        self._teleop_cmd = (float(linear), float(angular))
+        self._teleop_at = self.t
+
+    def set_takeover(self, active: bool) -> None:
+        self.teleop_active = bool(active)
+        if active and self.motion_goal is not None:
+            self.cancel_goal(self.motion_goal)
+
+    def kidnap(self, pose: tuple[float, float, float]) -> None:
+        """Move the true robot without telling localisation (tests of recovery)."""
+        self.body.teleport(pose)
+
+    # -- time ---------------------------------------------------------------------------
+    def step(self, duration: float) -> None:
+        """Advance by ``duration`` seconds in fixed sub-steps."""
+        n = max(1, round(duration / STEP_S))
+        for _ in range(n):
+            self._substep(STEP_S)
+
+    def _substep(self, dt: float) -> None:
+        prev_true = self.body.pose
+        v, w = self._command(dt)
+        self.body.step(v, w, dt)
+        self.t = round(self.t + dt, 6)
+        self._steps += 1
+        odom = self.odometry.update(prev_true, self.body.pose)
+        self.battery.update(dt, self.body.state.v, self.body.state.w, self.charging)
+        scan = None
+        if self._due(SCAN_PERIOD_S):
+            scan = self._scan()
+        self._localise(odom, scan)
+        if scan is not None:
+            self._on_scan(scan)
+        if self._due(POSE_PERIOD_S):
+            self.outbox.append(("pose", self._pose_message()))
+            self.outbox.append(("odom", self.odometry.to_message(self.t)))
+        if self._due(GAS_PERIOD_S):
+            x, y, _ = self.body.pose
+            self.last_gas = round(float(self.gas.read(x, y)), 3)
+            self.last_gas_t = self.t
+            self.outbox.append(("gas", {"t": self.t, "level": self.last_gas, "x": self.estimated_pose[0], "y": self.estimated_pose[1]}))
+        if self._due(SITE_PERIOD_S):
+            self._site_detectors()
+            self.outbox.append(("battery", {"t": self.t, "level": round(self.battery.level, 4), "charging": self.charging}))
+        if self._due(TRUTH_PERIOD_S):
+            self._record_truth()
+
+    def _due(self, period: float) -> bool:
+        every = max(1, round(period / STEP_S))
+        return self._steps % every == 0
+
+    def _command(self, dt: float) -> tuple[float, float]:
+        if self.teleop_active:
+            fresh = self.t - self._teleop_at <= TELEOP_DEADMAN_S
+            return self._teleop_cmd if fresh else (0.0, 0.0)
+        if self.motion_goal is None:
+            return (0.0, 0.0)
+        goal = self.goals[self.motion_goal]
+        progress: Progress = goal.activity.step(self, dt)
+        goal.feedback = progress.feedback
+        if progress.status in protocol.TERMINAL_STATES:
+            self._finish(goal, progress.status, progress.result)
+            return (0.0, 0.0)
+        return progress.cmd
+
+    def _finish(self, goal: Goal, status: str, result: dict[str, Any]) -> None:
+        goal.status = status
+        goal.result = result
+        goal.ended = self.t
+        if self.motion_goal == goal.goal_id:
+            self.motion_goal = None
+        self.outbox.append(("result", {"goal_id": goal.goal_id, **goal.record()}))
+
+    def _scan(self) -> dict[str, Any]:
+        ranges = self.lidar.scan(self.body.pose)
+        self.last_scan = {
+            "t": self.t,
+            "angle_min": float(self.lidar.angle_min),
+            "angle_max": float(self.lidar.angle_min + self.lidar.angle_increment * (len(ranges) - 1)),
+            "angle_increment": float(self.lidar.angle_increment),
+            "range_min": float(self.lidar.config.range_min),
+            "range_max": float(self.lidar.config.range_max),
+            "ranges": ranges,
+        }
+        return self.last_scan
+
+    def _localise(self, odom: tuple[float, float, float], scan: dict[str, Any] | None) -> None:
+        if scan is None:
+            self.localisation.update(odom, None, 0.0, 0.0, 0.0)
+        else:
+            self.localisation.update(
+                odom, scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"]
+            )
+        pose, cov = self.localisation.estimate()
+        self.estimated_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        self.pose_cov = cov
+
+    def _on_scan(self, scan: dict[str, Any]) -> None:
+        pose = self.estimated_pose
+        args = (scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"])
+        self.navigator.update_scan(pose, *args)
+        std = self.pose_std
+        for listener in self.scan_listeners:
+            listener(pose, scan, std, abs(self.body.state.w))
+        self.outbox.append(("scan", {**scan, "ranges": _json_ranges(scan["ranges"]), "pose": list(pose)}))
+
+    def _site_detectors(self) -> None:
+        for detector in self.world.gas_detectors:
+            level = detector.read(self.gas, self.t)
+            self.site_levels[detector.id] = level
+            if level is not None:
+                self.outbox.append((
+                    f"site:{detector.id}",
+                    {"t": self.t, "id": detector.id, "position": list(detector.position), "level": round(float(level), 3)},
+                ))
+
+    def _record_truth(self) -> None:
+        x, y, yaw = self.body.pose
+        self.truth.append([round(self.t, 3), round(x, 4), round(y, 4), round(yaw, 4)])
+
+    # -- what the outside sees -----------------------------------------------------------
+    @property
+    def pose_std(self) -> float:
+        return float(math.sqrt(max(self.pose_cov[0, 0], self.pose_cov[1, 1])))
+
+    def _pose_message(self) -> dict[str, Any]:
+        x, y, yaw = self.estimated_pose
+        return {
+            "t": self.t, "x": round(x, 4), "y": round(y, 4), "yaw": round(yaw, 4),
+            "cov": [round(float(c), 6) for c in self.pose_cov.ravel()],
+        }
+
+    def snapshot(self) -> dict[str, Any]:
+        return {
+            "t": self.t,
+            "pose": self._pose_message(),
+            "velocity": {"linear": round(self.body.state.v, 4), "angular": round(self.body.state.w, 4)},
+            "battery": round(self.battery.level, 4),
+            "charging": self.charging,
+            "gas": self.last_gas,
+            "gas_t": self.last_gas_t,
+            "teleop": self.teleop_active,
+            "localisation": {"spread": round(float(self.localisation.spread()), 4), "diverged": bool(self.localisation.diverged)},
+            "goals": {gid: g.record() for gid, g in self.goals.items() if self._recent(g)},
+        }
+
+    def _recent(self, goal: Goal) -> bool:
+        """Snapshots carry running goals and those that ended in the last few seconds."""
+        return goal.ended is None or self.t - goal.ended <= RESULT_RETENTION_S
+
+    def truth_record(self) -> dict[str, Any]:
+        return {
+            "world": self.world.name,
+            "trajectory": self.truth,
+            "final_pose": [round(v, 4) for v in self.body.pose],
+            "collisions": self.body.collisions,
+            "distance_m": round(self.body.distance, 4),
+            "sim_time_s": self.t,
+            "obstacles": [
+                {"shape": o.shape, "center": list(o.center), "size": list(o.size), "radius": o.radius, "yaw": o.yaw, "height": o.height}
+                for o in self.world.obstacles
+            ],
+            "gas_leaks": [{"center": list(leak.center), "spread": leak.spread} for leak in self.world.gas_leaks],
+        }
+
+
+def _json_ranges(ranges: np.ndarray) -> list[float | None]:
+    return [None if not math.isfinite(r) else round(float(r), 4) for r in ranges]
+
+
+def _odometry_args(spec: dict[str, Any]) -> dict[str, Any]:
+    args: dict[str, Any] = {}
+    if "alphas" in spec:
+        args["alphas"] = tuple(float(a) for a in spec["alphas"])
+    if "slip" in spec:
+        args["slip"] = float(spec["slip"])
+    return args

@@ -1,0 +1,249 @@
+"""World files (``worlds/<name>/world.yaml``, version 1): the map plus what is not in it.
+
+Every fault in a world file is a ``WorldError`` whose one-line message names the file
+and the problem; the command line turns it into exit status 2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from eva_missions.gridmap import GridMap, MapError
+from sim_backend.gas import Fault, GasDetector, GasLeak
+from sim_backend.geometry import Obstacle
+from sim_backend.lidar import LidarConfig
+
+WORLD_KEYS = {
+    "version", "name", "map", "robot", "lidar", "obstacles", "gas_leaks", "gas_detectors",
+    "dock", "odometry", "ir_plume_radius",
+}
+OBSTACLE_KEYS = {"shape", "center", "size", "yaw", "radius", "height", "color", "name"}
+
+
+class WorldError(ValueError):
+    """A world file that cannot be used."""
+
+
+@dataclass
+class World:
+    path: Path
+    name: str
+    map_path: Path
+    grid: GridMap
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    lidar: LidarConfig = field(default_factory=lambda: LidarConfig.preset("standard"))
+    lidar_name: str = "standard"
+    obstacles: list[Obstacle] = field(default_factory=list)
+    gas_leaks: list[GasLeak] = field(default_factory=list)
+    gas_detectors: list[GasDetector] = field(default_factory=list)
+    dock: tuple[float, float, float] | None = None
+    odometry: dict[str, Any] = field(default_factory=dict)
+
+    def describe(self) -> dict[str, Any]:
+        """What a backend may tell the executive: no hidden objects, no leaks."""
+        return {
+            "world": self.name,
+            "map": str(self.map_path),
+            "start": list(self.start),
+            "dock": list(self.dock) if self.dock else None,
+            "gas_detectors": [
+                {"id": d.id, "position": list(d.position)} for d in self.gas_detectors
+            ],
+        }
+
+
+def load_world(path: str | Path) -> World:
+    path = Path(path)
+    if path.is_dir():
+        path = path / "world.yaml"
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise WorldError(f"{path}: cannot read world file ({exc.strerror})") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise WorldError(f"{path}: not valid YAML{where}") from None
+    return _parse(path, data)
+
+
+def _parse(path: Path, data: Any) -> World:
+    def fail(message: str) -> WorldError:
+        return WorldError(f"{path}: {message}")
+
+    if not isinstance(data, dict):
+        raise fail("a world file must be a mapping")
+    unknown = sorted(set(data) - WORLD_KEYS)
+    if unknown:
+        raise fail(f"unknown key '{unknown[0]}' (known: {', '.join(sorted(WORLD_KEYS))})")
+    if data.get("version", 1) != 1:
+        raise fail(f"version {data['version']} is not supported (expected 1)")
+    if "map" not in data or not isinstance(data["map"], str):
+        raise fail("'map' (path of a ROS map_server yaml) is required")
+    map_path = (path.parent / data["map"]).resolve()
+    try:
+        grid = GridMap.load(map_path)
+    except MapError as exc:
+        raise fail(f"map: {exc}") from None
+    world = World(path=path, name=str(data.get("name", path.parent.name)), map_path=map_path, grid=grid)
+    robot = data.get("robot", {}) or {}
+    if not isinstance(robot, dict) or set(robot) - {"start"}:
+        raise fail("'robot' must be a mapping with 'start: [x, y, yaw]'")
+    if "start" in robot:
+        world.start = _pose(robot["start"], "robot.start", fail)
+    world.lidar_name, world.lidar = _lidar(data.get("lidar", "standard"), fail)
+    world.obstacles = [_obstacle(o, i, fail) for i, o in enumerate(_list(data, "obstacles", fail))]
+    world.gas_leaks = [_leak(o, i, fail) for i, o in enumerate(_list(data, "gas_leaks", fail))]
+    world.gas_detectors = [_detector(o, i, fail) for i, o in enumerate(_list(data, "gas_detectors", fail))]
+    ids = [d.id for d in world.gas_detectors]
+    if len(set(ids)) != len(ids):
+        raise fail("gas_detectors: detector ids must be unique")
+    if data.get("dock") is not None:
+        world.dock = _pose(data["dock"], "dock", fail)
+    odometry = data.get("odometry", {}) or {}
+    if not isinstance(odometry, dict) or set(odometry) - {"alphas", "slip"}:
+        raise fail("'odometry' must be a mapping with 'alphas: [a1, a2, a3, a4]' and 'slip'")
+    world.odometry = odometry
+    _check_placement(world, fail)
+    return world
+
+
+def _list(data: dict, key: str, fail) -> list:
+    value = data.get(key, []) or []
+    if not isinstance(value, list):
+        raise fail(f"'{key}' must be a list")
+    return value
+
+
+def _number(value: Any, what: str, fail) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise fail(f"{what} must be a number, got {value!r}")
+    return float(value)
+
+
+def _point(value: Any, what: str, fail) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise fail(f"{what} must be [x, y]")
+    return (_number(value[0], what, fail), _number(value[1], what, fail))
+
+
+def _pose(value: Any, what: str, fail) -> tuple[float, float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
+        raise fail(f"{what} must be [x, y, yaw]")
+    nums = [_number(v, what, fail) for v in value]
+    return (nums[0], nums[1], nums[2] if len(nums) == 3 else 0.0)
+
+
+def _lidar(value: Any, fail) -> tuple[str, LidarConfig]:
+    if isinstance(value, str):
+        if value not in ("standard", "high"):
+            raise fail(f"lidar '{value}' is not one of: standard, high")
+        return value, LidarConfig.preset(value)
+    if isinstance(value, dict):
+        try:
+            return "custom", LidarConfig.from_mapping(value)
+        except ValueError as exc:
+            raise fail(f"lidar: {exc}") from None
+    raise fail("'lidar' must be 'standard', 'high' or a mapping of parameters")
+
+
+def _obstacle(value: Any, index: int, fail) -> Obstacle:
+    what = f"obstacles[{index}]"
+    if not isinstance(value, dict):
+        raise fail(f"{what} must be a mapping")
+    unknown = sorted(set(value) - OBSTACLE_KEYS)
+    if unknown:
+        raise fail(f"{what}: unknown key '{unknown[0]}'")
+    shape = value.get("shape")
+    if shape not in ("box", "cylinder"):
+        raise fail(f"{what}: shape must be 'box' or 'cylinder'")
+    center = _point(value.get("center"), f"{what}.center", fail)
+    height = _number(value.get("height", 0.5), f"{what}.height", fail)
+    color = value.get("color", [200, 200, 200])
+    if (
+        not isinstance(color, list) or len(color) != 3
+        or not all(isinstance(c, int) and 0 <= c <= 255 for c in color)
+    ):
+        raise fail(f"{what}.color must be [r, g, b] with integers 0..255")
+    kwargs: dict[str, Any] = {}
+    if shape == "box":
+        size = _point(value.get("size"), f"{what}.size", fail)
+        if min(size) <= 0:
+            raise fail(f"{what}.size must be positive")
+        kwargs = {"size": size, "yaw": _number(value.get("yaw", 0.0), f"{what}.yaw", fail)}
+    else:
+        radius = _number(value.get("radius"), f"{what}.radius", fail)
+        if radius <= 0:
+            raise fail(f"{what}.radius must be positive")
+        kwargs = {"radius": radius}
+    if height <= 0:
+        raise fail(f"{what}.height must be positive")
+    return Obstacle(shape=shape, center=center, height=height, color=tuple(color), **kwargs)
+
+
+def _leak(value: Any, index: int, fail) -> GasLeak:
+    what = f"gas_leaks[{index}]"
+    if not isinstance(value, dict) or set(value) - {"center", "spread", "noise"}:
+        raise fail(f"{what} must be a mapping with center, spread, noise")
+    spread = _number(value.get("spread", 2.0), f"{what}.spread", fail)
+    noise = _number(value.get("noise", 0.5), f"{what}.noise", fail)
+    if spread <= 0 or noise < 0:
+        raise fail(f"{what}: spread must be > 0 and noise >= 0")
+    return GasLeak(center=_point(value.get("center"), f"{what}.center", fail), spread=spread, noise=noise)
+
+
+def _detector(value: Any, index: int, fail) -> GasDetector:
+    what = f"gas_detectors[{index}]"
+    if not isinstance(value, dict) or set(value) - {"id", "position", "fault", "noise"}:
+        raise fail(f"{what} must be a mapping with id, position and optional fault")
+    det_id = value.get("id")
+    if not isinstance(det_id, str) or not det_id or "/" in det_id or "*" in det_id:
+        raise fail(f"{what}.id must be a non-empty string without '/' or '*'")
+    fault = None
+    if value.get("fault") is not None:
+        spec = value["fault"]
+        if not isinstance(spec, dict) or set(spec) - {"type", "at", "duration", "value"}:
+            raise fail(f"{what}.fault must be a mapping with type, at, duration, value")
+        try:
+            fault = Fault(
+                type=spec.get("type"),
+                at=_number(spec.get("at", 0.0), f"{what}.fault.at", fail),
+                duration=_number(spec.get("duration", 1e9), f"{what}.fault.duration", fail),
+                value=None if spec.get("value") is None else _number(spec["value"], f"{what}.fault.value", fail),
+            )
+        except ValueError as exc:
+            raise fail(f"{what}.fault: {exc}") from None
+    return GasDetector(id=det_id, position=_point(value.get("position"), f"{what}.position", fail), fault=fault)
+
+
+def _check_placement(world: World, fail) -> None:
+    grid = world.grid
+    for i, obstacle in enumerate(world.obstacles):
+        x, y = obstacle.center
+        if grid.value_at(x, y) == -1:
+            raise fail(f"obstacles[{i}] at ({x:g}, {y:g}) is outside the map")
+    x, y, _ = world.start
+    if not grid.is_free(x, y):
+        raise fail(f"robot.start ({x:g}, {y:g}) is not in free space of the map")
+    for i, obstacle in enumerate(world.obstacles):
+        reach = obstacle.bounding_radius() + 0.15
+        near = math.hypot(obstacle.center[0] - x, obstacle.center[1] - y) < reach
+        if near and bool(obstacle.contains(*_robot_disc(x, y)).any()):
+            raise fail(f"robot.start ({x:g}, {y:g}) is inside obstacles[{i}]")
+    for det in world.gas_detectors:
+        if grid.value_at(*det.position) == -1:
+            raise fail(f"gas detector '{det.id}' at {det.position} is outside the map")
+
+
+def _robot_disc(x: float, y: float, radius: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the robot's inscribed disc (centre and rim) at a start position."""
+    angles = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    xs = np.concatenate(([x], x + radius * np.cos(angles)))
+    ys = np.concatenate(([y], y + radius * np.sin(angles)))
+    return xs, ys

@@ -1,0 +1,10 @@
+"""Skill leaves, one per module; importing this package registers every manifest."""
+
+from skills import (  # noqa: F401
+    detect_obstacles,
+    dock,
+    follow_route,
+    gas_check,
+    navigate,
+    recovery,
+)

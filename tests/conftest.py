@@ -1,0 +1,131 @@
+"""Shared fixtures: the real simulator process, reached over a real zenoh session."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+VG12 = ROOT / "worlds" / "vg12" / "world.yaml"
+
+
+def eva(*args: str, timeout: float = 120, check: bool = False) -> subprocess.CompletedProcess[str]:
+    """Run the real ``eva`` command line in a child process."""
+    result = subprocess.run(
+        [sys.executable, "-m", "eva_missions.cli", *args], cwd=ROOT, capture_output=True, text=True,
+        timeout=timeout,
+    )
+    if check and result.returncode != 0:
+        raise AssertionError(f"eva {' '.join(args)} exited {result.returncode}: {result.stderr}")
+    return result
+
+
+def read_json(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def write_world(directory: Path, body: str, map_from: Path | None = VG12.parent) -> Path:
+    """A world file in ``directory``; the vg12 map is copied beside it unless told otherwise."""
+    directory.mkdir(parents=True, exist_ok=True)
+    if map_from is not None:
+        for name in ("map.yaml", "map.pgm"):
+            (directory / name).write_bytes((map_from / name).read_bytes())
+    path = directory / "world.yaml"
+    path.write_text(body)
+    return path
+
+
+def write_two_room_map(directory: Path) -> None:
+    """A 4 m x 2 m map split by a full wall at x = 2: the right room cannot be reached."""
+    directory.mkdir(parents=True, exist_ok=True)
+    img = np.full((60, 100), 205, np.uint8)  # 5 m x 3 m at 0.05 m
+    img[10:50, 10:90] = 254
+    img[10:50, [10, 89]] = 0
+    img[[10, 49], 10:90] = 0
+    img[10:50, 50:52] = 0
+    cv2.imwrite(str(directory / "map.pgm"), img)
+    (directory / "map.yaml").write_text(
+        "image: map.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+
+
+class SimProcess:
+    """``eva sim`` in a child process on a free loopback endpoint."""
+
+    def __init__(self, world: Path, speed: str = "max", extra: tuple[str, ...] = ()) -> None:
+        from eva_missions.transport.session import free_loopback_endpoint
+
+        self.endpoint = free_loopback_endpoint()
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "sim_backend", "--world", str(world), "--listen", self.endpoint,
+             "--speed", speed, *extra],
+            cwd=ROOT, stderr=subprocess.PIPE, text=True,
+        )
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        if self.process.stderr:
+            self.process.stderr.close()
+
+
+@pytest.fixture
+def sim_process() -> Iterator[type[SimProcess]]:
+    started: list[SimProcess] = []
+
+    def start(world: Path = VG12, speed: str = "max", extra: tuple[str, ...] = ()) -> SimProcess:
+        proc = SimProcess(world, speed, extra)
+        started.append(proc)
+        return proc
+
+    yield start  # type: ignore[misc]
+    for proc in started:
+        proc.stop()
+
+
+@pytest.fixture
+def backend_of():
+    """Connect a Backend client to a SimProcess; closed deterministically after the test."""
+    from eva_missions.backend import Backend
+    from eva_missions.transport.session import open_session
+
+    opened: list = []
+
+    def connect(sim: SimProcess):
+        session = open_session(connect=[sim.endpoint])
+        backend = Backend(session)
+        opened.append((session, backend))
+        backend.connect(20.0)
+        return backend
+
+    yield connect
+    for session, backend in opened:
+        backend.close()
+        session.close()
+
+
+def wait_until(predicate, timeout: float, step: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
+
+
+os.environ.setdefault("PYTHONUNBUFFERED", "1")

@@ -1,0 +1,96 @@
+"""Bad input on the command line: one line naming the file or argument, exit 2, no traceback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from conftest import eva, write_world
+
+
+def _one_clean_line(stderr: str) -> str:
+    lines = [line for line in stderr.strip().splitlines() if line]
+    assert len(lines) == 1, stderr
+    assert "Traceback" not in stderr
+    return lines[0]
+
+
+def test_yaml_syntax_error_names_file_line_and_column(tmp_path: Path) -> None:
+    mission = tmp_path / "broken.yaml"
+    mission.write_text("mission: x\nroot:\n  sequence: [\n")
+    result = eva("run", str(mission), "--report", str(tmp_path / "r"))
+    assert result.returncode == 2
+    line = _one_clean_line(result.stderr)
+    assert line.startswith(f"{mission}:")
+    assert line.split(":")[1].isdigit() and line.split(":")[2].isdigit()
+
+
+def test_unknown_node_is_reported_at_its_position(tmp_path: Path) -> None:
+    mission = tmp_path / "unknown.yaml"
+    mission.write_text("mission: x\nroot:\n  sequence:\n    - fly_to: {goal: [1, 2]}\n")
+    result = eva("validate", str(mission))
+    assert result.returncode == 2
+    assert _one_clean_line(result.stderr).startswith(f"{mission}:4:7: unknown node 'fly_to'")
+
+
+def test_all_errors_are_reported_together(tmp_path: Path) -> None:
+    mission = tmp_path / "two.yaml"
+    mission.write_text(
+        "mission: x\nroot:\n  sequence:\n    - navigate: {goal: [1, 2], speed: 3}\n    - navigate: {}\n"
+    )
+    result = eva("validate", str(mission))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert any(":4:" in line and "no argument 'speed'" in line for line in lines)
+    assert any(":5:" in line and "needs argument 'goal'" in line for line in lines)
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        ("map: map.yaml\nweather: rain\n", "unknown key 'weather'"),
+        ("map: map.yaml\nrobot: {start: [0, zero, 0]}\n", "robot.start must be a number"),
+        ("map: nowhere.yaml\n", "cannot read map file"),
+        ("map: map.yaml\nobstacles:\n  - {shape: box, center: [40, 40], size: [0.3, 0.3]}\n", "outside the map"),
+        ("map: map.yaml\nlidar: ultra\n", "lidar 'ultra' is not one of"),
+        ("map: map.yaml\nrobot: {start: [-1.525, 0.875, 0]}\n", "not in free space"),
+    ],
+)
+def test_bad_world_files_exit_2_with_one_line(tmp_path: Path, body: str, message: str) -> None:
+    world = write_world(tmp_path / "w", body)
+    result = eva("run", "missions/goto.yaml", "--world", str(world), "--report", str(tmp_path / "r"))
+    assert result.returncode == 2
+    line = _one_clean_line(result.stderr)
+    assert str(world) in line and message in line
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--param", "goal"], "expected NAME=VALUE"),
+        (["--param", "nothing=1"], "no parameter 'nothing'"),
+        (["--speed", "fast"], "--speed"),
+        (["--connect", "localhost"], "--connect"),
+        (["--tick", "0"], "--tick"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], message: str) -> None:
+    result = eva("run", "missions/goto.yaml", "--report", str(tmp_path), *args)
+    assert result.returncode == 2
+    assert message in _one_clean_line(result.stderr)
+
+
+def test_missing_mission_file(tmp_path: Path) -> None:
+    result = eva("run", str(tmp_path / "nope.yaml"))
+    assert result.returncode == 2
+    assert "nope.yaml" in _one_clean_line(result.stderr)
+
+
+def test_connect_to_nothing_is_a_clear_error_not_a_hang(tmp_path: Path) -> None:
+    from eva_missions.transport.session import free_loopback_endpoint
+
+    result = eva("run", "missions/goto.yaml", "--connect", free_loopback_endpoint(),
+                 "--report", str(tmp_path), timeout=60)
+    assert result.returncode == 2
+    assert "no backend" in _one_clean_line(result.stderr)
