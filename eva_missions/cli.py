@@ -38,6 +38,7 @@ def parse_param(text: str) -> tuple[str, Any]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT, add_remote_arguments
     from sim_backend.main import add_sim_arguments, parse_speed
 
     parser = _Parser(prog="eva", description="Eva Missions: mission executive for inspection robots.")
@@ -54,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable")
     run.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
     run.add_argument("--max-time", type=float, default=None, help="fail after this many sim seconds")
+    run.add_argument("--control", default=DEFAULT_CONTROL_ENDPOINT,
+                     help="endpoint on which `eva pause|resume|cancel|status|answer|goto` reach this run")
 
     sim = sub.add_parser("sim", help="run the simulator backend alone")
     add_sim_arguments(sim)
@@ -65,6 +68,20 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("file")
 
     sub.add_parser("skills", help="list the skills and their arguments")
+
+    for name, text in (("pause", "pause the running mission in place"), ("resume", "resume a paused mission"),
+                       ("cancel", "cancel the running mission"), ("status", "print the running mission's status"),
+                       ("answer", "answer the operator question a mission asks"),
+                       ("goto", "send a goal to a running mission (gas survey)")):
+        remote = sub.add_parser(name, help=text)
+        if name == "answer":
+            remote.add_argument("text", help="the answer, e.g. retry, skip, abort")
+            remote.add_argument("--qid", default=None, help="question id (default: the oldest open one)")
+        if name == "goto":
+            remote.add_argument("x", type=float)
+            remote.add_argument("y", type=float)
+            remote.add_argument("yaw", type=float, nargs="?", default=None)
+        add_remote_arguments(remote)
     return parser
 
 
@@ -96,6 +113,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _show(args.file)
     if args.command == "skills":
         return _skills()
+    from eva_missions.remote import REMOTE_COMMANDS, remote_command
+
+    if args.command in REMOTE_COMMANDS:
+        return remote_command(args)
     raise UsageError(f"eva: unknown command '{args.command}'")
 
 

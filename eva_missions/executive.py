@@ -20,6 +20,8 @@ from py_trees.common import Status
 
 from eva_missions.backend import Backend
 from eva_missions.context import MissionContext
+from eva_missions.control import ControlServer
+from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.language.compiler import CompiledMission
 from eva_missions.transport.errors import TransportError
 
@@ -41,6 +43,7 @@ class Executive:
     def __init__(
         self, compiled: CompiledMission, backend: Backend, context: MissionContext,
         tick_s: float = 0.1, progress: Callable[[Executive], None] | None = None,
+        control: ControlServer | None = None,
     ) -> None:
         self.compiled = compiled
         self.tree = compiled.tree
@@ -48,6 +51,9 @@ class Executive:
         self.ctx = context
         self.tick_s = tick_s
         self.progress = progress
+        self.control = control
+        self.paused = False
+        self._last_status_t = -1e9
         self.path: list[list[float]] = []
         self._cancel = threading.Event()
         self._statuses: dict[int, Status] = {}
@@ -57,6 +63,26 @@ class Executive:
     # -- control (thread-safe) ----------------------------------------------------------------
     def request_cancel(self) -> None:
         self._cancel.set()
+
+    def pause(self) -> bool:
+        """Halt the running skills in place (goals cancelled, robot stops); False if paused."""
+        if self.paused:
+            return False
+        self.paused = True
+        suspend_tree(self.tree.root)
+        self._record_changes()
+        self.ctx.record("mission_paused", self.compiled.mission.name)
+        self._wait_until_stopped()
+        return True
+
+    def resume(self) -> bool:
+        """Continue where the mission was; False if it was not paused."""
+        if not self.paused:
+            return False
+        self.paused = False
+        resume_tree(self.tree.root)
+        self.ctx.record("mission_resumed", self.compiled.mission.name)
+        return True
 
     # -- running ---------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -78,10 +104,15 @@ class Executive:
             if self._cancel.is_set():
                 self._halt()
                 return CANCELLED, "cancelled"
+            self._apply_commands()
             try:
                 self.backend.advance(self.tick_s)
             except TransportError as exc:
                 return self._backend_lost(exc)
+            if self.paused:
+                self._sample_path()
+                self._publish()
+                continue
             self.tick()
             root = self.tree.root.status
             if root == Status.SUCCESS:
@@ -97,8 +128,68 @@ class Executive:
         self.tree.tick()
         self._record_changes()
         self._sample_path()
+        self._publish()
         if self.progress is not None:
             self.progress(self)
+
+    # -- control over zenoh ----------------------------------------------------------------------
+    def _apply_commands(self) -> None:
+        if self.control is None:
+            return
+        for name, query, request in self.control.pending():
+            if name == "pause":
+                self.control.answer(query, {"ok": self.pause(), "state": self.state})
+            elif name == "resume":
+                self.control.answer(query, {"ok": self.resume(), "state": self.state})
+            elif name == "cancel":
+                self.request_cancel()
+                self.control.answer(query, {"ok": True, "state": "cancelling"})
+            elif name == "status":
+                self.control.answer(query, self.status_record())
+            elif name == "answer":
+                self._answer(query, request)
+            elif name == "goto":
+                goal = request.get("goal")
+                if not isinstance(goal, list) or len(goal) not in (2, 3):
+                    self.control.refuse(query, "goal must be [x, y] or [x, y, yaw]")
+                    continue
+                self.ctx.blackboard.setdefault("goto_goals", []).append([float(v) for v in goal])
+                self.ctx.record("goto_received", None, goal=goal)
+                self.control.answer(query, {"ok": True, "queued": len(self.ctx.blackboard["goto_goals"])})
+
+    def _answer(self, query, request: dict[str, Any]) -> None:
+        operator = getattr(self.ctx, "operator", None)
+        if operator is None:
+            self.control.refuse(query, "this mission asks no questions")
+            return
+        try:
+            question = operator.answer(request.get("qid"), str(request.get("text", "")))
+        except (KeyError, ValueError, LookupError) as exc:
+            self.control.refuse(query, str(exc))
+            return
+        self.ctx.record("operator_answer", None, qid=question.qid, text=request.get("text"))
+        self.control.answer(query, {"ok": True, "qid": question.qid})
+
+    @property
+    def state(self) -> str:
+        return "paused" if self.paused else "running"
+
+    def status_record(self) -> dict[str, Any]:
+        skill = self.ctx.active_skill
+        return {
+            "mission": self.compiled.mission.name, "state": self.state, "t": self.backend.time,
+            "active_skill": skill, "feedback": self.ctx.feedback.get(skill or "", {}),
+            "pose": list(self.backend.pose), "battery": self.backend.snapshot.get("battery"),
+            "teleop": bool(self.backend.snapshot.get("teleop")),
+        }
+
+    def _publish(self) -> None:
+        if self.control is None:
+            return
+        self.control.publish_tree(self.tree_record())
+        if self.backend.time - self._last_status_t >= 1.0:
+            self._last_status_t = self.backend.time
+            self.control.publish_status(self.status_record())
 
     def _backend_lost(self, exc: Exception) -> tuple[str, str]:
         self.ctx.backend_lost = True

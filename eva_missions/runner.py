@@ -12,6 +12,8 @@ from typing import Any
 
 from eva_missions.backend import Backend
 from eva_missions.context import MissionContext
+from eva_missions.control import ControlServer
+from eva_missions.operator import OperatorChannel
 from eva_missions.executive import CANCELLED, SUCCESS, Executive
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
@@ -62,6 +64,19 @@ class EmbeddedSimulator:
             self.process.stderr.close()
 
 
+def _open_executive_session(backend_endpoint: str, control_endpoint: str | None):
+    """Connect to the backend; listen on the control endpoint so that ``eva pause`` and
+    friends in another terminal reach this executive. A busy control port (another
+    executive has it) is not fatal: the mission runs, without remote control."""
+    if control_endpoint:
+        try:
+            return open_session(listen=[control_endpoint], connect=[backend_endpoint])
+        except Exception as exc:  # zenoh raises ZError when the port is taken
+            print(f"eva run: warning: cannot listen on {control_endpoint} ({exc}); "
+                  "remote control is off", file=sys.stderr)
+    return open_session(connect=[backend_endpoint])
+
+
 def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     try:
         compiled = compile_mission(args.mission, params)
@@ -88,6 +103,12 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     except ValueError as exc:
         print(f"eva run: --connect: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    try:
+        if args.control:
+            validate_endpoint(args.control)
+    except ValueError as exc:
+        print(f"eva run: --control: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     with ExitStack() as stack:
         if endpoint is None:
             report_dir.mkdir(parents=True, exist_ok=True)
@@ -103,7 +124,8 @@ def _execute(
     compiled: CompiledMission, args: argparse.Namespace, endpoint: str,
     sim: EmbeddedSimulator | None, report_dir: Path, stack: ExitStack,
 ) -> int:
-    session = stack.enter_context(open_session(connect=[endpoint]))
+    session = _open_executive_session(endpoint, args.control)
+    stack.enter_context(session)
     backend = Backend(session, args.robot)
     stack.callback(backend.close)
     try:
@@ -113,9 +135,12 @@ def _execute(
         print(f"eva run: {failure or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     context = MissionContext(backend, report_dir, compiled.mission.params)
+    context.operator = OperatorChannel()
+    control = ControlServer(session, args.robot)
+    stack.callback(control.close)
     context.open_journal(report_dir / "events.jsonl")
     stack.callback(context.close_journal)
-    executive = Executive(compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr))
+    executive = Executive(compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr), control)
     executive.setup()
     previous = {sig: signal.signal(sig, lambda *_: executive.request_cancel()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:

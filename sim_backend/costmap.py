@@ -49,8 +49,11 @@ class Costmap:
     ``raytrace_range``: rays clear free space up to this distance at most; rays with no
     return (inf/nan, or at ``range_max``) clear up to ``min(range_max, raytrace_range)``.
     ``static_match_radius``: a return this close to a static obstacle is taken to be that
-    obstacle seen with range noise or a small pose error, and is not marked, so noisy
-    scans of walls do not narrow corridors.
+    obstacle seen with range noise or a pose error, and is not marked, so noisy scans of
+    walls do not narrow corridors. At about the inscribed radius this hides next to
+    nothing: cells that close to a wall are lethal anyway. (With 0.1 m, a 0.1 rad
+    heading error of the localisation at a corner of a 0.6 m corridor marked the walls
+    and cost recoveries.)
     """
 
     def __init__(
@@ -62,7 +65,7 @@ class Costmap:
         *,
         obstacle_range: float = 2.5,
         raytrace_range: float = 3.0,
-        static_match_radius: float = 0.1,
+        static_match_radius: float = 0.15,
     ) -> None:
         if inflation_radius < robot.inscribed_radius:
             raise ValueError("inflation_radius must be at least the robot's inscribed radius")

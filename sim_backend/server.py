@@ -23,7 +23,7 @@ from eva_missions import protocol
 from eva_missions.protocol import Keys
 from eva_missions.transport.rpc import Inbox, reply, reply_bytes, reply_error, request_of
 from sim_backend.perception_service import PerceptionService
-from sim_backend.simulator import STEP_S, Simulation
+from sim_backend.simulator import STEP_S, Simulation, json_ranges
 
 MAX_STEP_REQUEST_S = 10.0
 
@@ -47,7 +47,8 @@ class SimServer:
     # -- set-up ---------------------------------------------------------------------------
     def _declare(self) -> None:
         k = self.keys
-        for name in ("state", "step", "world_info", "camera/rgb", "camera/ir", "kidnap", "perception"):
+        for name in ("state", "step", "world_info", "camera/rgb", "camera/ir", "kidnap", "perception",
+                     "view_poses"):
             self.inbox.serve(f"srv:{name}", k.service(name))
         for action in protocol.ACTIONS:
             for part in ("send_goal", "cancel", "result"):
@@ -118,8 +119,11 @@ class SimServer:
     def _flush(self) -> None:
         for kind, message in self.sim.outbox:
             publisher = self._publishers.get(kind)
-            if publisher is not None:
-                publisher.put(protocol.encode(message))
+            if publisher is None or not publisher.matching_status.matching:
+                continue  # nobody listens: skip the encoding
+            if kind == "scan":
+                message = {**message, "ranges": json_ranges(message["ranges"])}
+            publisher.put(protocol.encode(message))
         self.sim.outbox.clear()
         self._publishers["clock"].put(protocol.encode({"t": self.sim.t}))
 
@@ -172,6 +176,10 @@ class SimServer:
             reply(query, {"ok": True})
         elif name == "perception":
             reply(query, self.perception.handle(request))
+        elif name == "view_poses":
+            from sim_backend.viewpoints import view_poses_reply
+
+            reply(query, view_poses_reply(sim, request))
 
     def _action(self, action: str, part: str, query: zenoh.Query) -> None:
         request = request_of(query)

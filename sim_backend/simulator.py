@@ -216,7 +216,8 @@ class Simulation:
         std = self.pose_std
         for listener in self.scan_listeners:
             listener(pose, scan, std, abs(self.body.state.w))
-        self.outbox.append(("scan", {**scan, "ranges": _json_ranges(scan["ranges"]), "pose": list(pose)}))
+        # ranges stay a numpy array here; the server converts them only for subscribers
+        self.outbox.append(("scan", {**scan, "pose": list(pose)}))
 
     def _site_detectors(self) -> None:
         for detector in self.world.gas_detectors:
@@ -278,8 +279,10 @@ class Simulation:
         }
 
 
-def _json_ranges(ranges: np.ndarray) -> list[float | None]:
-    return [None if not math.isfinite(r) else round(float(r), 4) for r in ranges]
+def json_ranges(ranges: np.ndarray) -> list[float | None]:
+    """LaserScan ranges for JSON: no return (inf) becomes null."""
+    values = np.round(np.where(np.isfinite(ranges), ranges, -1.0).astype(float), 4).tolist()
+    return [v if v >= 0.0 else None for v in values]
 
 
 def _odometry_args(spec: dict[str, Any]) -> dict[str, Any]:

@@ -152,7 +152,7 @@ class ActionSkill(Skill):
         if self.goal_id is None:
             goal = self.make_goal()
             if goal is None:
-                return Status.FAILURE if self.reason else Status.SUCCESS
+                return self.on_no_goal()
             status = self.send(goal)
             if status is not None:
                 return status
@@ -198,6 +198,10 @@ class ActionSkill(Skill):
         backend = self.backend
         key = backend.keys.action(self.goal_action, "result")
         return backend.rpc.call(key, {"goal_id": self.goal_id})
+
+    def on_no_goal(self) -> Status:
+        """``make_goal`` returned None: nothing (more) to do, or it failed."""
+        return Status.FAILURE if self.reason else Status.SUCCESS
 
     # hooks (Nav2's on_wait_for_result / on_success / on_aborted / on_cancelled / on_timeout)
     def on_wait_for_result(self, feedback: dict[str, Any]) -> Status:
