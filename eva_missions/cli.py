@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("skills", help="list the skills and their arguments")
 
+    report = sub.add_parser("report", help="re-render report.html and the pictures from DIR/report.json")
+    report.add_argument("dir")
+
     for name, text in (("pause", "pause the running mission in place"), ("resume", "resume a paused mission"),
                        ("cancel", "cancel the running mission"), ("status", "print the running mission's status"),
                        ("answer", "answer the operator question a mission asks"),
@@ -113,6 +116,12 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _show(args.file)
     if args.command == "skills":
         return _skills()
+    if args.command == "report":
+        from pathlib import Path
+
+        from eva_missions.report.commands import report_command
+
+        return report_command(Path(args.dir))
     from eva_missions.remote import REMOTE_COMMANDS, remote_command
 
     if args.command in REMOTE_COMMANDS:

@@ -150,6 +150,7 @@ def _execute(
             signal.signal(sig, handler)
     report = build_report(compiled.mission.name, result, context, backend.info, backend.pose)
     write_report(report_dir, report)
+    _write_html(report_dir, report)
     from eva_missions.progress import finish_line
 
     finish_line(sys.stderr, f"{compiled.mission.name}: {result.status}"
@@ -158,3 +159,13 @@ def _execute(
     if result.status == SUCCESS:
         return EXIT_OK
     return EXIT_INTERRUPTED if result.status == CANCELLED else EXIT_FAILURE
+
+
+def _write_html(report_dir: Path, report: dict[str, Any]) -> None:
+    """report.html, map.png, heatmap.png beside report.json; a failure here loses no data."""
+    from eva_missions.report.html import write_html_report
+
+    try:
+        write_html_report(report_dir, report)
+    except (OSError, ValueError) as exc:
+        print(f"eva run: warning: report.html not written ({exc})", file=sys.stderr)

@@ -3,6 +3,7 @@
 from skills import (  # noqa: F401
     detect_obstacles,
     dock,
+    ir_scan,
     follow_route,
     gas_check,
     navigate,

@@ -269,17 +269,29 @@ def _map_section(info: RenderInfo) -> str:
 
 
 def _failures(report: dict[str, Any]) -> list[tuple[str, str, str]]:
-    """(t, node, reason) of every failure in the events, plus the mission's own."""
+    """(t, node, reason) of every failure in the events, plus the mission's own.
+
+    A skill reports a failure twice (``skill_failure`` with reason and message, then
+    ``skill_end`` with outcome FAILURE and the same reason): the end is listed only when
+    no ``skill_failure`` of that node came since its start.
+    """
     found: list[tuple[str, str, str]] = []
+    reported: set[str] = set()
     for event in as_list(report.get("events")):
         event = as_dict(event)
-        detail = as_dict(event.get("detail"))
-        kind = event.get("type")
-        failed = kind == "skill_failure" or (
-            kind == "skill_end" and str(detail.get("outcome", "")).upper() in FAILURE_OUTCOMES)
-        if failed:
-            found.append((fmt_num(event.get("t"), "s", 1), str(event.get("node", "")),
-                          str(detail.get("reason") or detail.get("outcome") or "no reason given")))
+        detail, kind = as_dict(event.get("detail")), event.get("type")
+        node = str(event.get("node", ""))
+        if kind == "skill_start":
+            reported.discard(node)
+        elif kind == "skill_failure":
+            reported.add(node)
+            reason = str(detail.get("reason") or "no reason given")
+            found.append((fmt_num(event.get("t"), "s", 1), node,
+                          f"{reason}: {detail['message']}" if detail.get("message") else reason))
+        elif kind == "skill_end" and str(detail.get("outcome", "")).upper() in FAILURE_OUTCOMES \
+                and node not in reported:
+            found.append((fmt_num(event.get("t"), "s", 1), node,
+                          str(detail.get("reason") or "no reason given")))
     if report.get("status") == "FAILURE" and report.get("reason"):
         found.append(("end", "mission", str(report["reason"])))
     return found

@@ -47,7 +47,8 @@ MAX_PLOT_PX = 2400  # largest plot side; bigger areas get a smaller scale
 CROP_MARGIN_M = 0.3
 MARGIN_LEFT, MARGIN_RIGHT, MARGIN_TOP, MARGIN_BOTTOM = 64, 28, 64, 44
 COLOUR_BAR_MARGIN = 120  # right margin of the heatmap, for the colour bar
-LEGEND_ROW_PX = 24
+LEGEND_ROW_PX = 26
+LEGEND_FONT = 0.5
 
 # Colours, BGR.
 FREE_COLOUR: Colour = (255, 255, 255)
@@ -343,13 +344,13 @@ class MapCanvas:
             x = self.left
             for kind, label in row:
                 draw_symbol(self.image, kind, (x + 10, y), self.px_per_m)
-                put_text(self.image, label, (x + 26, y + 5), 0.45)
+                put_text(self.image, label, (x + 26, y + 5), LEGEND_FONT)
                 x += _legend_width(label)
             y += LEGEND_ROW_PX
 
 
 def _legend_width(label: str) -> int:
-    (w, _), _ = cv2.getTextSize(ascii_text(label), FONT, 0.45, 1)
+    (w, _), _ = cv2.getTextSize(ascii_text(label), FONT, LEGEND_FONT, 1)
     return 26 + w + 22
 
 
@@ -471,7 +472,7 @@ def _heading_tick(img: np.ndarray, at: Pixel, heading: float | None, r0: int, r1
 
 def _label(img: np.ndarray, text: str, at: Pixel, colour: Colour = TEXT_COLOUR) -> None:
     """A small boxed label up and to the right of a marker (clear of its centre)."""
-    put_text(img, text, (at[0] + 13, at[1] - 10), 0.45, colour, 1, box=(255, 255, 255))
+    put_text(img, text, (at[0] + 13, at[1] - 10), 0.52, colour, 1, box=(255, 255, 255))
 
 
 @dataclass
