@@ -27,7 +27,9 @@ from eva_missions.transport.session import free_loopback_endpoint, open_session 
 
 def round_trips(n: int) -> dict[str, float]:
     endpoint = free_loopback_endpoint()
-    sim = subprocess.Popen([sys.executable, "-m", "sim_backend", "--listen", endpoint, "--speed", "max"], cwd=ROOT)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "sim_backend", "--listen", endpoint, "--speed", "max"], cwd=ROOT
+    )
     try:
         with open_session(connect=[endpoint]) as session:
             backend = Backend(session)
@@ -45,16 +47,35 @@ def round_trips(n: int) -> dict[str, float]:
         sim.terminate()
         sim.wait(10)
     times.sort()
-    return {"calls": n, "median_ms": round(statistics.median(times), 3), "p99_ms": round(times[int(0.99 * n) - 1], 3)}
+    return {
+        "calls": n,
+        "median_ms": round(statistics.median(times), 3),
+        "p99_ms": round(times[int(0.99 * n) - 1], 3),
+    }
 
 
 def goto_rtf() -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([sys.executable, "-m", "eva_missions.cli", "run", "missions/goto.yaml", "--report", tmp],
-                       cwd=ROOT, check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "eva_missions.cli",
+                "run",
+                "missions/goto.yaml",
+                "--report",
+                tmp,
+            ],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
         report = json.loads((Path(tmp) / "report.json").read_text())
-    return {"sim_time_s": report["sim_time_s"], "wall_time_s": report["wall_time_s"],
-            "real_time_factor": round(report["sim_time_s"] / report["wall_time_s"], 1)}
+    return {
+        "sim_time_s": report["sim_time_s"],
+        "wall_time_s": report["wall_time_s"],
+        "real_time_factor": round(report["sim_time_s"] / report["wall_time_s"], 1),
+    }
 
 
 def main() -> int:
@@ -62,13 +83,20 @@ def main() -> int:
     parser.add_argument("--calls", type=int, default=1000)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    figures = {"machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}",
-               "round_trip": round_trips(args.calls), "goto": goto_rtf()}
-    print(json.dumps(figures, indent=1) if args.json else
-          f"round trip over {args.calls} calls: median {figures['round_trip']['median_ms']} ms, "
-          f"p99 {figures['round_trip']['p99_ms']} ms\n"
-          f"goto mission: {figures['goto']['sim_time_s']} s sim in {figures['goto']['wall_time_s']} s wall, "
-          f"real-time factor {figures['goto']['real_time_factor']}")
+    figures = {
+        "machine": f"{platform.machine()}, Python {platform.python_version()}",
+        "round_trip": round_trips(args.calls),
+        "goto": goto_rtf(),
+    }
+    print(
+        json.dumps(figures, indent=1)
+        if args.json
+        else f"round trip over {args.calls} calls: median {figures['round_trip']['median_ms']} ms, "
+        f"p99 {figures['round_trip']['p99_ms']} ms\n"
+        f"goto mission: {figures['goto']['sim_time_s']} s sim "
+        f"in {figures['goto']['wall_time_s']} s wall, "
+        f"real-time factor {figures['goto']['real_time_factor']}"
+    )
     return 0
 
 

@@ -27,7 +27,10 @@ CLOCK_STALL_S = 2.0  # wall seconds without a clock tick before liveliness is co
 
 class Backend:
     def __init__(
-        self, session: zenoh.Session, robot: str = protocol.DEFAULT_ROBOT, call_timeout_s: float = 2.0
+        self,
+        session: zenoh.Session,
+        robot: str = protocol.DEFAULT_ROBOT,
+        call_timeout_s: float = 2.0,
     ) -> None:
         self.session = session
         self.keys = Keys(robot)
@@ -52,7 +55,8 @@ class Backend:
         self.lockstep = bool(self.info.get("lockstep", False))
         if not self.lockstep:
             self._clock_sub = self.session.declare_subscriber(
-                self.keys.clock, lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"])
+                self.keys.clock,
+                lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"]),
             )
         self.snapshot = self.call("state")
 
@@ -104,20 +108,26 @@ class Backend:
         raise BackendLost(f"backend of robot '{self.keys.robot}' stopped answering ({cause})")
 
     # -- services and actions --------------------------------------------------------------
-    def call(self, service: str, request: dict[str, Any] | None = None, timeout_s: float | None = None) -> dict[str, Any]:
+    def call(
+        self, service: str, request: dict[str, Any] | None = None, timeout_s: float | None = None
+    ) -> dict[str, Any]:
         try:
             return self.rpc.call(self.keys.service(service), request, timeout_s)
         except CallTimeout:
             self.check_alive()
             raise
 
-    def call_raw(self, service: str, request: dict[str, Any] | None = None) -> tuple[bytes, dict[str, Any]]:
+    def call_raw(
+        self, service: str, request: dict[str, Any] | None = None
+    ) -> tuple[bytes, dict[str, Any]]:
         return self.rpc.call_raw(self.keys.service(service), protocol.encode(request or {}))
 
     def send_goal(self, action: str, goal: dict[str, Any]) -> tuple[str, str | None]:
         """Send a goal; return ``(goal_id, rejection reason or None)``."""
         goal_id = f"{action}-{self._session_tag}-{next(self._goal_ids)}"
-        answer = self.rpc.call(self.keys.action(action, "send_goal"), {"goal_id": goal_id, "goal": goal})
+        answer = self.rpc.call(
+            self.keys.action(action, "send_goal"), {"goal_id": goal_id, "goal": goal}
+        )
         return goal_id, None if answer.get("accepted") else str(answer.get("reason", "rejected"))
 
     def cancel_goal(self, action: str, goal_id: str) -> None:

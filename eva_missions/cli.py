@@ -41,7 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT, add_remote_arguments
     from sim_backend.main import add_sim_arguments, parse_speed
 
-    parser = _Parser(prog="eva", description="Eva Missions: mission executive for inspection robots.")
+    parser = _Parser(
+        prog="eva", description="Eva Missions: mission executive for inspection robots."
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="run a mission (on the embedded simulator unless --connect)")
@@ -50,13 +52,20 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--report", default="report", help="report directory (default: ./report)")
     run.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
     run.add_argument("--robot", default="eva", help="robot name")
-    run.add_argument("--speed", type=parse_speed, default=None, help="real-time factor or 'max' (default)")
+    run.add_argument(
+        "--speed", type=parse_speed, default=None, help="real-time factor or 'max' (default)"
+    )
     run.add_argument("--seed", type=int, default=0, help="random seed of the embedded simulator")
     run.add_argument("--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable")
     run.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
-    run.add_argument("--max-time", type=float, default=None, help="fail after this many sim seconds")
-    run.add_argument("--control", default=DEFAULT_CONTROL_ENDPOINT,
-                     help="endpoint on which `eva pause|resume|cancel|status|answer|goto` reach this run")
+    run.add_argument(
+        "--max-time", type=float, default=None, help="fail after this many sim seconds"
+    )
+    run.add_argument(
+        "--control",
+        default=DEFAULT_CONTROL_ENDPOINT,
+        help="endpoint on which `eva pause|resume|cancel|status|answer|goto` reach this run",
+    )
 
     sim = sub.add_parser("sim", help="run the simulator backend alone")
     add_sim_arguments(sim)
@@ -69,17 +78,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("skills", help="list the skills and their arguments")
 
-    report = sub.add_parser("report", help="re-render report.html and the pictures from DIR/report.json")
+    report = sub.add_parser(
+        "report", help="re-render report.html and the pictures from DIR/report.json"
+    )
     report.add_argument("dir")
 
-    for name, text in (("pause", "pause the running mission in place"), ("resume", "resume a paused mission"),
-                       ("cancel", "cancel the running mission"), ("status", "print the running mission's status"),
-                       ("answer", "answer the operator question a mission asks"),
-                       ("goto", "send a goal to a running mission (gas survey)")):
+    for name, text in (
+        ("pause", "pause the running mission in place"),
+        ("resume", "resume a paused mission"),
+        ("cancel", "cancel the running mission"),
+        ("status", "print the running mission's status"),
+        ("answer", "answer the operator question a mission asks"),
+        ("goto", "send a goal to a running mission (gas survey)"),
+    ):
         remote = sub.add_parser(name, help=text)
         if name == "answer":
             remote.add_argument("text", help="the answer, e.g. retry, skip, abort")
-            remote.add_argument("--qid", default=None, help="question id (default: the oldest open one)")
+            remote.add_argument(
+                "--qid", default=None, help="question id (default: the oldest open one)"
+            )
         if name == "goto":
             remote.add_argument("x", type=float)
             remote.add_argument("y", type=float)

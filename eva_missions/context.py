@@ -17,7 +17,9 @@ from eva_missions.backend import Backend
 
 class MissionContext:
     def __init__(
-        self, backend: Backend | None = None, report_dir: Path | None = None,
+        self,
+        backend: Backend | None = None,
+        report_dir: Path | None = None,
         params: dict[str, Any] | None = None,
     ) -> None:
         self.backend = backend
@@ -63,7 +65,13 @@ class MissionContext:
             "gas": snapshot.get("gas"),
             "t": snapshot.get("t", 0.0),
         }
-        return {**self.params, **self.blackboard, "robot": robot, "battery": robot["battery"], "time": robot["t"]}
+        return {
+            **self.params,
+            **self.blackboard,
+            "robot": robot,
+            "battery": robot["battery"],
+            "time": robot["t"],
+        }
 
     def add_obstacles(self, records: list[dict[str, Any]]) -> None:
         for record in records:

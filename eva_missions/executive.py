@@ -21,8 +21,8 @@ from py_trees.common import Status
 from eva_missions.backend import Backend
 from eva_missions.context import MissionContext
 from eva_missions.control import ControlServer
-from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.language.compiler import CompiledMission
+from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.transport.errors import TransportError
 
 SUCCESS, FAILURE, CANCELLED = "SUCCESS", "FAILURE", "CANCELLED"
@@ -41,8 +41,12 @@ class RunResult:
 
 class Executive:
     def __init__(
-        self, compiled: CompiledMission, backend: Backend, context: MissionContext,
-        tick_s: float = 0.1, progress: Callable[[Executive], None] | None = None,
+        self,
+        compiled: CompiledMission,
+        backend: Backend,
+        context: MissionContext,
+        tick_s: float = 0.1,
+        progress: Callable[[Executive], None] | None = None,
         control: ControlServer | None = None,
     ) -> None:
         self.compiled = compiled
@@ -92,12 +96,20 @@ class Executive:
     def run(self, max_sim_s: float | None = None) -> RunResult:
         wall_start = time.monotonic()
         self.started_t = self.backend.time
-        self.ctx.record("mission_start", self.compiled.mission.name, params=self.compiled.mission.params)
+        self.ctx.record(
+            "mission_start", self.compiled.mission.name, params=self.compiled.mission.params
+        )
         self._sample_path(force=True)
         status, reason = self._loop(max_sim_s)
         self._sample_path(force=True)
         self.ctx.record("mission_end", self.compiled.mission.name, status=status, reason=reason)
-        return RunResult(status, round(self.backend.time - self.started_t, 3), round(time.monotonic() - wall_start, 3), self.path, reason)
+        return RunResult(
+            status,
+            round(self.backend.time - self.started_t, 3),
+            round(time.monotonic() - wall_start, 3),
+            self.path,
+            reason,
+        )
 
     def _loop(self, max_sim_s: float | None) -> tuple[str, str | None]:
         while True:
@@ -155,7 +167,9 @@ class Executive:
                     continue
                 self.ctx.blackboard.setdefault("goto_goals", []).append([float(v) for v in goal])
                 self.ctx.record("goto_received", None, goal=goal)
-                self.control.answer(query, {"ok": True, "queued": len(self.ctx.blackboard["goto_goals"])})
+                self.control.answer(
+                    query, {"ok": True, "queued": len(self.ctx.blackboard["goto_goals"])}
+                )
 
     def _answer(self, query, request: dict[str, Any]) -> None:
         operator = getattr(self.ctx, "operator", None)
@@ -177,9 +191,13 @@ class Executive:
     def status_record(self) -> dict[str, Any]:
         skill = self.ctx.active_skill
         return {
-            "mission": self.compiled.mission.name, "state": self.state, "t": self.backend.time,
-            "active_skill": skill, "feedback": self.ctx.feedback.get(skill or "", {}),
-            "pose": list(self.backend.pose), "battery": self.backend.snapshot.get("battery"),
+            "mission": self.compiled.mission.name,
+            "state": self.state,
+            "t": self.backend.time,
+            "active_skill": skill,
+            "feedback": self.ctx.feedback.get(skill or "", {}),
+            "pose": list(self.backend.pose),
+            "battery": self.backend.snapshot.get("battery"),
             "teleop": bool(self.backend.snapshot.get("teleop")),
         }
 
@@ -215,7 +233,9 @@ class Executive:
                 self.backend.advance(self.tick_s)
                 velocity = self.backend.snapshot.get("velocity", {})
                 if not velocity.get("linear") and not velocity.get("angular"):
-                    self.ctx.record("robot_stopped", None, after_s=round(self.backend.time - halted_at, 3))
+                    self.ctx.record(
+                        "robot_stopped", None, after_s=round(self.backend.time - halted_at, 3)
+                    )
                     return
         except TransportError:
             return
@@ -227,7 +247,9 @@ class Executive:
             previous = self._statuses.get(id(node), Status.INVALID)
             if node.status != previous:
                 self._statuses[id(node)] = node.status
-                self.ctx.record("status", node.name, status=node.status.name, previous=previous.name)
+                self.ctx.record(
+                    "status", node.name, status=node.status.name, previous=previous.name
+                )
 
     def _sample_path(self, force: bool = False) -> None:
         t = self.backend.time
@@ -236,7 +258,7 @@ class Executive:
             x, y, yaw = self.backend.pose
             self.path.append([round(t, 3), round(x, 4), round(y, 4), round(yaw, 4)])
 
-    # -- views ---------------------------------------------------------------------------------------
+    # -- views ---------------------------------------------------------------------------
     def tree_record(self) -> dict[str, Any]:
         return _node_record(self.tree.root)
 

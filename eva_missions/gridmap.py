@@ -90,7 +90,12 @@ class GridMap:
         iy, ix = np.nonzero(self.known)
         x0, y0 = self.origin
         r = self.resolution
-        return (x0 + ix.min() * r, x0 + (ix.max() + 1) * r, y0 + iy.min() * r, y0 + (iy.max() + 1) * r)
+        return (
+            x0 + ix.min() * r,
+            x0 + (ix.max() + 1) * r,
+            y0 + iy.min() * r,
+            y0 + (iy.max() + 1) * r,
+        )
 
     def copy(self) -> GridMap:
         return GridMap(self.grid.copy(), self.resolution, self.origin)
@@ -117,7 +122,9 @@ class GridMap:
             occupied_thresh = float(meta.get("occupied_thresh", 0.65))
             free_thresh = float(meta.get("free_thresh", 0.196))
         except (TypeError, ValueError):
-            raise MapError(f"{yaml_path}: resolution, origin and thresholds must be numbers") from None
+            raise MapError(
+                f"{yaml_path}: resolution, origin and thresholds must be numbers"
+            ) from None
         if resolution <= 0 or len(origin) < 2:
             raise MapError(f"{yaml_path}: resolution must be > 0 and origin [x, y, yaw]")
         if len(origin) > 2 and abs(origin[2]) > 1e-9:

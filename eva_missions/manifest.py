@@ -22,8 +22,19 @@ REQUIRED: Any = _Required()
 
 # Argument types and what they accept (checked by ``check_value``).
 TYPES = (
-    "float", "int", "bool", "str", "pose", "point", "route", "target", "obstacles", "list",
-    "dict", "any", "enum",
+    "float",
+    "int",
+    "bool",
+    "str",
+    "pose",
+    "point",
+    "route",
+    "target",
+    "obstacles",
+    "list",
+    "dict",
+    "any",
+    "enum",
 )
 
 
@@ -61,9 +72,15 @@ class Manifest:
             "doc": self.doc,
             "args": [
                 {
-                    "name": a.name, "type": a.type, "required": a.required,
-                    "default": None if a.required else a.default, "unit": a.unit,
-                    "min": a.min, "max": a.max, "choices": list(a.choices), "doc": a.doc,
+                    "name": a.name,
+                    "type": a.type,
+                    "required": a.required,
+                    "default": None if a.required else a.default,
+                    "unit": a.unit,
+                    "min": a.min,
+                    "max": a.max,
+                    "choices": list(a.choices),
+                    "doc": a.doc,
                 }
                 for a in self.args
             ],
@@ -94,7 +111,11 @@ def _is_number(value: Any) -> bool:
 
 
 def _is_point(value: Any, sizes: tuple[int, ...] = (2,)) -> bool:
-    return isinstance(value, (list, tuple)) and len(value) in sizes and all(_is_number(v) for v in value)
+    return (
+        isinstance(value, (list, tuple))
+        and len(value) in sizes
+        and all(_is_number(v) for v in value)
+    )
 
 
 def check_value(arg: Arg, value: Any) -> str | None:
@@ -111,7 +132,11 @@ def check_value(arg: Arg, value: Any) -> str | None:
             return f"'{arg.name}' must be an integer, got {_show(value)}"
         return _check_range(arg, value)
     if kind == "bool":
-        return None if isinstance(value, bool) else f"'{arg.name}' must be true or false, got {_show(value)}"
+        return (
+            None
+            if isinstance(value, bool)
+            else f"'{arg.name}' must be true or false, got {_show(value)}"
+        )
     if kind in ("str", "enum"):
         if not isinstance(value, str):
             return f"'{arg.name}' must be a string, got {_show(value)}"
@@ -119,15 +144,27 @@ def check_value(arg: Arg, value: Any) -> str | None:
             return f"'{arg.name}' must be one of {', '.join(arg.choices)}, got '{value}'"
         return None
     if kind == "pose":
-        return None if _is_point(value, (2, 3)) else f"'{arg.name}' must be [x, y] or [x, y, yaw] in metres/radians"
+        return (
+            None
+            if _is_point(value, (2, 3))
+            else f"'{arg.name}' must be [x, y] or [x, y, yaw] in metres/radians"
+        )
     if kind == "point":
         return None if _is_point(value) else f"'{arg.name}' must be [x, y] in metres"
     if kind == "route":
         ok = isinstance(value, list) and value and all(_is_point(p, (2, 3)) for p in value)
-        return None if ok else f"'{arg.name}' must be a non-empty list of [x, y] or [x, y, yaw] points"
+        return (
+            None if ok else f"'{arg.name}' must be a non-empty list of [x, y] or [x, y, yaw] points"
+        )
     if kind == "target":
-        ok = _is_point(value) or (isinstance(value, dict) and _is_number(value.get("x")) and _is_number(value.get("y")))
-        return None if ok else f"'{arg.name}' must be a point [x, y] or an obstacle record with x and y"
+        ok = _is_point(value) or (
+            isinstance(value, dict) and _is_number(value.get("x")) and _is_number(value.get("y"))
+        )
+        return (
+            None
+            if ok
+            else f"'{arg.name}' must be a point [x, y] or an obstacle record with x and y"
+        )
     if kind in ("obstacles", "list"):
         return None if isinstance(value, list) else f"'{arg.name}' must be a list"
     if kind == "dict":

@@ -25,7 +25,11 @@ SERVICES = ("state", "step", "camera/rgb", "camera/ir", "perception", "world_inf
 
 # Action states, as in ROS 2's action_msgs/GoalStatus.
 ACCEPTED, EXECUTING, SUCCEEDED, ABORTED, CANCELED = (
-    "accepted", "executing", "succeeded", "aborted", "canceled",
+    "accepted",
+    "executing",
+    "succeeded",
+    "aborted",
+    "canceled",
 )
 TERMINAL_STATES = (SUCCEEDED, ABORTED, CANCELED)
 
@@ -37,7 +41,8 @@ class ProtocolError(ValueError):
 def check_robot_name(name: str) -> str:
     if not _ROBOT_NAME.match(name):
         raise ProtocolError(
-            f"robot name '{name}' must be lower case letters, digits and '_', starting with a letter"
+            f"robot name '{name}' must be lower case letters, digits and '_', "
+            "starting with a letter"
         )
     return name
 
@@ -130,5 +135,7 @@ def decode(payload: bytes | None) -> dict[str, Any]:
         raise ProtocolError("payload must be a JSON object")
     version = message.get("v", SCHEMA_VERSION)
     if version != SCHEMA_VERSION:
-        raise ProtocolError(f"schema version {version} is not supported (expected {SCHEMA_VERSION})")
+        raise ProtocolError(
+            f"schema version {version} is not supported (expected {SCHEMA_VERSION})"
+        )
     return message

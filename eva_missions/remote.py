@@ -17,7 +17,9 @@ REMOTE_COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto")
 
 def add_remote_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="eva", help="robot name")
-    parser.add_argument("--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint")
+    parser.add_argument(
+        "--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint"
+    )
     parser.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for an answer")
 
 

@@ -13,10 +13,10 @@ from typing import Any
 from eva_missions.backend import Backend
 from eva_missions.context import MissionContext
 from eva_missions.control import ControlServer
-from eva_missions.operator import OperatorChannel
 from eva_missions.executive import CANCELLED, SUCCESS, Executive
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
+from eva_missions.operator import OperatorChannel
 from eva_missions.progress import ProgressLine
 from eva_missions.report.json_report import build_report, write_report
 from eva_missions.transport.errors import TransportError
@@ -35,15 +35,30 @@ class EmbeddedSimulator:
     executive, which then cancels the action and stops the child itself.
     """
 
-    def __init__(self, world: str | None, robot: str, speed: float | None, seed: int, truth: Path) -> None:
+    def __init__(
+        self, world: str | None, robot: str, speed: float | None, seed: int, truth: Path
+    ) -> None:
         self.endpoint = free_loopback_endpoint()
         command = [
-            sys.executable, "-m", "sim_backend", "--listen", self.endpoint, "--robot", robot,
-            "--speed", "max" if speed is None else str(speed), "--seed", str(seed), "--truth", str(truth),
+            sys.executable,
+            "-m",
+            "sim_backend",
+            "--listen",
+            self.endpoint,
+            "--robot",
+            robot,
+            "--speed",
+            "max" if speed is None else str(speed),
+            "--seed",
+            str(seed),
+            "--truth",
+            str(truth),
         ]
         if world is not None:
             command += ["--world", world]
-        self.process = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        self.process = subprocess.Popen(
+            command, stderr=subprocess.PIPE, text=True, start_new_session=True
+        )
 
     def failure(self) -> str | None:
         """The child's own error line when it has exited already."""
@@ -72,8 +87,11 @@ def _open_executive_session(backend_endpoint: str, control_endpoint: str | None)
         try:
             return open_session(listen=[control_endpoint], connect=[backend_endpoint])
         except Exception as exc:  # zenoh raises ZError when the port is taken
-            print(f"eva run: warning: cannot listen on {control_endpoint} ({exc}); "
-                  "remote control is off", file=sys.stderr)
+            print(
+                f"eva run: warning: cannot listen on {control_endpoint} ({exc}); "
+                "remote control is off",
+                file=sys.stderr,
+            )
     return open_session(connect=[backend_endpoint])
 
 
@@ -85,7 +103,10 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         return EXIT_BAD_INPUT
     report_dir = Path(args.report)
     if args.world is not None and args.connect is not None:
-        print("eva run: --world applies to the embedded simulator only; drop it with --connect", file=sys.stderr)
+        print(
+            "eva run: --world applies to the embedded simulator only; drop it with --connect",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     if args.tick <= 0 or args.tick > 1.0:
         print("eva run: --tick must be in (0, 1] sim seconds", file=sys.stderr)
@@ -112,7 +133,9 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     with ExitStack() as stack:
         if endpoint is None:
             report_dir.mkdir(parents=True, exist_ok=True)
-            sim = EmbeddedSimulator(args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json")
+            sim = EmbeddedSimulator(
+                args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json"
+            )
             stack.callback(sim.stop)
             endpoint = sim.endpoint
         else:
@@ -121,8 +144,12 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
 
 
 def _execute(
-    compiled: CompiledMission, args: argparse.Namespace, endpoint: str,
-    sim: EmbeddedSimulator | None, report_dir: Path, stack: ExitStack,
+    compiled: CompiledMission,
+    args: argparse.Namespace,
+    endpoint: str,
+    sim: EmbeddedSimulator | None,
+    report_dir: Path,
+    stack: ExitStack,
 ) -> int:
     session = _open_executive_session(endpoint, args.control)
     stack.enter_context(session)
@@ -140,9 +167,14 @@ def _execute(
     stack.callback(control.close)
     context.open_journal(report_dir / "events.jsonl")
     stack.callback(context.close_journal)
-    executive = Executive(compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr), control)
+    executive = Executive(
+        compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr), control
+    )
     executive.setup()
-    previous = {sig: signal.signal(sig, lambda *_: executive.request_cancel()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {
+        sig: signal.signal(sig, lambda *_: executive.request_cancel())
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
         result = executive.run(args.max_time)
     finally:
@@ -153,9 +185,12 @@ def _execute(
     _write_html(report_dir, report)
     from eva_missions.progress import finish_line
 
-    finish_line(sys.stderr, f"{compiled.mission.name}: {result.status}"
-                + (f" ({result.reason})" if result.reason and result.status != SUCCESS else "")
-                + f" after {result.sim_time_s:.1f} s sim, report in {report_dir}/report.json")
+    finish_line(
+        sys.stderr,
+        f"{compiled.mission.name}: {result.status}"
+        + (f" ({result.reason})" if result.reason and result.status != SUCCESS else "")
+        + f" after {result.sim_time_s:.1f} s sim, report in {report_dir}/report.json",
+    )
     if result.status == SUCCESS:
         return EXIT_OK
     return EXIT_INTERRUPTED if result.status == CANCELLED else EXIT_FAILURE

@@ -21,7 +21,9 @@ def parse_speed(text: str) -> float | None:
     try:
         speed = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed must be a number or 'max', got '{text}'") from None
+        raise argparse.ArgumentTypeError(
+            f"--speed must be a number or 'max', got '{text}'"
+        ) from None
     if not 0 < speed <= 1000:
         raise argparse.ArgumentTypeError("--speed must be in (0, 1000] or 'max'")
     return speed
@@ -31,9 +33,13 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default=str(DEFAULT_WORLD), help="world file or folder")
     parser.add_argument("--listen", default=DEFAULT_ENDPOINT, help="zenoh endpoint to listen on")
     parser.add_argument("--robot", default=protocol.DEFAULT_ROBOT, help="robot name (key prefix)")
-    parser.add_argument("--speed", type=parse_speed, default=1.0, help="real-time factor or 'max' (lockstep)")
+    parser.add_argument(
+        "--speed", type=parse_speed, default=1.0, help="real-time factor or 'max' (lockstep)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed")
-    parser.add_argument("--truth", type=Path, default=None, help="write ground truth JSON here at exit")
+    parser.add_argument(
+        "--truth", type=Path, default=None, help="write ground truth JSON here at exit"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-
 if TYPE_CHECKING:
     from sim_backend.simulator import Simulation
 
@@ -27,8 +26,13 @@ class PerceptionService:
     def _on_scan(self, pose, scan, pose_std: float, angular_speed: float) -> None:
         if self.mapping and self.detector is not None:
             self.detector.integrate(
-                pose, scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"],
-                pose_std=pose_std, angular_speed=angular_speed,
+                pose,
+                scan["ranges"],
+                scan["angle_min"],
+                scan["angle_increment"],
+                scan["range_max"],
+                pose_std=pose_std,
+                angular_speed=angular_speed,
             )
 
     def handle(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -39,7 +43,10 @@ class PerceptionService:
         if op == "start":
             method = request.get("method", "expected_range")
             if method not in METHODS:
-                return {"ok": False, "error": f"unknown method '{method}' (known: {', '.join(METHODS)})"}
+                return {
+                    "ok": False,
+                    "error": f"unknown method '{method}' (known: {', '.join(METHODS)})",
+                }
             if self.detector is None or method != self.method or request.get("reset", False):
                 self.detector = make_detector(method, self.sim.world.grid)
                 self.method = method
@@ -54,7 +61,9 @@ class PerceptionService:
                 return {"ok": False, "error": "obstacle mapping was never started"}
             center = request.get("center", [0.0, 0.0])
             outline = refine_outline(
-                self.detector.grid, self.sim.world.grid, (float(center[0]), float(center[1])),
+                self.detector.grid,
+                self.sim.world.grid,
+                (float(center[0]), float(center[1])),
                 float(request.get("side", 0.6)),
             )
             return {"ok": True, "outline": [[round(x, 3), round(y, 3)] for x, y in outline]}

@@ -35,8 +35,12 @@ class Body:
     """
 
     def __init__(
-        self, pose: tuple[float, float, float], solid: np.ndarray, grid: GridMap,
-        obstacles: list[Obstacle], spec: RobotSpec = WAFFLE_PI,
+        self,
+        pose: tuple[float, float, float],
+        solid: np.ndarray,
+        grid: GridMap,
+        obstacles: list[Obstacle],
+        spec: RobotSpec = WAFFLE_PI,
     ) -> None:
         self.state = BodyState(*pose)
         self.spec = spec
@@ -72,7 +76,11 @@ class Body:
         w = float(np.clip(w, -self.spec.max_angular, self.spec.max_angular))
         st = self.state
         yaw_mid = st.yaw + 0.5 * w * dt
-        new = (st.x + v * dt * math.cos(yaw_mid), st.y + v * dt * math.sin(yaw_mid), wrap_angle(st.yaw + w * dt))
+        new = (
+            st.x + v * dt * math.cos(yaw_mid),
+            st.y + v * dt * math.sin(yaw_mid),
+            wrap_angle(st.yaw + w * dt),
+        )
         if (v != 0.0 or w != 0.0) and self.collides(new):
             if not self.in_contact:
                 self.collisions += 1

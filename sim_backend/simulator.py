@@ -48,7 +48,12 @@ class Goal:
     ended: float | None = None
 
     def record(self) -> dict[str, Any]:
-        return {"action": self.action, "status": self.status, "feedback": self.feedback, "result": self.result}
+        return {
+            "action": self.action,
+            "status": self.status,
+            "feedback": self.feedback,
+            "result": self.result,
+        }
 
 
 class Simulation:
@@ -152,10 +157,25 @@ class Simulation:
             x, y, _ = self.body.pose
             self.last_gas = round(float(self.gas.read(x, y)), 3)
             self.last_gas_t = self.t
-            self.outbox.append(("gas", {"t": self.t, "level": self.last_gas, "x": self.estimated_pose[0], "y": self.estimated_pose[1]}))
+            self.outbox.append(
+                (
+                    "gas",
+                    {
+                        "t": self.t,
+                        "level": self.last_gas,
+                        "x": self.estimated_pose[0],
+                        "y": self.estimated_pose[1],
+                    },
+                )
+            )
         if self._due(SITE_PERIOD_S):
             self._site_detectors()
-            self.outbox.append(("battery", {"t": self.t, "level": round(self.battery.level, 4), "charging": self.charging}))
+            self.outbox.append(
+                (
+                    "battery",
+                    {"t": self.t, "level": round(self.battery.level, 4), "charging": self.charging},
+                )
+            )
         if self._due(TRUTH_PERIOD_S):
             self._record_truth()
 
@@ -190,7 +210,9 @@ class Simulation:
         self.last_scan = {
             "t": self.t,
             "angle_min": float(self.lidar.angle_min),
-            "angle_max": float(self.lidar.angle_min + self.lidar.angle_increment * (len(ranges) - 1)),
+            "angle_max": float(
+                self.lidar.angle_min + self.lidar.angle_increment * (len(ranges) - 1)
+            ),
             "angle_increment": float(self.lidar.angle_increment),
             "range_min": float(self.lidar.config.range_min),
             "range_max": float(self.lidar.config.range_max),
@@ -224,10 +246,17 @@ class Simulation:
             level = detector.read(self.gas, self.t)
             self.site_levels[detector.id] = level
             if level is not None:
-                self.outbox.append((
-                    f"site:{detector.id}",
-                    {"t": self.t, "id": detector.id, "position": list(detector.position), "level": round(float(level), 3)},
-                ))
+                self.outbox.append(
+                    (
+                        f"site:{detector.id}",
+                        {
+                            "t": self.t,
+                            "id": detector.id,
+                            "position": list(detector.position),
+                            "level": round(float(level), 3),
+                        },
+                    )
+                )
 
     def _record_truth(self) -> None:
         x, y, yaw = self.body.pose
@@ -241,7 +270,10 @@ class Simulation:
     def _pose_message(self) -> dict[str, Any]:
         x, y, yaw = self.estimated_pose
         return {
-            "t": self.t, "x": round(x, 4), "y": round(y, 4), "yaw": round(yaw, 4),
+            "t": self.t,
+            "x": round(x, 4),
+            "y": round(y, 4),
+            "yaw": round(yaw, 4),
             "cov": [round(float(c), 6) for c in self.pose_cov.ravel()],
         }
 
@@ -249,13 +281,19 @@ class Simulation:
         return {
             "t": self.t,
             "pose": self._pose_message(),
-            "velocity": {"linear": round(self.body.state.v, 4), "angular": round(self.body.state.w, 4)},
+            "velocity": {
+                "linear": round(self.body.state.v, 4),
+                "angular": round(self.body.state.w, 4),
+            },
             "battery": round(self.battery.level, 4),
             "charging": self.charging,
             "gas": self.last_gas,
             "gas_t": self.last_gas_t,
             "teleop": self.teleop_active,
-            "localisation": {"spread": round(float(self.localisation.spread()), 4), "diverged": bool(self.localisation.diverged)},
+            "localisation": {
+                "spread": round(float(self.localisation.spread()), 4),
+                "diverged": bool(self.localisation.diverged),
+            },
             "goals": {gid: g.record() for gid, g in self.goals.items() if self._recent(g)},
         }
 
@@ -272,10 +310,20 @@ class Simulation:
             "distance_m": round(self.body.distance, 4),
             "sim_time_s": self.t,
             "obstacles": [
-                {"shape": o.shape, "center": list(o.center), "size": list(o.size), "radius": o.radius, "yaw": o.yaw, "height": o.height}
+                {
+                    "shape": o.shape,
+                    "center": list(o.center),
+                    "size": list(o.size),
+                    "radius": o.radius,
+                    "yaw": o.yaw,
+                    "height": o.height,
+                }
                 for o in self.world.obstacles
             ],
-            "gas_leaks": [{"center": list(leak.center), "spread": leak.spread} for leak in self.world.gas_leaks],
+            "gas_leaks": [
+                {"center": list(leak.center), "spread": leak.spread}
+                for leak in self.world.gas_leaks
+            ],
         }
 
 

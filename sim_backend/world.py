@@ -20,8 +20,17 @@ from sim_backend.geometry import Obstacle
 from sim_backend.lidar import LidarConfig
 
 WORLD_KEYS = {
-    "version", "name", "map", "robot", "lidar", "obstacles", "gas_leaks", "gas_detectors",
-    "dock", "odometry", "ir_plume_radius",
+    "version",
+    "name",
+    "map",
+    "robot",
+    "lidar",
+    "obstacles",
+    "gas_leaks",
+    "gas_detectors",
+    "dock",
+    "odometry",
+    "ir_plume_radius",
 }
 OBSTACLE_KEYS = {"shape", "center", "size", "yaw", "radius", "height", "color", "name"}
 
@@ -91,7 +100,9 @@ def _parse(path: Path, data: Any) -> World:
         grid = GridMap.load(map_path)
     except MapError as exc:
         raise fail(f"map: {exc}") from None
-    world = World(path=path, name=str(data.get("name", path.parent.name)), map_path=map_path, grid=grid)
+    world = World(
+        path=path, name=str(data.get("name", path.parent.name)), map_path=map_path, grid=grid
+    )
     robot = data.get("robot", {}) or {}
     if not isinstance(robot, dict) or set(robot) - {"start"}:
         raise fail("'robot' must be a mapping with 'start: [x, y, yaw]'")
@@ -100,7 +111,9 @@ def _parse(path: Path, data: Any) -> World:
     world.lidar_name, world.lidar = _lidar(data.get("lidar", "standard"), fail)
     world.obstacles = [_obstacle(o, i, fail) for i, o in enumerate(_list(data, "obstacles", fail))]
     world.gas_leaks = [_leak(o, i, fail) for i, o in enumerate(_list(data, "gas_leaks", fail))]
-    world.gas_detectors = [_detector(o, i, fail) for i, o in enumerate(_list(data, "gas_detectors", fail))]
+    world.gas_detectors = [
+        _detector(o, i, fail) for i, o in enumerate(_list(data, "gas_detectors", fail))
+    ]
     ids = [d.id for d in world.gas_detectors]
     if len(set(ids)) != len(ids):
         raise fail("gas_detectors: detector ids must be unique")
@@ -167,7 +180,8 @@ def _obstacle(value: Any, index: int, fail) -> Obstacle:
     height = _number(value.get("height", 0.5), f"{what}.height", fail)
     color = value.get("color", [200, 200, 200])
     if (
-        not isinstance(color, list) or len(color) != 3
+        not isinstance(color, list)
+        or len(color) != 3
         or not all(isinstance(c, int) and 0 <= c <= 255 for c in color)
     ):
         raise fail(f"{what}.color must be [r, g, b] with integers 0..255")
@@ -195,7 +209,9 @@ def _leak(value: Any, index: int, fail) -> GasLeak:
     noise = _number(value.get("noise", 0.5), f"{what}.noise", fail)
     if spread <= 0 or noise < 0:
         raise fail(f"{what}: spread must be > 0 and noise >= 0")
-    return GasLeak(center=_point(value.get("center"), f"{what}.center", fail), spread=spread, noise=noise)
+    return GasLeak(
+        center=_point(value.get("center"), f"{what}.center", fail), spread=spread, noise=noise
+    )
 
 
 def _detector(value: Any, index: int, fail) -> GasDetector:
@@ -215,11 +231,15 @@ def _detector(value: Any, index: int, fail) -> GasDetector:
                 type=spec.get("type"),
                 at=_number(spec.get("at", 0.0), f"{what}.fault.at", fail),
                 duration=_number(spec.get("duration", 1e9), f"{what}.fault.duration", fail),
-                value=None if spec.get("value") is None else _number(spec["value"], f"{what}.fault.value", fail),
+                value=None
+                if spec.get("value") is None
+                else _number(spec["value"], f"{what}.fault.value", fail),
             )
         except ValueError as exc:
             raise fail(f"{what}.fault: {exc}") from None
-    return GasDetector(id=det_id, position=_point(value.get("position"), f"{what}.position", fail), fault=fault)
+    return GasDetector(
+        id=det_id, position=_point(value.get("position"), f"{what}.position", fail), fault=fault
+    )
 
 
 def _check_placement(world: World, fail) -> None:

@@ -26,8 +26,8 @@ from py_trees.common import Status
 
 from eva_missions import protocol
 from eva_missions.context import MissionContext
-from eva_missions.manifest import Manifest
 from eva_missions.language.values import ResolveError, resolve
+from eva_missions.manifest import Manifest
 from eva_missions.transport.errors import TransportError
 
 
@@ -100,7 +100,12 @@ class Skill(py_trees.behaviour.Behaviour):
     # helpers ---------------------------------------------------------------------------
     def fail(self, reason: str, detail: str = "") -> Status:
         self.reason = reason
-        failure = {"node": self.name, "skill": self.manifest.name, "reason": reason, "detail": detail}
+        failure = {
+            "node": self.name,
+            "skill": self.manifest.name,
+            "reason": reason,
+            "detail": detail,
+        }
         self.ctx.blackboard[f"{self.name}.reason"] = reason
         self.ctx.blackboard["last_failure"] = failure
         self.ctx.record("skill_failure", self.name, reason=reason, message=detail)

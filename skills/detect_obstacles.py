@@ -31,20 +31,38 @@ class DetectObstacles(Skill):
             if answer.get("removed"):
                 self.ctx.report_extra["removed_objects"] = answer["removed"]
             self.feedback(obstacles=len(obstacles))
-            self.ctx.record("obstacles", self.name, count=len(obstacles), ids=[o["id"] for o in obstacles])
+            self.ctx.record(
+                "obstacles", self.name, count=len(obstacles), ids=[o["id"] for o in obstacles]
+            )
         return Status.SUCCESS
 
 
-DetectObstacles.manifest = register(Manifest(
-    name="detect_obstacles",
-    doc="Start or stop the LiDAR obstacle mapping; output the obstacles found so far.",
-    args=(
-        Arg("action", "enum", "snapshot", "start | stop | snapshot", choices=("start", "stop", "snapshot")),
-        Arg("method", "enum", "expected_range", "detection method", choices=("expected_range", "baseline")),
-        Arg("reset", "bool", False, "start: forget what an earlier mapping found"),
-        Arg("output", "str", "", "blackboard variable for the list of {id, x, y, size, outline}"),
-    ),
-    outputs=("obstacles",),
-    failure_reasons=("perception_error", "backend_lost"),
-    factory=DetectObstacles,
-))
+DetectObstacles.manifest = register(
+    Manifest(
+        name="detect_obstacles",
+        doc="Start or stop the LiDAR obstacle mapping; output the obstacles found so far.",
+        args=(
+            Arg(
+                "action",
+                "enum",
+                "snapshot",
+                "start | stop | snapshot",
+                choices=("start", "stop", "snapshot"),
+            ),
+            Arg(
+                "method",
+                "enum",
+                "expected_range",
+                "detection method",
+                choices=("expected_range", "baseline"),
+            ),
+            Arg("reset", "bool", False, "start: forget what an earlier mapping found"),
+            Arg(
+                "output", "str", "", "blackboard variable for the list of {id, x, y, size, outline}"
+            ),
+        ),
+        outputs=("obstacles",),
+        failure_reasons=("perception_error", "backend_lost"),
+        factory=DetectObstacles,
+    )
+)

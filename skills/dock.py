@@ -1,4 +1,4 @@
-"""``dock`` (charge where the robot stands on the dock) and ``return_to_dock`` (drive there, charge)."""
+"""``dock`` (charge on the dock) and ``return_to_dock`` (drive to the dock, then charge)."""
 
 from __future__ import annotations
 
@@ -51,12 +51,21 @@ _DOCK_ARGS = (
     Arg("until", "float", 1.0, "charge until the battery reaches this level", None, 0.05, 1.0),
     Arg("timeout", "float", 36000.0, "give up after this long", "s", 1.0, 86400.0),
 )
-Dock.manifest = register(Manifest(
-    name="dock", doc="Charge on the dock (the robot must stand on it).", args=_DOCK_ARGS,
-    failure_reasons=("not_at_dock", "no_dock", "timeout", "backend_lost"), factory=Dock,
-))
-ReturnToDock.manifest = register(Manifest(
-    name="return_to_dock", doc="Drive to the dock and charge.",
-    args=(Arg("charge", "bool", True, "charge once there"), *_DOCK_ARGS),
-    failure_reasons=("no_dock", "unreachable", "blocked", "timeout", "backend_lost"), factory=ReturnToDock,
-))
+Dock.manifest = register(
+    Manifest(
+        name="dock",
+        doc="Charge on the dock (the robot must stand on it).",
+        args=_DOCK_ARGS,
+        failure_reasons=("not_at_dock", "no_dock", "timeout", "backend_lost"),
+        factory=Dock,
+    )
+)
+ReturnToDock.manifest = register(
+    Manifest(
+        name="return_to_dock",
+        doc="Drive to the dock and charge.",
+        args=(Arg("charge", "bool", True, "charge once there"), *_DOCK_ARGS),
+        failure_reasons=("no_dock", "unreachable", "blocked", "timeout", "backend_lost"),
+        factory=ReturnToDock,
+    )
+)

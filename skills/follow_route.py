@@ -45,7 +45,9 @@ class FollowRoute(ActionSkill):
         super().on_start()
         points = [list(map(float, p)) for p in self.args["waypoints"]]
         self.points = points
-        self.headings = route_headings(points) if self.args["headings"] == "auto" else [None] * len(points)
+        self.headings = (
+            route_headings(points) if self.args["headings"] == "auto" else [None] * len(points)
+        )
         progress = self.ctx.blackboard.get(self.progress_key)
         if not progress or progress.get("done") or progress.get("n") != len(points):
             progress = {"index": 0, "n": len(points), "visited": [], "skipped": [], "done": False}
@@ -102,7 +104,9 @@ class FollowRoute(ActionSkill):
     def _skip_or_fail(self, reason: str) -> Status:
         index = self.progress["index"]
         if self.args["on_unreachable"] == "skip" and reason in SKIPPABLE:
-            self.progress["skipped"].append({"index": index, "point": self.points[index][:2], "reason": reason})
+            self.progress["skipped"].append(
+                {"index": index, "point": self.points[index][:2], "reason": reason}
+            )
             self.ctx.record("checkpoint_skipped", self.name, index=index, reason=reason)
             self.progress["index"] = index + 1
             return self.make_next()
@@ -112,27 +116,53 @@ class FollowRoute(ActionSkill):
         self.progress["done"] = True
         summary = {"visited": self.progress["visited"], "skipped": self.progress["skipped"]}
         self.output(summary)
-        checkpoints = self.ctx.report_extra.setdefault("checkpoints", {"visited": [], "skipped": []})
+        checkpoints = self.ctx.report_extra.setdefault(
+            "checkpoints", {"visited": [], "skipped": []}
+        )
         checkpoints["visited"] += [v["point"] for v in self.progress["visited"]]
-        checkpoints["skipped"] += [{"point": s["point"], "reason": s["reason"]} for s in self.progress["skipped"]]
+        checkpoints["skipped"] += [
+            {"point": s["point"], "reason": s["reason"]} for s in self.progress["skipped"]
+        ]
         return Status.SUCCESS
 
     def timeout(self) -> float | None:
         return None  # per checkpoint, see waypoint_timeout
 
 
-FollowRoute.manifest = register(Manifest(
-    name="follow_route",
-    doc="Visit checkpoints in order; skip (and record) one that cannot be reached.",
-    args=(
-        Arg("waypoints", "route", doc="checkpoints [[x, y] or [x, y, yaw], ...]", unit="m"),
-        Arg("headings", "enum", "auto", "auto: each checkpoint faces the next; none: any heading", choices=("auto", "none")),
-        Arg("on_unreachable", "enum", "skip", "skip the checkpoint and go on, or fail the route", choices=("skip", "fail")),
-        Arg("waypoint_timeout", "float", 120.0, "give up a checkpoint after this long", "s", 1.0, 3600.0),
-        Arg("tolerance", "float", 0.1, "distance that counts as reached", "m", 0.02, 1.0),
-        Arg("output", "str", "", "blackboard variable for {visited, skipped}"),
-    ),
-    outputs=("visited", "skipped"),
-    failure_reasons=("unreachable", "blocked", "invalid_goal", "timeout", "backend_lost"),
-    factory=FollowRoute,
-))
+FollowRoute.manifest = register(
+    Manifest(
+        name="follow_route",
+        doc="Visit checkpoints in order; skip (and record) one that cannot be reached.",
+        args=(
+            Arg("waypoints", "route", doc="checkpoints [[x, y] or [x, y, yaw], ...]", unit="m"),
+            Arg(
+                "headings",
+                "enum",
+                "auto",
+                "auto: each checkpoint faces the next; none: any heading",
+                choices=("auto", "none"),
+            ),
+            Arg(
+                "on_unreachable",
+                "enum",
+                "skip",
+                "skip the checkpoint and go on, or fail the route",
+                choices=("skip", "fail"),
+            ),
+            Arg(
+                "waypoint_timeout",
+                "float",
+                120.0,
+                "give up a checkpoint after this long",
+                "s",
+                1.0,
+                3600.0,
+            ),
+            Arg("tolerance", "float", 0.1, "distance that counts as reached", "m", 0.02, 1.0),
+            Arg("output", "str", "", "blackboard variable for {visited, skipped}"),
+        ),
+        outputs=("visited", "skipped"),
+        failure_reasons=("unreachable", "blocked", "invalid_goal", "timeout", "backend_lost"),
+        factory=FollowRoute,
+    )
+)

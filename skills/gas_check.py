@@ -66,25 +66,39 @@ class GasCheck(ActionSkill):
         std = math.sqrt(sum((s - mean) ** 2 for s in self.samples) / max(1, n - 1))
         threshold = float(self.args["threshold"])
         result = {
-            "mean": round(mean, 3), "std": round(std, 3), "n": n, "above": mean > threshold,
-            "threshold": threshold, "first_sample_t": self.first_sample_t,
+            "mean": round(mean, 3),
+            "std": round(std, 3),
+            "n": n,
+            "above": mean > threshold,
+            "threshold": threshold,
+            "first_sample_t": self.first_sample_t,
         }
         self.output(result)
         self.ctx.record("gas_check", self.name, **result)
         return Status.SUCCESS
 
 
-GasCheck.manifest = register(Manifest(
-    name="gas_check",
-    doc="Average N readings of the robot's gas detector, optionally at a pose.",
-    args=(
-        Arg("samples", "int", 10, "readings to average", None, 1, 1000),
-        Arg("at", "pose", None, "drive here first (optional)", "m"),
-        Arg("threshold", "float", 17.7, "level that counts as gas present", None, 0.0, 1000.0),
-        Arg("timeout", "float", 120.0, "fail with no_data when readings take longer", "s", 1.0, 3600.0),
-        Arg("output", "str", "", "blackboard variable for {mean, std, n, above, threshold}"),
-    ),
-    outputs=("mean", "std", "n", "above"),
-    failure_reasons=("no_data", "invalid_goal", "unreachable", "backend_lost"),
-    factory=GasCheck,
-))
+GasCheck.manifest = register(
+    Manifest(
+        name="gas_check",
+        doc="Average N readings of the robot's gas detector, optionally at a pose.",
+        args=(
+            Arg("samples", "int", 10, "readings to average", None, 1, 1000),
+            Arg("at", "pose", None, "drive here first (optional)", "m"),
+            Arg("threshold", "float", 17.7, "level that counts as gas present", None, 0.0, 1000.0),
+            Arg(
+                "timeout",
+                "float",
+                120.0,
+                "fail with no_data when readings take longer",
+                "s",
+                1.0,
+                3600.0,
+            ),
+            Arg("output", "str", "", "blackboard variable for {mean, std, n, above, threshold}"),
+        ),
+        outputs=("mean", "std", "n", "above"),
+        failure_reasons=("no_data", "invalid_goal", "unreachable", "backend_lost"),
+        factory=GasCheck,
+    )
+)

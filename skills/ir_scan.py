@@ -51,18 +51,29 @@ class IrScan(ActionSkill):
 
     def _capture(self) -> None:
         png, meta = self.backend.call_raw("camera/ir")
-        image = cv2.cvtColor(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        image = cv2.cvtColor(
+            cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
+        )
         self.taken += 1
         x, y, yaw = (float(v) for v in meta["pose"])
-        region = detect_cold_region(image, min_area=float(self.args["min_area"]), hfov_deg=float(meta.get("hfov_deg", 62.2)))
+        region = detect_cold_region(
+            image, min_area=float(self.args["min_area"]), hfov_deg=float(meta.get("hfov_deg", 62.2))
+        )
         self.feedback(views=f"{self.taken}/{self.views}", detections=len(self.observations))
         if region is None:
             return
         bearing = math.atan2(math.sin(yaw + region.bearing), math.cos(yaw + region.bearing))
-        self.observations.append({
-            "x": round(x, 4), "y": round(y, 4), "yaw": round(yaw, 4), "bearing": round(bearing, 4),
-            "cx": round(region.cx, 1), "area": round(region.area, 1), "t": self.ctx.now(),
-        })
+        self.observations.append(
+            {
+                "x": round(x, 4),
+                "y": round(y, 4),
+                "yaw": round(yaw, 4),
+                "bearing": round(bearing, 4),
+                "cx": round(region.cx, 1),
+                "area": round(region.area, 1),
+                "t": self.ctx.now(),
+            }
+        )
 
     def _finish(self) -> Status:
         self.output(self.observations)
@@ -72,17 +83,27 @@ class IrScan(ActionSkill):
         return Status.SUCCESS
 
 
-IrScan.manifest = register(Manifest(
-    name="ir_scan",
-    doc="Turn in place taking IR images; output the map-frame bearings of cold regions.",
-    args=(
-        Arg("turn", "float", 360.0, "how far to turn", "deg", 0.0, 720.0),
-        Arg("step", "float", 30.0, "turn between images (below the 62 deg field of view)", "deg", 5.0, 60.0),
-        Arg("min_area", "float", 50.0, "smallest cold region, in pixels", "px", 1.0, 1e6),
-        Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
-        Arg("output", "str", "", "blackboard variable for the observations"),
-    ),
-    outputs=("observations",),
-    failure_reasons=("timeout", "backend_lost"),
-    factory=IrScan,
-))
+IrScan.manifest = register(
+    Manifest(
+        name="ir_scan",
+        doc="Turn in place taking IR images; output the map-frame bearings of cold regions.",
+        args=(
+            Arg("turn", "float", 360.0, "how far to turn", "deg", 0.0, 720.0),
+            Arg(
+                "step",
+                "float",
+                30.0,
+                "turn between images (below the 62 deg field of view)",
+                "deg",
+                5.0,
+                60.0,
+            ),
+            Arg("min_area", "float", 50.0, "smallest cold region, in pixels", "px", 1.0, 1e6),
+            Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
+            Arg("output", "str", "", "blackboard variable for the observations"),
+        ),
+        outputs=("observations",),
+        failure_reasons=("timeout", "backend_lost"),
+        factory=IrScan,
+    )
+)

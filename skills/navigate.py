@@ -14,23 +14,43 @@ class Navigate(ActionSkill):
     action = "navigate"
 
     def make_goal(self) -> dict[str, Any]:
-        return {"pose": [float(v) for v in self.args["goal"]], "tolerance": float(self.args["tolerance"])}
+        return {
+            "pose": [float(v) for v in self.args["goal"]],
+            "tolerance": float(self.args["tolerance"]),
+        }
 
     def on_success(self, result: dict[str, Any]) -> Status:
         self.output({"pose": result.get("pose")})
         return Status.SUCCESS
 
 
-Navigate.manifest = register(Manifest(
-    name="navigate",
-    doc="Drive to a goal pose; the backend plans around known and newly seen obstacles.",
-    args=(
-        Arg("goal", "pose", doc="[x, y] or [x, y, yaw] in the map frame", unit="m"),
-        Arg("tolerance", "float", 0.1, "distance to the goal that counts as reached", "m", 0.02, 2.0),
-        Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-        Arg("output", "str", "", "blackboard variable for {pose}"),
-    ),
-    outputs=("pose",),
-    failure_reasons=("invalid_goal", "unreachable", "blocked", "timeout", "backend_lost", "preempted"),
-    factory=Navigate,
-))
+Navigate.manifest = register(
+    Manifest(
+        name="navigate",
+        doc="Drive to a goal pose; the backend plans around known and newly seen obstacles.",
+        args=(
+            Arg("goal", "pose", doc="[x, y] or [x, y, yaw] in the map frame", unit="m"),
+            Arg(
+                "tolerance",
+                "float",
+                0.1,
+                "distance to the goal that counts as reached",
+                "m",
+                0.02,
+                2.0,
+            ),
+            Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+            Arg("output", "str", "", "blackboard variable for {pose}"),
+        ),
+        outputs=("pose",),
+        failure_reasons=(
+            "invalid_goal",
+            "unreachable",
+            "blocked",
+            "timeout",
+            "backend_lost",
+            "preempted",
+        ),
+        factory=Navigate,
+    )
+)

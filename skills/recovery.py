@@ -55,18 +55,28 @@ class Recovery(ActionSkill):
     def on_aborted(self, reason: str) -> Status:
         if reason in ("backend_lost", "invalid_goal"):
             return self.fail(reason)
-        self.ctx.record("recovery_aborted", self.name, behaviour=self.plan[self.step_index], reason=reason)
+        self.ctx.record(
+            "recovery_aborted", self.name, behaviour=self.plan[self.step_index], reason=reason
+        )
         return self._advance()
 
 
-Recovery.manifest = register(Manifest(
-    name="recovery",
-    doc="Get unstuck: clear the costmap, spin, wait, back up (auto: all, in rounds).",
-    args=(
-        Arg("kind", "enum", "auto", "which behaviour", choices=("auto", "spin", "back_up", "wait", "clear_costmap")),
-        Arg("rounds", "int", 1, "auto: how many rounds at most", None, 1, 10),
-        Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
-    ),
-    failure_reasons=("blocked", "timeout", "backend_lost"),
-    factory=Recovery,
-))
+Recovery.manifest = register(
+    Manifest(
+        name="recovery",
+        doc="Get unstuck: clear the costmap, spin, wait, back up (auto: all, in rounds).",
+        args=(
+            Arg(
+                "kind",
+                "enum",
+                "auto",
+                "which behaviour",
+                choices=("auto", "spin", "back_up", "wait", "clear_costmap"),
+            ),
+            Arg("rounds", "int", 1, "auto: how many rounds at most", None, 1, 10),
+            Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
+        ),
+        failure_reasons=("blocked", "timeout", "backend_lost"),
+        factory=Recovery,
+    )
+)

@@ -19,9 +19,20 @@ VG12 = ROOT / "worlds" / "vg12" / "world.yaml"
 
 
 def eva(*args: str, timeout: float = 120, check: bool = False) -> subprocess.CompletedProcess[str]:
-    """Run the real ``eva`` command line in a child process."""
+    """Run the real ``eva`` command line in a child process.
+
+    ``eva run`` gets a private control endpoint, so that runs in parallel (other test
+    sessions, a developer's own mission) never share the default one.
+    """
+    if args and args[0] == "run" and "--control" not in args:
+        from eva_missions.transport.session import free_loopback_endpoint
+
+        args = (*args, "--control", free_loopback_endpoint())
     result = subprocess.run(
-        [sys.executable, "-m", "eva_missions.cli", *args], cwd=ROOT, capture_output=True, text=True,
+        [sys.executable, "-m", "eva_missions.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
         timeout=timeout,
     )
     if check and result.returncode != 0:
@@ -67,9 +78,21 @@ class SimProcess:
 
         self.endpoint = free_loopback_endpoint()
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "sim_backend", "--world", str(world), "--listen", self.endpoint,
-             "--speed", speed, *extra],
-            cwd=ROOT, stderr=subprocess.PIPE, text=True,
+            [
+                sys.executable,
+                "-m",
+                "sim_backend",
+                "--world",
+                str(world),
+                "--listen",
+                self.endpoint,
+                "--speed",
+                speed,
+                *extra,
+            ],
+            cwd=ROOT,
+            stderr=subprocess.PIPE,
+            text=True,
         )
 
     def stop(self) -> None:

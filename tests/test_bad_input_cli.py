@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from conftest import eva, write_world
 
 
@@ -37,7 +36,8 @@ def test_unknown_node_is_reported_at_its_position(tmp_path: Path) -> None:
 def test_all_errors_are_reported_together(tmp_path: Path) -> None:
     mission = tmp_path / "two.yaml"
     mission.write_text(
-        "mission: x\nroot:\n  sequence:\n    - navigate: {goal: [1, 2], speed: 3}\n    - navigate: {}\n"
+        "mission: x\nroot:\n  sequence:\n"
+        "    - navigate: {goal: [1, 2], speed: 3}\n    - navigate: {}\n"
     )
     result = eva("validate", str(mission))
     assert result.returncode == 2
@@ -52,14 +52,19 @@ def test_all_errors_are_reported_together(tmp_path: Path) -> None:
         ("map: map.yaml\nweather: rain\n", "unknown key 'weather'"),
         ("map: map.yaml\nrobot: {start: [0, zero, 0]}\n", "robot.start must be a number"),
         ("map: nowhere.yaml\n", "cannot read map file"),
-        ("map: map.yaml\nobstacles:\n  - {shape: box, center: [40, 40], size: [0.3, 0.3]}\n", "outside the map"),
+        (
+            "map: map.yaml\nobstacles:\n  - {shape: box, center: [40, 40], size: [0.3, 0.3]}\n",
+            "outside the map",
+        ),
         ("map: map.yaml\nlidar: ultra\n", "lidar 'ultra' is not one of"),
         ("map: map.yaml\nrobot: {start: [-1.525, 0.875, 0]}\n", "not in free space"),
     ],
 )
 def test_bad_world_files_exit_2_with_one_line(tmp_path: Path, body: str, message: str) -> None:
     world = write_world(tmp_path / "w", body)
-    result = eva("run", "missions/goto.yaml", "--world", str(world), "--report", str(tmp_path / "r"))
+    result = eva(
+        "run", "missions/goto.yaml", "--world", str(world), "--report", str(tmp_path / "r")
+    )
     assert result.returncode == 2
     line = _one_clean_line(result.stderr)
     assert str(world) in line and message in line
@@ -90,7 +95,14 @@ def test_missing_mission_file(tmp_path: Path) -> None:
 def test_connect_to_nothing_is_a_clear_error_not_a_hang(tmp_path: Path) -> None:
     from eva_missions.transport.session import free_loopback_endpoint
 
-    result = eva("run", "missions/goto.yaml", "--connect", free_loopback_endpoint(),
-                 "--report", str(tmp_path), timeout=60)
+    result = eva(
+        "run",
+        "missions/goto.yaml",
+        "--connect",
+        free_loopback_endpoint(),
+        "--report",
+        str(tmp_path),
+        timeout=60,
+    )
     assert result.returncode == 2
     assert "no backend" in _one_clean_line(result.stderr)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 from conftest import ROOT, VG12, eva, read_json, wait_until, write_two_room_map, write_world
 
+from eva_missions.transport.session import free_loopback_endpoint
+
 
 def test_goto_mission_reaches_the_goal_without_collision(tmp_path: Path) -> None:
     result = eva("run", "missions/goto.yaml", "--report", str(tmp_path), "--seed", "3")
@@ -36,7 +38,9 @@ def test_goto_mission_reaches_the_goal_without_collision(tmp_path: Path) -> None
 
 
 def test_param_override_and_goal_in_a_wall_fails_with_invalid_goal(tmp_path: Path) -> None:
-    result = eva("run", "missions/goto.yaml", "--report", str(tmp_path), "--param", "goal=[-1.525, 0.875, 0]")
+    result = eva(
+        "run", "missions/goto.yaml", "--report", str(tmp_path), "--param", "goal=[-1.525, 0.875, 0]"
+    )
     assert result.returncode == 1
     report = read_json(tmp_path / "report.json")
     assert report["status"] == "FAILURE"
@@ -54,20 +58,49 @@ def test_goal_off_the_map_is_invalid(tmp_path: Path) -> None:
 def test_unreachable_goal_fails_with_unreachable(tmp_path: Path) -> None:
     world_dir = tmp_path / "world"
     write_two_room_map(world_dir)
-    world = write_world(world_dir, "map: map.yaml\nrobot: {start: [1.0, 1.5, 0.0]}\n", map_from=None)
-    result = eva("run", "missions/goto.yaml", "--world", str(world), "--report", str(tmp_path / "r"),
-                 "--param", "goal=[3.5, 1.5, 0]")
+    world = write_world(
+        world_dir, "map: map.yaml\nrobot: {start: [1.0, 1.5, 0.0]}\n", map_from=None
+    )
+    result = eva(
+        "run",
+        "missions/goto.yaml",
+        "--world",
+        str(world),
+        "--report",
+        str(tmp_path / "r"),
+        "--param",
+        "goal=[3.5, 1.5, 0]",
+    )
     assert result.returncode == 1, result.stderr
     assert read_json(tmp_path / "r" / "report.json")["reason"] == "unreachable"
 
 
 def test_sigint_cancels_the_action_and_writes_a_cancelled_report(tmp_path: Path) -> None:
     process = subprocess.Popen(
-        [sys.executable, "-m", "eva_missions.cli", "run", "missions/goto.yaml", "--report", str(tmp_path),
-         "--speed", "4"], cwd=ROOT, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "run",
+            "missions/goto.yaml",
+            "--report",
+            str(tmp_path),
+            "--speed",
+            "4",
+            "--control",
+            free_loopback_endpoint(),
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
     )
-    assert wait_until(lambda: (tmp_path / "events.jsonl").exists()
-                      and "skill_start" in (tmp_path / "events.jsonl").read_text(), 30)
+    assert wait_until(
+        lambda: (
+            (tmp_path / "events.jsonl").exists()
+            and "skill_start" in (tmp_path / "events.jsonl").read_text()
+        ),
+        30,
+    )
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=30)
@@ -86,14 +119,35 @@ def test_sigint_cancels_the_action_and_writes_a_cancelled_report(tmp_path: Path)
     assert 0.05 < truth["distance_m"] < 4.0
 
 
-def test_killed_backend_fails_the_mission_with_backend_lost_within_2_s(tmp_path: Path, sim_process) -> None:
+def test_killed_backend_fails_the_mission_with_backend_lost_within_2_s(
+    tmp_path: Path, sim_process
+) -> None:
     sim = sim_process(VG12, speed="2")
     process = subprocess.Popen(
-        [sys.executable, "-m", "eva_missions.cli", "run", "missions/goto.yaml", "--report", str(tmp_path),
-         "--connect", sim.endpoint], cwd=ROOT, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "run",
+            "missions/goto.yaml",
+            "--report",
+            str(tmp_path),
+            "--connect",
+            sim.endpoint,
+            "--control",
+            free_loopback_endpoint(),
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
     )
-    assert wait_until(lambda: (tmp_path / "events.jsonl").exists()
-                      and "skill_start" in (tmp_path / "events.jsonl").read_text(), 30)
+    assert wait_until(
+        lambda: (
+            (tmp_path / "events.jsonl").exists()
+            and "skill_start" in (tmp_path / "events.jsonl").read_text()
+        ),
+        30,
+    )
     sim.process.kill()
     killed_at = time.monotonic()
     process.communicate(timeout=20)

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from conftest import ROOT, eva, read_json, wait_until
+
 from eva_missions.transport.session import free_loopback_endpoint
 
 
@@ -19,9 +20,24 @@ def test_pause_and_resume_continue_the_route_at_its_checkpoint(tmp_path: Path) -
     control = free_loopback_endpoint()
     journal = tmp_path / "events.jsonl"
     process = subprocess.Popen(
-        [sys.executable, "-m", "eva_missions.cli", "run", "missions/route.yaml", "--report", str(tmp_path),
-         "--speed", "10", "--control", control, "--param", "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25]]"],
-        cwd=ROOT, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "run",
+            "missions/route.yaml",
+            "--report",
+            str(tmp_path),
+            "--speed",
+            "10",
+            "--control",
+            control,
+            "--param",
+            "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25]]",
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         assert wait_until(lambda: "checkpoint_reached" in _journal(journal), 60)

@@ -14,8 +14,12 @@ REPORT_VERSION = 1
 
 
 def build_report(
-    mission: str, result: RunResult, ctx: MissionContext, backend_info: dict[str, Any],
-    final_pose: tuple[float, float, float], extra: dict[str, Any] | None = None,
+    mission: str,
+    result: RunResult,
+    ctx: MissionContext,
+    backend_info: dict[str, Any],
+    final_pose: tuple[float, float, float],
+    extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     return {
         "version": REPORT_VERSION,
