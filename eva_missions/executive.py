@@ -57,6 +57,7 @@ class Executive:
         self.progress = progress
         self.control = control
         self.paused = False
+        self._diverged = False
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
         self._cancel = threading.Event()
@@ -137,12 +138,22 @@ class Executive:
                 return FAILURE, "mission_timeout"
 
     def tick(self) -> None:
+        self._watch_localisation()
         self.tree.tick()
         self._record_changes()
         self._sample_path()
         self._publish()
         if self.progress is not None:
             self.progress(self)
+
+    def _watch_localisation(self) -> None:
+        """Divergence of the pose estimate (from the particle spread) is an event, not hidden."""
+        localisation = self.backend.snapshot.get("localisation") or {}
+        diverged = bool(localisation.get("diverged"))
+        if diverged != self._diverged:
+            self._diverged = diverged
+            kind = "localisation_diverged" if diverged else "localisation_recovered"
+            self.ctx.record(kind, None, spread=localisation.get("spread"))
 
     # -- control over zenoh ----------------------------------------------------------------------
     def _apply_commands(self) -> None:
