@@ -1,4 +1,5 @@
-"""Backend actions as activities the simulator steps: navigate, recovery, rotate, dock.
+"""Backend actions as activities the simulator steps: navigate, recovery, rotate, dock,
+circle.
 
 An activity owns the robot's motion while it runs; a new motion goal preempts the old
 one. ``step`` returns the velocity command and, when finished, the outcome. Cancelling
@@ -10,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from eva_missions import protocol
 from sim_backend.robot import wrap_angle
@@ -169,6 +172,166 @@ class Dock(Activity):
         sim.charging = False
 
 
+class Circle(Activity):
+    """Drive once around ``center`` on a circle of ``radius`` at ``speed``, closed loop.
+
+    Goal ``{center: [x, y], radius: 0.6, speed: 0.125}``; the robot must already stand
+    within 0.4 m of the circle (the ``circle_obstacle`` skill drives it to the start).
+    It goes counter-clockwise first, driving forward when it faces that way (else in
+    reverse). Each step recomputes, from the estimated pose, the angle around the centre
+    and the radial error, and steers toward the tangent plus a radial correction
+    (``omega = dir * v / r + k * heading error``).
+
+    Keeping clear: each step the arc ahead (0.05..0.2 m) is checked against the
+    navigator's costmap footprint; when it collides the tracked radius widens in 5 cm
+    steps up to ``radius + 0.3`` and narrows back once the nominal arc is clear. When no
+    radius clears it, or the commanded motion of the next second would collide, or the
+    robot has not moved 3 degrees around it for 10 s, that direction is blocked: the robot stops and
+    goes back the other way (clockwise) until it is blocked there too.
+
+    Succeeds after the swept angles cover a full turn, or when blocked both ways, with
+    ``{arc_deg_done, blocked_arcs: [[from_deg, to_deg]] (counter-clockwise, map frame
+    angles around the centre), collisions_avoided, max_radius}``.
+    """
+
+    name = "circle"
+    WIDEN_MAX = 0.3  # m beyond the nominal radius
+    WIDEN_STEP = 0.05
+    ARC_AHEAD = (0.05, 0.2)  # m of arc checked ahead
+    ARC_PADDING = 0.03  # m of footprint margin on the arc ahead
+    MOTION_HORIZON_S = 1.0
+    MOTION_PADDING = 0.01
+    K_RADIAL = 3.0  # 1/m inside atan: heading bias per radial error
+    K_HEADING = 2.0  # 1/s
+    STALL_S = 10.0
+
+    def start(self, sim: Simulation) -> str | None:
+        center = self.goal.get("center")
+        try:
+            if not isinstance(center, list) or len(center) != 2:
+                raise ValueError("center")
+            self.center = (_number({"c": center[0]}, "c", 0.0), _number({"c": center[1]}, "c", 0.0))
+            self.radius = _number(self.goal, "radius", 0.6)
+            self.speed = min(_number(self.goal, "speed", 0.125), sim.spec.max_linear)
+        except ValueError:
+            return "invalid_goal"
+        if not 0.2 <= self.radius <= 3.0 or self.speed <= 0.0:
+            return "invalid_goal"
+        x, y, _ = sim.estimated_pose
+        if abs(math.hypot(x - self.center[0], y - self.center[1]) - self.radius) > 0.4:
+            return "not_on_circle"
+        self.start_theta = self.last_theta = self._theta(sim.estimated_pose)
+        self.phi = self.phi_min = self.phi_max = 0.0  # swept angle, CCW positive
+        self.direction = 0  # set by _begin_direction
+        self.stops: list[float] = []  # map-frame angles where a direction was blocked
+        self.avoided = 0
+        self.max_radius = self.radius
+        self._begin_direction(sim, 1)
+        return None
+
+    def step(self, sim: Simulation, dt: float) -> Progress:
+        pose = sim.estimated_pose
+        theta = self._theta(pose)
+        self.phi += wrap_angle(theta - self.last_theta)
+        self.last_theta = theta
+        if abs(self.phi - self.mark_phi) > 0.05:  # still moving around the circle
+            self.mark_phi, self.progress_t = self.phi, sim.t
+        self.phi_min, self.phi_max = min(self.phi_min, self.phi), max(self.phi_max, self.phi)
+        if self.phi_max - self.phi_min >= 2.0 * math.pi:
+            return self._done()
+        radius = self._clear_radius(sim, theta)
+        cmd = self._track(pose, theta, radius) if radius is not None else None
+        stalled = sim.t - self.progress_t > self.STALL_S
+        if cmd is None or stalled or self._motion_collides(sim, pose, cmd):
+            return self._blocked(sim, theta)
+        if radius > self.r_track + 1e-6 and self.r_track <= self.radius + 1e-6:
+            self.avoided += 1  # a widening starts: the nominal circle runs into something
+        self.r_track = radius
+        self.max_radius = max(self.max_radius, radius)
+        return Progress(cmd, protocol.EXECUTING, self._feedback())
+
+    # -- internals -----------------------------------------------------------------------
+    def _theta(self, pose: tuple[float, float, float] | Any) -> float:
+        return math.atan2(pose[1] - self.center[1], pose[0] - self.center[0])
+
+    def _begin_direction(self, sim: Simulation, direction: int) -> None:
+        """Go ``direction`` (+1 CCW, -1 CW), forward when facing that tangent."""
+        self.direction = direction
+        theta = self._theta(sim.estimated_pose)
+        tangent = theta + direction * 0.5 * math.pi
+        self.drive = 1 if math.cos(sim.estimated_pose[2] - tangent) >= 0.0 else -1
+        self.r_track = self.radius
+        self.mark_phi, self.progress_t = self.phi, sim.t
+
+    def _clear_radius(self, sim: Simulation, theta: float) -> float | None:
+        """Smallest radius in [radius, radius + WIDEN_MAX] whose arc ahead is clear."""
+        radii = self.radius + np.arange(0.0, self.WIDEN_MAX + 1e-9, self.WIDEN_STEP)
+        s = np.linspace(*self.ARC_AHEAD, 7)
+        ang = theta + self.direction * s[None, :] / radii[:, None]
+        r = np.broadcast_to(radii[:, None], ang.shape)
+        poses = np.column_stack([
+            (self.center[0] + r * np.cos(ang)).ravel(), (self.center[1] + r * np.sin(ang)).ravel(),
+            (ang + self.direction * 0.5 * math.pi).ravel(),
+        ])
+        hits = sim.navigator.costmap.footprints_collide(poses, self.ARC_PADDING)
+        clear = ~hits.reshape(ang.shape).any(axis=1)
+        return float(radii[int(np.argmax(clear))]) if clear.any() else None
+
+    def _track(
+        self, pose: tuple[float, float, float] | Any, theta: float, radius: float
+    ) -> tuple[float, float]:
+        """(v, omega) toward the tangent of the ``radius`` circle, biased by radial error."""
+        d = math.hypot(pose[0] - self.center[0], pose[1] - self.center[1])
+        want = theta + self.direction * (0.5 * math.pi + math.atan(self.K_RADIAL * (d - radius)))
+        heading = pose[2] + (0.0 if self.drive > 0 else math.pi)
+        error = wrap_angle(want - heading)
+        v = self.speed * max(0.0, math.cos(error))
+        w = self.direction * v / radius + self.K_HEADING * error
+        return (self.drive * v, max(-1.0, min(1.0, w)))
+
+    def _motion_collides(
+        self, sim: Simulation, pose: tuple[float, float, float] | Any, cmd: tuple[float, float]
+    ) -> bool:
+        """Would ``cmd`` held for the horizon put the footprint into an obstacle?"""
+        t = np.linspace(0.1, self.MOTION_HORIZON_S, 10)
+        v, w = cmd
+        yaw = pose[2] + w * t
+        if abs(w) > 1e-6:
+            x = pose[0] + v / w * (np.sin(yaw) - math.sin(pose[2]))
+            y = pose[1] - v / w * (np.cos(yaw) - math.cos(pose[2]))
+        else:
+            x, y = pose[0] + v * t * math.cos(pose[2]), pose[1] + v * t * math.sin(pose[2])
+        poses = np.column_stack([x, y, yaw])
+        return bool(sim.navigator.costmap.footprints_collide(poses, self.MOTION_PADDING).any())
+
+    def _blocked(self, sim: Simulation, theta: float) -> Progress:
+        self.stops.append(theta)
+        self.avoided += 1
+        if self.direction > 0:
+            self._begin_direction(sim, -1)
+            return Progress((0.0, 0.0), protocol.EXECUTING, self._feedback())
+        return self._done()
+
+    def _feedback(self) -> dict[str, Any]:
+        return {
+            "arc_deg_done": round(math.degrees(self.phi_max - self.phi_min), 1),
+            "radius": round(self.r_track, 3), "direction": "ccw" if self.direction > 0 else "cw",
+        }
+
+    def _done(self) -> Progress:
+        arc = min(2.0 * math.pi, self.phi_max - self.phi_min)
+        blocked: list[list[float]] = []
+        if arc < 2.0 * math.pi - 1e-6:  # the gap between the two ends of the swept arc
+            a = math.degrees(self.start_theta + self.phi_max) % 360.0
+            b = math.degrees(self.start_theta + self.phi_min) % 360.0
+            blocked.append([round(a, 1), round(b, 1)])
+        result = {
+            "arc_deg_done": round(math.degrees(arc), 1), "blocked_arcs": blocked,
+            "collisions_avoided": self.avoided, "max_radius": round(self.max_radius, 3),
+        }
+        return Progress((0.0, 0.0), protocol.SUCCEEDED, self._feedback(), result)
+
+
 ACTIVITIES: dict[str, type[Activity]] = {
-    cls.name: cls for cls in (Navigate, Recovery, Rotate, Dock)
+    cls.name: cls for cls in (Navigate, Recovery, Rotate, Dock, Circle)
 }

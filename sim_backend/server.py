@@ -47,8 +47,8 @@ class SimServer:
     # -- set-up ---------------------------------------------------------------------------
     def _declare(self) -> None:
         k = self.keys
-        for name in ("state", "step", "world_info", "camera/rgb", "camera/ir", "kidnap", "perception",
-                     "view_poses"):
+        for name in ("state", "step", "world_info", "camera/rgb", "camera/ir", "kidnap",
+                     "perception", "view_poses"):
             self.inbox.serve(f"srv:{name}", k.service(name))
         for action in protocol.ACTIONS:
             for part in ("send_goal", "cancel", "result"):

@@ -1,11 +1,13 @@
 """Skill leaves, one per module; importing this package registers every manifest."""
 
 from skills import (  # noqa: F401
+    circle_obstacle,
     detect_obstacles,
     dock,
-    ir_scan,
     follow_route,
     gas_check,
+    ir_scan,
     navigate,
+    photograph,
     recovery,
 )
