@@ -64,6 +64,7 @@ class Executive:
         self._statuses: dict[int, Status] = {}
         self._last_path_t = -1e9
         self.started_t = 0.0
+        self._wall_start = time.monotonic()
 
     # -- control (thread-safe) ----------------------------------------------------------------
     def request_cancel(self) -> None:
@@ -95,22 +96,43 @@ class Executive:
         self.tree.setup(context=self.ctx)
 
     def run(self, max_sim_s: float | None = None) -> RunResult:
-        wall_start = time.monotonic()
+        self.begin()
+        status, reason = self._loop(max_sim_s)
+        return self.finish(status, reason)
+
+    def begin(self) -> None:
+        """Record the start; ``tick()`` may be driven from outside after this (``eva watch``)."""
+        self._wall_start = time.monotonic()
         self.started_t = self.backend.time
         self.ctx.record(
             "mission_start", self.compiled.mission.name, params=self.compiled.mission.params
         )
         self._sample_path(force=True)
-        status, reason = self._loop(max_sim_s)
+
+    def finish(self, status: str, reason: str | None) -> RunResult:
         self._sample_path(force=True)
         self.ctx.record("mission_end", self.compiled.mission.name, status=status, reason=reason)
         return RunResult(
             status,
             round(self.backend.time - self.started_t, 3),
-            round(time.monotonic() - wall_start, 3),
+            round(time.monotonic() - self._wall_start, 3),
             self.path,
             reason,
         )
+
+    def outcome(self) -> tuple[str, str | None] | None:
+        """``(status, reason)`` once the root has finished, else None."""
+        root = self.tree.root.status
+        if root == Status.SUCCESS:
+            return SUCCESS, None
+        if root == Status.FAILURE:
+            failure = self.ctx.blackboard.get("last_failure") or {}
+            return FAILURE, failure.get("reason")
+        return None
+
+    def halt(self) -> None:
+        """Stop the tree (goals cancelled) and wait until the robot stands still."""
+        self._halt()
 
     def _loop(self, max_sim_s: float | None) -> tuple[str, str | None]:
         while True:
@@ -127,12 +149,9 @@ class Executive:
                 self._publish()
                 continue
             self.tick()
-            root = self.tree.root.status
-            if root == Status.SUCCESS:
-                return SUCCESS, None
-            if root == Status.FAILURE:
-                failure = self.ctx.blackboard.get("last_failure") or {}
-                return FAILURE, failure.get("reason")
+            done = self.outcome()
+            if done is not None:
+                return done
             if max_sim_s is not None and self.backend.time - self.started_t >= max_sim_s:
                 self._halt()
                 return FAILURE, "mission_timeout"

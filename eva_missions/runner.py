@@ -17,7 +17,7 @@ from eva_missions.executive import CANCELLED, SUCCESS, Executive
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.operator import OperatorChannel
-from eva_missions.progress import ProgressLine
+from eva_missions.progress import ProgressLine, finish_line
 from eva_missions.report.json_report import build_report, write_report
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.session import free_loopback_endpoint, open_session, validate_endpoint
@@ -79,7 +79,7 @@ class EmbeddedSimulator:
             self.process.stderr.close()
 
 
-def _open_executive_session(backend_endpoint: str, control_endpoint: str | None):
+def _open_executive_session(backend_endpoint: str, control_endpoint: str | None, command: str):
     """Connect to the backend; listen on the control endpoint so that ``eva pause`` and
     friends in another terminal reach this executive. A busy control port (another
     executive has it) is not fatal: the mission runs, without remote control."""
@@ -88,11 +88,78 @@ def _open_executive_session(backend_endpoint: str, control_endpoint: str | None)
             return open_session(listen=[control_endpoint], connect=[backend_endpoint])
         except Exception as exc:  # zenoh raises ZError when the port is taken
             print(
-                f"eva run: warning: cannot listen on {control_endpoint} ({exc}); "
+                f"eva {command}: warning: cannot listen on {control_endpoint} ({exc}); "
                 "remote control is off",
                 file=sys.stderr,
             )
     return open_session(connect=[backend_endpoint])
+
+
+class InputError(Exception):
+    """Bad command-line input found before anything starts; the message is one line."""
+
+
+def check_backend_arguments(args: argparse.Namespace, command: str) -> str | None:
+    """Validate the arguments shared by ``eva run`` and ``eva watch``; return --connect."""
+    if args.world is not None and args.connect is not None:
+        raise InputError(
+            f"eva {command}: --world applies to the embedded simulator only; drop it with --connect"
+        )
+    if args.tick <= 0 or args.tick > 1.0:
+        raise InputError(f"eva {command}: --tick must be in (0, 1] sim seconds")
+    if args.world is not None:
+        from sim_backend.world import WorldError, load_world
+
+        try:
+            load_world(args.world)
+        except WorldError as exc:
+            raise InputError(f"eva {command}: {exc}") from None
+    for option in ("connect", "control"):
+        value = getattr(args, option)
+        try:
+            if value:
+                validate_endpoint(value)
+        except ValueError as exc:
+            raise InputError(f"eva {command}: --{option}: {exc}") from None
+    return args.connect
+
+
+def connect_backend(
+    args: argparse.Namespace, report_dir: Path, stack: ExitStack, command: str
+) -> tuple[Any, Backend]:
+    """Start the embedded simulator unless --connect; open the session; wait for the backend.
+
+    Everything opened is closed by ``stack``. Raises InputError when no backend comes up.
+    """
+    endpoint = args.connect
+    sim = None
+    if endpoint is None:
+        report_dir.mkdir(parents=True, exist_ok=True)
+        sim = EmbeddedSimulator(
+            args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json"
+        )
+        stack.callback(sim.stop)
+        endpoint = sim.endpoint
+    session = _open_executive_session(endpoint, args.control, command)
+    stack.enter_context(session)
+    backend = Backend(session, args.robot)
+    stack.callback(backend.close)
+    try:
+        backend.connect(EMBEDDED_CONNECT_TIMEOUT_S if sim is not None else CONNECT_TIMEOUT_S)
+    except TransportError as exc:
+        failure = sim.failure() if sim is not None else None
+        raise InputError(f"eva {command}: {failure or exc}") from None
+    return session, backend
+
+
+def cancel_on_signals(cancel) -> dict:
+    """SIGINT and SIGTERM call ``cancel``; returns the previous handlers for restore_signals."""
+    return {sig: signal.signal(sig, lambda *_: cancel()) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+def restore_signals(previous: dict) -> None:
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
 
 
 def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
@@ -102,89 +169,56 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
     report_dir = Path(args.report)
-    if args.world is not None and args.connect is not None:
-        print(
-            "eva run: --world applies to the embedded simulator only; drop it with --connect",
-            file=sys.stderr,
-        )
+    try:
+        check_backend_arguments(args, "run")
+        with ExitStack() as stack:
+            session, backend = connect_backend(args, report_dir, stack, "run")
+            return _execute(compiled, args, session, backend, report_dir, stack)
+    except InputError as exc:
+        print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.tick <= 0 or args.tick > 1.0:
-        print("eva run: --tick must be in (0, 1] sim seconds", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.world is not None:
-        from sim_backend.world import WorldError, load_world
 
-        try:
-            load_world(args.world)
-        except WorldError as exc:
-            print(f"eva run: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    try:
-        endpoint = validate_endpoint(args.connect) if args.connect else None
-    except ValueError as exc:
-        print(f"eva run: --connect: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        if args.control:
-            validate_endpoint(args.control)
-    except ValueError as exc:
-        print(f"eva run: --control: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    with ExitStack() as stack:
-        if endpoint is None:
-            report_dir.mkdir(parents=True, exist_ok=True)
-            sim = EmbeddedSimulator(
-                args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json"
-            )
-            stack.callback(sim.stop)
-            endpoint = sim.endpoint
-        else:
-            sim = None
-        return _execute(compiled, args, endpoint, sim, report_dir, stack)
+
+def new_context(
+    backend: Backend, report_dir: Path, compiled: CompiledMission, stack: ExitStack
+) -> MissionContext:
+    context = MissionContext(backend, report_dir, compiled.mission.params)
+    context.operator = OperatorChannel()
+    context.open_journal(report_dir / "events.jsonl")
+    stack.callback(context.close_journal)
+    return context
+
+
+def write_run_report(
+    compiled: CompiledMission, result, context: MissionContext, backend: Backend, report_dir: Path
+) -> dict[str, Any]:
+    report = build_report(compiled.mission.name, result, context, backend.info, backend.pose)
+    write_report(report_dir, report)
+    _write_html(report_dir, report)
+    return report
 
 
 def _execute(
     compiled: CompiledMission,
     args: argparse.Namespace,
-    endpoint: str,
-    sim: EmbeddedSimulator | None,
+    session: Any,
+    backend: Backend,
     report_dir: Path,
     stack: ExitStack,
 ) -> int:
-    session = _open_executive_session(endpoint, args.control)
-    stack.enter_context(session)
-    backend = Backend(session, args.robot)
-    stack.callback(backend.close)
-    try:
-        backend.connect(EMBEDDED_CONNECT_TIMEOUT_S if sim is not None else CONNECT_TIMEOUT_S)
-    except TransportError as exc:
-        failure = sim.failure() if sim is not None else None
-        print(f"eva run: {failure or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    context = MissionContext(backend, report_dir, compiled.mission.params)
-    context.operator = OperatorChannel()
+    context = new_context(backend, report_dir, compiled, stack)
     control = ControlServer(session, args.robot)
     stack.callback(control.close)
-    context.open_journal(report_dir / "events.jsonl")
-    stack.callback(context.close_journal)
     executive = Executive(
         compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr), control
     )
     executive.setup()
-    previous = {
-        sig: signal.signal(sig, lambda *_: executive.request_cancel())
-        for sig in (signal.SIGINT, signal.SIGTERM)
-    }
+    previous = cancel_on_signals(executive.request_cancel)
     try:
         result = executive.run(args.max_time)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    report = build_report(compiled.mission.name, result, context, backend.info, backend.pose)
-    write_report(report_dir, report)
-    _write_html(report_dir, report)
-    from eva_missions.progress import finish_line
-
+        restore_signals(previous)
+    write_run_report(compiled, result, context, backend, report_dir)
     finish_line(
         sys.stderr,
         f"{compiled.mission.name}: {result.status}"

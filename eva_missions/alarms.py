@@ -1,0 +1,189 @@
+"""Alarms from the platform's mounted gas detectors: triggers, debounce, queue.
+
+A mission's ``triggers`` section declares what starts it::
+
+    triggers:
+      - gas_alarm: {detectors: ["*"], threshold: 20.0, hold_s: 2.0}
+
+A detector raises an alarm when its level stays above ``threshold`` for ``hold_s``
+seconds of backend time (every sample in that window above it), or, with ``k`` and
+``n``, when ``k`` of its last ``n`` samples are above it. Noise around a mean just
+below the threshold therefore raises nothing (the original system alarmed on one
+sample). While a detector's alarm is queued or handled, more alarms from it are
+dropped; the queue serves the highest level first.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import heapq
+import itertools
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+TRIGGER_KEYS = {"detectors", "threshold", "hold_s", "k", "n", "priority"}
+SILENT_AFTER_S = 5.0  # a detector that says nothing for this long raises detector_silent
+
+
+class TriggerError(ValueError):
+    """A trigger that cannot be used; the message names the field."""
+
+
+@dataclass(frozen=True)
+class GasAlarmTrigger:
+    detectors: tuple[str, ...] = ("*",)
+    threshold: float = 20.0
+    hold_s: float = 2.0
+    k: int | None = None
+    n: int | None = None
+
+    def matches(self, detector: str) -> bool:
+        return any(fnmatch.fnmatchcase(detector, pattern) for pattern in self.detectors)
+
+    @classmethod
+    def from_spec(cls, spec: Any) -> GasAlarmTrigger:
+        if not isinstance(spec, dict):
+            raise TriggerError("gas_alarm must be a mapping")
+        unknown = sorted(set(spec) - TRIGGER_KEYS)
+        if unknown:
+            raise TriggerError(f"gas_alarm has no field '{unknown[0]}'")
+        detectors = spec.get("detectors", ["*"])
+        if not isinstance(detectors, list) or not all(isinstance(d, str) and d for d in detectors):
+            raise TriggerError("gas_alarm.detectors must be a list of detector ids or patterns")
+        threshold = _number(spec.get("threshold", 20.0), "threshold", 0.0)
+        hold_s = _number(spec.get("hold_s", 2.0), "hold_s", 0.0)
+        k, n = spec.get("k"), spec.get("n")
+        if (k is None) != (n is None):
+            raise TriggerError("gas_alarm needs both k and n, or neither")
+        if k is not None and not (isinstance(k, int) and isinstance(n, int) and 1 <= k <= n <= 100):
+            raise TriggerError("gas_alarm k and n must be integers with 1 <= k <= n <= 100")
+        return cls(tuple(detectors), threshold, hold_s, k, n)
+
+
+def triggers_of(mission_triggers: list[dict[str, Any]]) -> list[GasAlarmTrigger]:
+    """The gas-alarm triggers of a mission's ``triggers`` list."""
+    found = []
+    for entry in mission_triggers:
+        if not isinstance(entry, dict) or len(entry) != 1:
+            raise TriggerError("each trigger must be a mapping with one key, e.g. gas_alarm")
+        kind, spec = next(iter(entry.items()))
+        if kind != "gas_alarm":
+            raise TriggerError(f"unknown trigger '{kind}' (known: gas_alarm)")
+        found.append(GasAlarmTrigger.from_spec(spec))
+    return found
+
+
+def _number(value: Any, name: str, minimum: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise TriggerError(f"gas_alarm.{name} must be a number")
+    if value < minimum:
+        raise TriggerError(f"gas_alarm.{name} must be >= {minimum:g}")
+    return float(value)
+
+
+@dataclass
+class Alarm:
+    detector: str
+    position: list[float]
+    level: float
+    raised_at: float
+    trigger: int  # index of the mission/trigger pair that fired
+    record: dict[str, Any] = field(default_factory=dict)
+
+    def params(self) -> dict[str, Any]:
+        """What the triggered mission sees as its ``alarm`` parameter."""
+        return {"detector": self.detector, "position": self.position, "level": self.level,
+                "raised_at": self.raised_at}
+
+
+class Debouncer:
+    """One detector under one trigger: fires once per excursion above the threshold."""
+
+    def __init__(self, trigger: GasAlarmTrigger) -> None:
+        self.trigger = trigger
+        self.above_since: float | None = None
+        self.window: deque[bool] = deque(maxlen=trigger.n or 1)
+        self.armed = True  # re-armed when the level falls back below the threshold
+
+    def sample(self, t: float, level: float) -> bool:
+        trig = self.trigger
+        above = level > trig.threshold
+        if not above:
+            self.above_since = None
+            self.armed = True
+        elif self.above_since is None:
+            self.above_since = t
+        self.window.append(above)
+        if not self.armed:
+            return False
+        if trig.k is not None:
+            fired = len(self.window) == trig.n and sum(self.window) >= trig.k
+        else:
+            fired = self.above_since is not None and t - self.above_since >= trig.hold_s - 1e-9
+        if fired:
+            self.armed = False
+        return fired
+
+
+class AlarmQueue:
+    """Pending alarms by priority (highest level first), one per detector at a time."""
+
+    def __init__(self) -> None:
+        self._heap: list[tuple[float, int, Alarm]] = []
+        self._order = itertools.count()
+        self.busy: set[str] = set()  # detectors queued or being handled
+
+    def push(self, alarm: Alarm) -> bool:
+        if alarm.detector in self.busy:
+            return False
+        self.busy.add(alarm.detector)
+        heapq.heappush(self._heap, (-alarm.level, next(self._order), alarm))
+        return True
+
+    def pop(self) -> Alarm | None:
+        return heapq.heappop(self._heap)[2] if self._heap else None
+
+    def done(self, alarm: Alarm) -> None:
+        self.busy.discard(alarm.detector)
+
+    def __len__(self) -> int:
+        return len(self._heap)
+
+
+class DetectorWatch:
+    """Feeds detector samples to the debouncers and notices silent detectors."""
+
+    def __init__(self, triggers: list[GasAlarmTrigger]) -> None:
+        self.triggers = triggers
+        self._debouncers: dict[tuple[str, int], Debouncer] = {}
+        self.last_seen: dict[str, float] = {}
+        self.last_level: dict[str, float] = {}
+        self.positions: dict[str, list[float]] = {}
+        self.silent: set[str] = set()
+
+    def sample(self, detector: str, position: list[float], t: float, level: float) -> list[Alarm]:
+        self.last_seen[detector] = t
+        self.last_level[detector] = level
+        self.positions[detector] = position
+        alarms = []
+        for index, trigger in enumerate(self.triggers):
+            if not trigger.matches(detector):
+                continue
+            debouncer = self._debouncers.setdefault((detector, index), Debouncer(trigger))
+            if debouncer.sample(t, level):
+                alarms.append(Alarm(detector, position, level, t, index))
+        return alarms
+
+    def newly_silent(self, now: float) -> list[str]:
+        """Detectors heard before that have said nothing for SILENT_AFTER_S."""
+        found = []
+        for detector, seen in self.last_seen.items():
+            quiet = now - seen > SILENT_AFTER_S
+            if quiet and detector not in self.silent:
+                self.silent.add(detector)
+                found.append(detector)
+            elif not quiet:
+                self.silent.discard(detector)
+        return found
