@@ -144,6 +144,13 @@ def run(n_poses: int, repeats: int, loop_poses: int) -> dict:
 
     t_scan = best_time(scans, repeats)
     t_batch = best_time(lambda: lidar.cast(poses[:, 0], poses[:, 1], poses[:, 2]), repeats)
+    walls = type(lidar)(static, [], lidar.config)  # the grid caster alone
+
+    def wall_scans() -> None:
+        for pose in poses:
+            walls.true_ranges(pose)
+
+    t_walls = best_time(wall_scans, repeats)
     few = poses[:loop_poses]
     loop_ranges: list[list[float]] = []
     t_loop = best_time(lambda: loop_ranges.__setitem__(
@@ -164,6 +171,7 @@ def run(n_poses: int, repeats: int, loop_poses: int) -> dict:
         "repeats": repeats,
         "vectorised_scan_rays_per_s": scan_rate,
         "vectorised_batch_rays_per_s": n_poses * beams / t_batch,
+        "vectorised_scan_walls_only_rays_per_s": n_poses * beams / t_walls,
         "loop_rays_per_s": loop_rate,
         "loop_poses": len(few),
         "speedup_scan_vs_loop": scan_rate / loop_rate,
@@ -188,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"vectorised, one scan per call : {result['vectorised_scan_rays_per_s']:>12,.0f} rays/s")
     print(f"vectorised, {result['poses']} poses per call: "
           f"{result['vectorised_batch_rays_per_s']:>10,.0f} rays/s")
+    print(f"vectorised, walls only, 1 scan: "
+          f"{result['vectorised_scan_walls_only_rays_per_s']:>12,.0f} rays/s")
     print(f"per-beam Python loop          : {result['loop_rays_per_s']:>12,.0f} rays/s")
     print(f"speed-up (one scan per call)  : {result['speedup_scan_vs_loop']:>12.1f} x")
     print(f"agreement: max |diff| {result['max_abs_diff_m']:.2e} m, "

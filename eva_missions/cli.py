@@ -67,6 +67,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="endpoint on which `eva pause|resume|cancel|status|answer|goto` reach this run",
     )
 
+    watch = sub.add_parser(
+        "watch", help="run a patrol and answer the mounted gas detectors' alarms"
+    )
+    watch.add_argument(
+        "files", nargs="+", help="mission files: one without triggers (background), others with"
+    )
+    watch.add_argument("--world", default=None, help="world file for the embedded simulator")
+    watch.add_argument("--report", default="report", help="report directory (default: ./report)")
+    watch.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
+    watch.add_argument("--robot", default="eva", help="robot name")
+    watch.add_argument("--speed", type=parse_speed, default=None, help="real-time factor or 'max'")
+    watch.add_argument("--seed", type=int, default=0, help="random seed of the embedded simulator")
+    watch.add_argument("--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable")
+    watch.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
+    watch.add_argument(
+        "--duration", type=float, default=None, help="stop after this many sim seconds"
+    )
+    watch.add_argument("--control", default=DEFAULT_CONTROL_ENDPOINT, help="control endpoint")
+
     sim = sub.add_parser("sim", help="run the simulator backend alone")
     add_sim_arguments(sim)
 
@@ -75,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     show = sub.add_parser("show", help="print the compiled tree")
     show.add_argument("file")
+    show.add_argument("--dot", action="store_true", help="Graphviz DOT text instead")
+
+    sub.add_parser("schema", help="print the JSON Schema of the mission language (for editors)")
 
     sub.add_parser("skills", help="list the skills and their arguments")
 
@@ -115,6 +137,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("eva: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `eva schema | head`: the reader left; not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -123,16 +150,24 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         params = dict(parse_param(p) for p in args.param)
         return run_command(args, params)
+    if args.command == "watch":
+        from eva_missions.watch import watch_command
+
+        return watch_command(args, dict(parse_param(p) for p in args.param))
     if args.command == "sim":
         from sim_backend.main import run
 
         return run(args)
-    if args.command == "validate":
-        return _validate(args.files)
-    if args.command == "show":
-        return _show(args.file)
-    if args.command == "skills":
-        return _skills()
+    if args.command in ("validate", "show", "skills", "schema"):
+        from eva_missions.language import commands
+
+        if args.command == "validate":
+            return commands.validate_command(args.files)
+        if args.command == "show":
+            return commands.show_command(args.file, args.dot)
+        if args.command == "skills":
+            return commands.skills_command()
+        return commands.schema_command()
     if args.command == "report":
         from pathlib import Path
 
@@ -144,49 +179,6 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command in REMOTE_COMMANDS:
         return remote_command(args)
     raise UsageError(f"eva: unknown command '{args.command}'")
-
-
-def _validate(files: list[str]) -> int:
-    from eva_missions.language.compiler import compile_mission
-    from eva_missions.language.errors import MissionError
-
-    status = EXIT_OK
-    for file in files:
-        try:
-            compile_mission(file)
-        except MissionError as exc:
-            print(str(exc), file=sys.stderr)
-            status = EXIT_BAD_INPUT
-        else:
-            print(f"{file}: ok")
-    return status
-
-
-def _show(file: str) -> int:
-    import py_trees
-
-    from eva_missions.language.compiler import compile_mission
-    from eva_missions.language.errors import MissionError
-
-    try:
-        compiled = compile_mission(file)
-    except MissionError as exc:
-        print(str(exc), file=sys.stderr)
-        return EXIT_BAD_INPUT
-    print(py_trees.display.unicode_tree(compiled.root))
-    return EXIT_OK
-
-
-def _skills() -> int:
-    from eva_missions.manifest import skill_registry
-
-    for name, manifest in sorted(skill_registry().items()):
-        print(f"{name}: {manifest.doc}")
-        for arg in manifest.args:
-            default = "required" if arg.required else f"default {arg.default!r}"
-            unit = f" [{arg.unit}]" if arg.unit else ""
-            print(f"    {arg.name}: {arg.type}{unit}, {default}. {arg.doc}")
-    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -134,6 +134,11 @@ class Executive:
         """Stop the tree (goals cancelled) and wait until the robot stands still."""
         self._halt()
 
+    def halt_motion(self) -> None:
+        """After a suspend from outside: wait (backend time) until the robot stands still."""
+        self._record_changes()
+        self._wait_until_stopped()
+
     def _loop(self, max_sim_s: float | None) -> tuple[str, str | None]:
         while True:
             if self._cancel.is_set():

@@ -62,8 +62,13 @@ class Navigate(Activity):
 
     def start(self, sim: Simulation) -> str | None:
         pose = self.goal.get("pose")
-        if not isinstance(pose, list) or len(pose) not in (2, 3) or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pose
+        if (
+            not isinstance(pose, list)
+            or len(pose) not in (2, 3)
+            or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in pose
+            )
         ):
             return "invalid_goal"
         try:
@@ -81,7 +86,9 @@ class Navigate(Activity):
             "phase": nav.phase,
         }
         if nav.status == "succeeded":
-            return Progress((0.0, 0.0), protocol.SUCCEEDED, feedback, {"pose": list(sim.estimated_pose)})
+            return Progress(
+                (0.0, 0.0), protocol.SUCCEEDED, feedback, {"pose": list(sim.estimated_pose)}
+            )
         if nav.status in ("failed", "cancelled"):
             reason = nav.reason or "unreachable"
             return Progress((0.0, 0.0), protocol.ABORTED, feedback, {"reason": reason})
@@ -269,10 +276,13 @@ class Circle(Activity):
         s = np.linspace(*self.ARC_AHEAD, 7)
         ang = theta + self.direction * s[None, :] / radii[:, None]
         r = np.broadcast_to(radii[:, None], ang.shape)
-        poses = np.column_stack([
-            (self.center[0] + r * np.cos(ang)).ravel(), (self.center[1] + r * np.sin(ang)).ravel(),
-            (ang + self.direction * 0.5 * math.pi).ravel(),
-        ])
+        poses = np.column_stack(
+            [
+                (self.center[0] + r * np.cos(ang)).ravel(),
+                (self.center[1] + r * np.sin(ang)).ravel(),
+                (ang + self.direction * 0.5 * math.pi).ravel(),
+            ]
+        )
         hits = sim.navigator.costmap.footprints_collide(poses, self.ARC_PADDING)
         clear = ~hits.reshape(ang.shape).any(axis=1)
         return float(radii[int(np.argmax(clear))]) if clear.any() else None
@@ -315,7 +325,8 @@ class Circle(Activity):
     def _feedback(self) -> dict[str, Any]:
         return {
             "arc_deg_done": round(math.degrees(self.phi_max - self.phi_min), 1),
-            "radius": round(self.r_track, 3), "direction": "ccw" if self.direction > 0 else "cw",
+            "radius": round(self.r_track, 3),
+            "direction": "ccw" if self.direction > 0 else "cw",
         }
 
     def _done(self) -> Progress:
@@ -326,8 +337,10 @@ class Circle(Activity):
             b = math.degrees(self.start_theta + self.phi_min) % 360.0
             blocked.append([round(a, 1), round(b, 1)])
         result = {
-            "arc_deg_done": round(math.degrees(arc), 1), "blocked_arcs": blocked,
-            "collisions_avoided": self.avoided, "max_radius": round(self.max_radius, 3),
+            "arc_deg_done": round(math.degrees(arc), 1),
+            "blocked_arcs": blocked,
+            "collisions_avoided": self.avoided,
+            "max_radius": round(self.max_radius, 3),
         }
         return Progress((0.0, 0.0), protocol.SUCCEEDED, self._feedback(), result)
 

@@ -204,14 +204,25 @@ def _dull(rgb: np.ndarray) -> np.ndarray:
     return lum[..., None] * np.array([1.0, 0.93, 0.85])
 
 
+_CAMERAS: dict[tuple, Camera] = {}
+
+
+def _camera_for(static: GridMap, camera_height: float) -> Camera:
+    """A cached :class:`Camera` for this map content (setting one up takes a few ms)."""
+    key = (static.grid.shape, static.resolution, tuple(static.origin), camera_height,
+           hash(static.grid.tobytes()))
+    if key not in _CAMERAS:
+        if len(_CAMERAS) >= 4:
+            _CAMERAS.clear()
+        _CAMERAS[key] = Camera(static, camera_height=camera_height)
+    return _CAMERAS[key]
+
+
 def render_rgb(
     static: GridMap, obstacles: Sequence[Obstacle], pose: Pose, camera_height: float = 0.1
 ) -> np.ndarray:
-    """RGB image ``(240, 320, 3)`` uint8 from a camera at ``pose``, ``camera_height`` m up.
-
-    Builds a :class:`Camera` each call; keep a ``Camera`` to render many frames.
-    """
-    return Camera(static, camera_height=camera_height).render_rgb(obstacles, pose)
+    """RGB image ``(240, 320, 3)`` uint8 from a camera at ``pose``, ``camera_height`` m up."""
+    return _camera_for(static, camera_height).render_rgb(obstacles, pose)
 
 
 def render_ir(
@@ -223,7 +234,7 @@ def render_ir(
     plume_radius: float = 0.3,
 ) -> np.ndarray:
     """IR image ``(240, 320, 3)`` uint8 RGB: dull scene, leak plumes saturated blue."""
-    return Camera(static, camera_height=camera_height).render_ir(
+    return _camera_for(static, camera_height).render_ir(
         obstacles, leaks, pose, plume_radius=plume_radius
     )
 

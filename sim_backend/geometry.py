@@ -22,9 +22,9 @@ from eva_missions.gridmap import FREE, GridMap
 SHAPES = ("box", "cylinder")
 Arr = np.ndarray | float  # arguments that broadcast
 
-# Direction components closer to zero than this are nudged away from zero, so that the
-# slab test never divides 0 by 0 (a ray exactly parallel to a face starting on it).
-_TINY = 1e-12
+# Added to ray directions in the slab test, so that an exactly parallel ray never
+# divides by 0; far below any real direction component, so it changes nothing else.
+_TINY = 1e-200
 
 
 @dataclass(frozen=True)
@@ -133,20 +133,20 @@ def _ray_box(
     px, py = ox - cx, oy - cy
     # Ray origin and direction in each box's own frame.
     lox, loy = c * px + s * py, c * py - s * px
-    t_near, t_far = _slab(lox, dx * c + dy * s, hx)
+    near_x, far_x = _slab(lox, dx * c + dy * s, hx)
     near_y, far_y = _slab(loy, dy * c - dx * s, hy)
-    t_near, t_far = np.maximum(t_near, near_y), np.minimum(t_far, far_y)
-    hit = (t_near <= t_far) & (t_far >= 0)
-    return np.where(hit, np.maximum(t_near, 0.0), np.inf)
+    # Clamping the entry at 0 folds "exit behind the origin" into "entry after exit".
+    t_near = np.maximum(np.maximum(near_x, near_y), 0.0)
+    return np.where(t_near <= np.minimum(far_x, far_y), t_near, np.inf)
 
 
 def _slab(origin: Arr, direction: Arr, half: Arr) -> tuple[np.ndarray, np.ndarray]:
     """Entry and exit ``t`` of rays through the slab ``|u| <= half`` along one axis."""
-    direction = np.where(direction == 0.0, _TINY, direction)  # parallel: no 0 / 0
-    inv = 1.0 / direction
-    mid = -origin * inv
-    spread = half * np.abs(inv)
-    return mid - spread, mid + spread
+    # A direction exactly 0 (parallel to the slab) becomes 1e-200: no 0 / 0, and the
+    # slab then spans all t inside it and none outside, as it should.
+    direction = direction + _TINY
+    t1, t2 = (-half - origin) / direction, (half - origin) / direction
+    return np.minimum(t1, t2), np.maximum(t1, t2)
 
 
 def ray_circle(
@@ -161,9 +161,10 @@ def ray_circle(
     px, py = ox - cx, oy - cy
     b = px * dx + py * dy
     disc = b * b - (px * px + py * py - r * r)
-    root = np.sqrt(np.maximum(disc, 0.0))
-    hit = (disc >= 0) & (root >= b)  # t_out = root - b >= 0
-    return np.where(hit, np.maximum(-b - root, 0.0), np.inf)
+    with np.errstate(invalid="ignore"):
+        root = np.sqrt(disc)  # NaN for rays that miss: every comparison below is False
+    t_in = np.maximum(-b - root, 0.0)
+    return np.where(t_in <= root - b, t_in, np.inf)
 
 
 class ObstacleSet:
@@ -177,14 +178,18 @@ class ObstacleSet:
         self.obstacles = list(obstacles)
         self.boxes = [i for i, ob in enumerate(self.obstacles) if ob.shape == "box"]
         self.cylinders = [i for i, ob in enumerate(self.obstacles) if ob.shape == "cylinder"]
+        # Parameters as (M, 1) columns, to broadcast against (1, R) rows of rays.
         b = np.array([(*self.obstacles[i].center, self.obstacles[i].yaw,
-                       *self.obstacles[i].size) for i in self.boxes]).reshape(-1, 5)
-        self._box = (b[:, 0], b[:, 1], np.cos(b[:, 2]), np.sin(b[:, 2]), b[:, 3] / 2, b[:, 4] / 2)
+                       *self.obstacles[i].size) for i in self.boxes]).reshape(-1, 5).T[:, :, None]
+        self._box = (b[0], b[1], np.cos(b[2]), np.sin(b[2]), b[3] / 2, b[4] / 2)
         c = np.array([(*self.obstacles[i].center, self.obstacles[i].radius)
-                      for i in self.cylinders]).reshape(-1, 3)
-        self._cyl = (c[:, 0], c[:, 1], c[:, 2])
+                      for i in self.cylinders]).reshape(-1, 3).T[:, :, None]
+        self._cyl = (c[0], c[1], c[2])
         self.centers = np.array([ob.center for ob in self.obstacles]).reshape(-1, 2)
         self.bounds = np.array([ob.bounding_radius() for ob in self.obstacles])
+        self._subsets: dict[bytes, ObstacleSet] = {}
+        self._centre_list = [ob.center for ob in self.obstacles]
+        self._bound_list = self.bounds.tolist()
 
     def __len__(self) -> int:
         return len(self.obstacles)
@@ -196,41 +201,61 @@ class ObstacleSet:
         (``inf`` = miss, ``0`` = origin inside). ``ox, oy`` are scalars (one origin for
         all rays, the cheap case) or arrays broadcasting with ``angles``."""
         angles = np.ravel(angles)
-        ox, oy = (np.ravel(v)[:, None] if np.ndim(v) else float(v) for v in (ox, oy))
-        dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
-        out = np.empty((angles.size, len(self)))
+        ox, oy, dx, dy = self._rays(ox, oy, np.cos(angles), np.sin(angles))
+        out = np.empty((len(self), dx.size))
         if self.boxes:
-            out[:, self.boxes] = _ray_box(ox, oy, dx, dy, *self._box)
+            out[self.boxes] = _ray_box(ox, oy, dx, dy, *self._box)
         if self.cylinders:
-            out[:, self.cylinders] = ray_circle(ox, oy, dx, dy, *self._cyl)
-        return out
+            out[self.cylinders] = ray_circle(ox, oy, dx, dy, *self._cyl)
+        return out.T
 
     def nearest(
-        self, ox: np.ndarray | float, oy: np.ndarray | float, angles: np.ndarray
+        self, ox: np.ndarray | float, oy: np.ndarray | float, dx: np.ndarray, dy: np.ndarray
     ) -> np.ndarray:
-        """Distance to the nearest obstacle along each ray (``inf`` if none)."""
-        angles = np.ravel(angles)
-        if not self.obstacles:
-            return np.full(angles.size, np.inf)
-        ox, oy = (np.ravel(v)[:, None] if np.ndim(v) else float(v) for v in (ox, oy))
-        dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
-        best = np.full(angles.size, np.inf)
+        """Distance to the nearest obstacle along each ray (``inf`` if none), for rays
+        with unit directions ``(dx, dy)`` (1-D arrays) from ``(ox, oy)`` (scalars for one
+        shared origin, the cheap case, or 1-D arrays)."""
+        ox, oy, dx, dy = self._rays(ox, oy, dx, dy)
+        best = None
         if self.boxes:
-            best = _ray_box(ox, oy, dx, dy, *self._box).min(axis=1)
+            best = _ray_box(ox, oy, dx, dy, *self._box).min(axis=0)
         if self.cylinders:
-            best = np.minimum(best, ray_circle(ox, oy, dx, dy, *self._cyl).min(axis=1))
-        return best
+            cyl = ray_circle(ox, oy, dx, dy, *self._cyl).min(axis=0)
+            best = cyl if best is None else np.minimum(best, cyl)
+        return np.full(dx.size, np.inf) if best is None else best
+
+    @staticmethod
+    def _rays(ox: Arr, oy: Arr, dx: np.ndarray, dy: np.ndarray) -> tuple:
+        """Rays as ``(1, R)`` rows against ``(M, 1)`` obstacle columns: numpy's inner
+        loops then run along the long ray axis, not the short obstacle one."""
+        ox, oy = (np.ravel(v)[None, :] if np.ndim(v) else float(v) for v in (ox, oy))
+        return ox, oy, np.ravel(dx)[None, :], np.ravel(dy)[None, :]
 
     def reachable(self, x: np.ndarray, y: np.ndarray, reach: float) -> ObstacleSet:
-        """The obstacles that some point ``(x[i], y[i])`` has within ``reach``."""
+        """The obstacles that some point ``(x[i], y[i])`` has within ``reach`` (subsets
+        are cached, so asking again from nearby is cheap)."""
         if not self.obstacles:
             return self
-        gap = np.hypot(np.ravel(x)[:, None] - self.centers[:, 0],
-                       np.ravel(y)[:, None] - self.centers[:, 1]) - self.bounds
-        keep = (gap <= reach).any(axis=0)
-        if keep.all():
-            return self
-        return ObstacleSet([ob for ob, k in zip(self.obstacles, keep, strict=True) if k])
+        if np.size(x) == 1 and len(self) <= 32:  # one point, few obstacles: plain Python
+            px, py = float(np.ravel(x)[0]), float(np.ravel(y)[0])
+            keep = np.array([math.hypot(px - cx, py - cy) - b <= reach
+                             for (cx, cy), b in zip(self._centre_list, self._bound_list,
+                                                    strict=True)])
+        else:
+            gap = np.hypot(np.ravel(x)[:, None] - self.centers[:, 0],
+                           np.ravel(y)[:, None] - self.centers[:, 1]) - self.bounds
+            keep = (gap <= reach).any(axis=0)
+        return self._subset(keep)
+
+    def _subset(self, keep: np.ndarray) -> ObstacleSet:
+        """The obstacles flagged in ``keep``, cached: scans from nearby poses reuse them."""
+        key = keep.tobytes()
+        if key not in self._subsets:
+            if len(self._subsets) > 256:
+                self._subsets.clear()
+            chosen = [ob for ob, k in zip(self.obstacles, keep, strict=True) if k]
+            self._subsets[key] = self if keep.all() else ObstacleSet(chosen)
+        return self._subsets[key]
 
 
 def ray_obstacles(

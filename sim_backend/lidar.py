@@ -5,11 +5,10 @@ UNKNOWN) is solid, as is everything off the map. World obstacles are intersected
 exactly (ray/box, ray/circle) rather than through the grid. Objects no taller than
 the LiDAR plane (``WAFFLE_PI.lidar_height``) are invisible to it.
 
-The grid caster is a DDA done for all rays at once: instead of stepping one cell at a
-time, it lists every x- and y-cell boundary a ray crosses within its range, looks up
-the cell each crossing enters, and takes the nearest crossing that enters a solid
-cell. That is exactly the first solid cell along the ray, at the price of a few
-``(rays, cells)`` array passes.
+The grid caster (:class:`GridCaster`) is an exact DDA done for all rays at once: every
+ray's steps along its major axis are looked up in one ``(rays, steps)`` array pass, and
+the first step into a solid cell is the hit. It also serves the camera, and casts
+many poses in one call (e.g. expected ranges for particles).
 """
 
 from __future__ import annotations
@@ -111,29 +110,46 @@ class GridCaster:
     """Vectorised ray casting against a boolean solid grid (``solid[iy, ix]``).
 
     Everything off the grid counts as solid, so every ray ends by the map's edge.
-    Rays are cast in windows of ``WINDOW`` metres; a ray that hits in the first window
-    never pays for the rest (that matters for long camera rays).
+
+    Method: each ray steps along its *major* axis (the one its direction is closer
+    to), one cell boundary per step. Between two major crossings the other coordinate
+    moves by at most one cell, so the ray enters at most two cells per step: the one
+    ahead of the major boundary and, if it crossed a minor boundary first, the one
+    beside it, behind the major boundary. Precomputed tables hold, per cell, whether it
+    or that neighbour is solid, so one lookup per ray and step (all rays and steps at
+    once) finds the first solid cell, exactly as a cell-by-cell DDA would. Rays go in
+    windows of ``WINDOW`` metres, so a ray that hits early never pays for the rest
+    (long camera rays).
     """
 
     WINDOW = 4.0
-    # Upper bound on elements of one (rays x crossings) work array, to bound memory.
+    # Upper bound on elements of one (rays x steps) work array, to bound memory.
     MAX_ELEMENTS = 1 << 20
 
     def __init__(self, solid: np.ndarray, resolution: float, origin: tuple[float, float]):
         self.resolution = float(resolution)
         self.origin = (float(origin[0]), float(origin[1]))
         self.height, self.width = solid.shape
-        # Solid padding wider than a window: every crossing inside a window of a ray that
-        # starts on the map lands on the padded grid, so no index needs clipping.
-        self._pad = int(math.ceil(self.WINDOW / self.resolution)) + 4
+        # Solid padding wider than a window's reach (a diagonal ray's steps cover up to
+        # sqrt(2) x the window): every cell a window looks up, for a ray that starts on
+        # the map, then lies on the padded grid.
+        self._pad = int(math.ceil(1.5 * self.WINDOW / self.resolution)) + 4
         padded = np.pad(np.asarray(solid, dtype=bool), self._pad, constant_values=True)
         self._rows, self._cols = padded.shape
-        # The grid row-major (for y-boundary crossings) followed by its transpose (for
-        # x-boundary crossings): in each, the coordinate that varies continuously along
-        # the ray is the fast index, which lets one float expression give the flat index.
-        self._flat = np.concatenate([padded.ravel(), padded.T.ravel()])
+        self._solid = padded.ravel()
+        # Four layouts, one per kind of ray: y-major rays use the grid row-major and
+        # x-major rays its transpose, so that the minor coordinate is the fast index and
+        # one float expression linear in the step gives a cell's flat index; and each
+        # comes for rays going backwards (-1) and forwards (+1) along its major axis.
+        # "hit" = the cell or its neighbour on the side the ray comes from is solid,
+        # "code" = bit 0: the cell is solid, bit 1: that neighbour is.
+        hit, code = zip(*(_step_tables(grid, direction) for grid in (padded, padded.T)
+                          for direction in (-1, 1)), strict=True)
+        self._hit, self._code = np.concatenate(hit), np.concatenate(code)
+        n = padded.size
+        self._offsets = np.arange(4, dtype=float) * n  # layout = 2 * x_major + forward
+        self._strides = np.array([-self._cols, self._cols, -self._rows, self._rows], float)
         self._steps = np.arange(int(math.ceil(self.WINDOW / self.resolution)) + 3, dtype=float)
-        self._layouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @classmethod
     def from_map(cls, static: GridMap) -> GridCaster:
@@ -141,103 +157,135 @@ class GridCaster:
         return cls(static.grid != FREE, static.resolution, static.origin)
 
     def cast(
-        self, ox: np.ndarray, oy: np.ndarray, angles: np.ndarray, max_range: float
+        self, ox: np.ndarray | float, oy: np.ndarray | float, angles: np.ndarray | None,
+        max_range: float, directions: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Distance to the first solid cell along each ray, and which face it hit.
 
-        ``ox, oy, angles`` broadcast to 1-D arrays of rays. Returns ``(dist, y_face)``:
-        ``dist`` in metres (``0`` if the ray starts in a solid cell or off the map,
-        ``inf`` if nothing within ``max_range``), ``y_face`` True where the ray entered
-        through a horizontal (constant-y) cell boundary.
+        Rays start at ``(ox, oy)`` (scalars: one origin for all, or arrays) along
+        ``angles`` (or unit ``directions`` ``(dx, dy)``), all broadcast to 1-D. Returns
+        ``(dist, y_face)``: ``dist`` in metres (``0`` if the ray starts in a solid cell or
+        off the map, ``inf`` if nothing within ``max_range``), ``y_face`` True where the
+        ray entered through a horizontal (constant-y) cell boundary.
         """
-        ox, oy, angles = (np.asarray(a, dtype=float).ravel() for a in (ox, oy, angles))
-        if not ox.size == oy.size == angles.size:
-            ox, oy, angles = (a.ravel() for a in np.broadcast_arrays(ox, oy, angles))
-        n = ox.size
-        # Ray origins in padded-grid cell units and directions, as [x, y, x]: the first
-        # 2n entries are the stacked batch's "a" axis (x rows, then y rows), the last 2n
-        # its "b" axis, both without copies.
-        g = np.concatenate([ox - self.origin[0], oy - self.origin[1], ox - self.origin[0]])
-        g = g / self.resolution + self._pad
-        d = np.concatenate([np.cos(angles), np.sin(angles)])
-        d = np.concatenate([d, d[:n]])
-        # Origins off the map clip onto its solid padding.
-        cell = np.clip(g[: 2 * n], 0, self._cols - 1).astype(np.intp)
-        inside = self._flat[cell[n:] * self._cols + cell[:n]]
-        dist = np.where(inside, 0.0, np.inf)
-        y_face = np.zeros(n, dtype=bool)
-        todo = np.flatnonzero(~inside)
-        start = 0.0
-        while todo.size and start < max_range:
-            stop = min(start + self.WINDOW, max_range)
-            n_cross = int(math.ceil((stop - start) / self.resolution)) + 3
-            chunk = max(1, self.MAX_ELEMENTS // (2 * n_cross))
-            for lo in range(0, todo.size, chunk):
-                i = todo[lo : lo + chunk]
-                if i.size == n:
-                    ga, gb, da, db = g[: 2 * n], g[n:], d[: 2 * n], d[n:]
-                else:
-                    rows = np.concatenate([i, i + n, i])
-                    g3, d3 = g[rows], d[rows]
-                    ga, gb, da, db = g3[: 2 * i.size], g3[i.size :], d3[: 2 * i.size], d3[i.size :]
-                t = self._crossings(ga, gb, da, db, start, stop, n_cross)
-                tx, ty = t[: i.size], t[i.size :]
-                dist[i] = np.minimum(tx, ty)
-                y_face[i] = ty < tx
-            todo = todo[np.isinf(dist[todo])]
-            start = stop
+        if directions is None:
+            angles = np.asarray(angles, dtype=float)
+            directions = (np.cos(angles), np.sin(angles))
+        dx, dy = (np.asarray(d, dtype=float).ravel() for d in directions)
+        res, (x0, y0), pad = self.resolution, self.origin, self._pad
+        if np.ndim(ox) == 0 and np.ndim(oy) == 0:  # one shared origin: scalar work
+            gx, gy = (float(ox) - x0) / res + pad, (float(oy) - y0) / res + pad
+            ix = min(max(int(gx), 0), self._cols - 1)  # off the map clips onto the padding
+            iy = min(max(int(gy), 0), self._rows - 1)
+            if self._solid[iy * self._cols + ix]:
+                return np.zeros(dx.size), np.zeros(dx.size, dtype=bool)
+            return self._march(gx, gy, dx, dy, max_range)
+        ox, oy, dx, dy = (np.ravel(a) for a in np.broadcast_arrays(ox, oy, dx, dy))
+        gx, gy = (ox - x0) / res + pad, (oy - y0) / res + pad  # padded-grid cell units
+        ix = np.clip(gx, 0, self._cols - 1).astype(np.intp)
+        iy = np.clip(gy, 0, self._rows - 1).astype(np.intp)
+        free = np.flatnonzero(~self._solid[iy * self._cols + ix])
+        if free.size == dx.size:
+            return self._march(gx, gy, dx, dy, max_range)
+        dist, y_face = np.zeros(dx.size), np.zeros(dx.size, dtype=bool)
+        if free.size:
+            dist[free], y_face[free] = self._march(gx[free], gy[free], dx[free], dy[free],
+                                                   max_range)
         return dist, y_face
 
-    def _crossings(
-        self, ga: np.ndarray, gb: np.ndarray, da: np.ndarray, db: np.ndarray,
-        start: float, stop: float, n_cross: int,
-    ) -> np.ndarray:
-        """Distance (m) at which each ray first crosses an ``a``-boundary into a solid
-        cell within ``[start, stop]``, else ``inf``.
+    def _march(
+        self, gx: np.ndarray | float, gy: np.ndarray | float, dx: np.ndarray, dy: np.ndarray,
+        max_range: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Cast rays that start in free cells, window by window until all have hit."""
+        stop = min(self.WINDOW, max_range)
+        dist, y_face = self._chunked(gx, gy, dx, dy, 0.0, stop)
+        while stop < max_range:
+            todo = np.flatnonzero(np.isinf(dist))
+            if not todo.size:
+                break
+            start, stop = stop, min(stop + self.WINDOW, max_range)
+            g = (gx, gy) if np.ndim(gx) == 0 else (gx[todo], gy[todo])
+            dist[todo], y_face[todo] = self._chunked(*g, dx[todo], dy[todo], start, stop)
+        return dist, y_face
 
-        ``a`` is the axis whose cell boundaries are crossed: x in the first half of the
-        rows, y in the second; ``b`` is the other axis. Along a ray, crossing ``k`` lies
-        at ``t0 + k * dt`` and enters ``a``-cell ``c0 + step * k`` at ``b``-coordinate
-        ``b0 + k * db * dt``. In a grid laid out with ``b`` as the fast index, the flat
-        index of that cell is ``floor(c0 * stride + b0 + k * (step * stride + db * dt))``:
-        one multiply, add and cast per crossing. Crossings before ``start`` were free
-        (the ray would have hit otherwise), so starting a little early is harmless.
+    def _chunked(
+        self, gx: np.ndarray | float, gy: np.ndarray | float, dx: np.ndarray, dy: np.ndarray,
+        start: float, stop: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_window` in batches small enough to bound the work arrays' memory."""
+        n_steps = int(math.ceil((stop - start) / self.resolution)) + 3
+        chunk = max(1, self.MAX_ELEMENTS // n_steps)
+        if dx.size <= chunk:
+            return self._window(gx, gy, dx, dy, start, stop, n_steps)
+        parts = [
+            self._window(*((gx, gy) if np.ndim(gx) == 0 else (gx[i:i + chunk], gy[i:i + chunk])),
+                         dx[i:i + chunk], dy[i:i + chunk], start, stop, n_steps)
+            for i in range(0, dx.size, chunk)
+        ]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+    def _window(
+        self, gx: np.ndarray | float, gy: np.ndarray | float, dx: np.ndarray, dy: np.ndarray,
+        start: float, stop: float, n_steps: int,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """First solid cell entered with ``start <= t <= stop`` (metres), else ``inf``.
+
+        Along the major axis ``a``, step ``k`` crosses a boundary at ``t_k = t0 + k * inv``
+        (cells travelled) into a-cell ``c0 + step * k``, where the minor coordinate is
+        ``b_k = b0 + k * slope``. In a layout with ``b`` as the fast index, that cell's
+        flat index is ``floor(c0 * stride + b0 + k * (step * stride + slope))``. Steps
+        before ``start`` were free (else the ray would have hit), so starting a step
+        early is harmless.
         """
         res = self.resolution
-        ahead = da >= 0
-        step = np.where(ahead, 1.0, -1.0)
-        inv = 1.0 / np.maximum(np.abs(da), 1e-12)  # cells between crossings
-        # Past the first crossing, near-parallel rays step by at most 1e6 cells: their
-        # next crossing is out of any range either way, and indices stay small.
-        dt = np.minimum(inv, 1e6)
-        first = np.floor(ga) + ahead  # nearest boundary ahead
-        t_start = np.abs(first - ga) * inv  # cells travelled to it
-        cell_a = first - ~ahead  # a-cell entered there
+        x_major = np.abs(dx) >= np.abs(dy)
+        ga, gb = np.where(x_major, gx, gy), np.where(x_major, gy, gx)
+        da, db = np.where(x_major, dx, dy), np.where(x_major, dy, dx)
+        ahead = da > 0  # |da| >= 0.707: never 0
+        layout = 2 * x_major + ahead
+        inv = 1.0 / np.abs(da)  # cells travelled per major step
+        floor_a = np.floor(ga)
+        t_start = (floor_a + ahead - ga) / da  # to the first major boundary
+        cell_a = floor_a + np.sign(da)  # the a-cell entered there
         if start > 0:
-            k0 = np.maximum(np.floor(start / res / inv) - 1, 0)  # crossings before the window
+            k0 = np.maximum(np.floor(start / res / inv) - 1, 0)  # steps before the window
             t_start += k0 * inv
-            cell_a += step * k0
-        b_start = gb + db * np.minimum(t_start, stop / res + 4)
-        stride, offset = self._layout(ga.size)
-        slope = step * stride + db * dt
-        idx = np.multiply(self._steps[:n_cross], slope[:, None])
-        idx += (cell_a * stride + b_start + offset)[:, None]
-        hit = np.take(self._flat, idx.astype(np.intp), mode="clip")
-        # t grows along a row, so the first True is the nearest; anything past the window
-        # (including clipped indices of near-parallel rays) is rejected by the t check.
-        t_hit = (t_start + hit.argmax(axis=1) * dt) * res
-        return np.where(hit.any(axis=1) & (t_hit <= stop), t_hit, np.inf)
+            cell_a += np.sign(da) * k0
+        slope = db * inv  # minor-coordinate change per major step, |slope| <= 1
+        b_start = gb + db * t_start
+        step_stride = self._strides[layout]  # flat-index change per major step
+        base = self._offsets[layout] + cell_a * np.abs(step_stride) + b_start
+        idx = np.multiply(self._steps[:n_steps], (step_stride + slope)[:, None])
+        idx += base[:, None]
+        cells = idx.astype(np.intp)
+        # Each step enters the cell ahead of the major boundary and, if it crosses a
+        # minor boundary first, the cell beside it on the side it comes from (if it
+        # doesn't, that neighbour is the previous cell: free). "hit" covers both.
+        k = np.take(self._hit, cells, mode="clip").argmax(axis=1)  # first solid step
+        code = np.take(self._code, cells[np.arange(k.size), k], mode="clip")
+        via_minor = code > 1
+        t_major = t_start + k * inv
+        # Where the ray went in via the minor boundary, the t of that boundary instead
+        # (never for db = 0, so the masked division never divides by 0).
+        boundary = np.floor(b_start + k * slope) + (db < 0)
+        t = np.divide(boundary - gb, db, out=t_major, where=via_minor) * res
+        dist = np.where((code > 0) & (t <= stop), t, np.inf)
+        # A y-boundary is the minor one of an x-major ray and the major one otherwise.
+        return dist, via_minor == x_major
 
-    def _layout(self, size: int) -> tuple[np.ndarray, np.ndarray]:
-        """Per-row stride and offset into ``_flat`` for a stacked batch of ``size`` rows:
-        x-crossings (first half) index the transposed grid stored after the row-major one.
-        """
-        if size not in self._layouts:
-            half = size // 2
-            stride = np.repeat([float(self._rows), float(self._cols)], [half, half])
-            offset = np.repeat([float(self._rows * self._cols), 0.0], [half, half])
-            self._layouts = {size: (stride, offset)}  # keep only the latest size
-        return self._layouts[size]
+
+def _step_tables(grid: np.ndarray, direction: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flattened per-cell tables of ``grid`` for rays stepping ``direction`` (+-1) along
+    its rows: ``hit`` = the cell or the one a row behind it is solid; ``code`` = bit 0
+    the cell is solid, bit 1 the one behind is (off the grid counts as solid)."""
+    behind = np.ones_like(grid)
+    if direction > 0:
+        behind[1:] = grid[:-1]
+    else:
+        behind[:-1] = grid[1:]
+    code = grid.astype(np.uint8) | (behind.astype(np.uint8) << 1)
+    return (grid | behind).ravel(), code.ravel()
 
 
 class Lidar:
@@ -264,6 +312,7 @@ class Lidar:
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         self.caster = GridCaster.from_map(static)
         self.angles = np.arange(self.config.beams) * self.config.angle_increment
+        self._cos, self._sin = np.cos(self.angles), np.sin(self.angles)
         self.set_obstacles(obstacles)
 
     @property
@@ -281,11 +330,11 @@ class Lidar:
 
     def true_ranges(self, pose: Pose) -> np.ndarray:
         """Exact ranges (float32) at ``pose``: no noise, no quantisation, limits applied."""
-        return self._limit(self.cast(pose[0], pose[1], pose[2])[0])
+        return self._limit(self._cast_one(float(pose[0]), float(pose[1]), float(pose[2])))
 
     def scan(self, pose: Pose) -> np.ndarray:
         """One measured scan (float32): true range + noise, quantised, limits applied."""
-        ranges = self.cast(pose[0], pose[1], pose[2])[0]
+        ranges = self._cast_one(float(pose[0]), float(pose[1]), float(pose[2]))
         cfg = self.config
         if cfg.noise_std > 0:
             ranges = ranges + self.rng.normal(0.0, cfg.noise_std, ranges.shape)
@@ -300,17 +349,30 @@ class Lidar:
         with nothing within ``range_max`` are ``inf``.
         """
         x, y, yaw = (np.atleast_1d(np.asarray(a, dtype=float)).ravel() for a in (x, y, yaw))
+        if x.size == 1:
+            return self._cast_one(float(x[0]), float(y[0]), float(yaw[0]))[None, :]
         beams = self.config.beams
+        # Beam directions by rotating the fixed beam pattern: cheaper than cos/sin.
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        dx = (c * self._cos - s * self._sin).ravel()
+        dy = (s * self._cos + c * self._sin).ravel()
         ox, oy = np.repeat(x, beams), np.repeat(y, beams)
-        angles = (yaw[:, None] + self.angles[None, :]).ravel()
-        dist, _ = self.caster.cast(ox, oy, angles, self.config.range_max)
-        near = self._obstacle_set
-        if len(near) > 8:  # many obstacles: only test those in reach of some pose
-            near = near.reachable(x, y, self.config.range_max)
+        dist, _ = self.caster.cast(ox, oy, None, self.config.range_max, directions=(dx, dy))
+        near = self._obstacle_set.reachable(x, y, self.config.range_max)
         if len(near):
-            origin = (x[0], y[0]) if x.size == 1 else (ox, oy)  # one origin is cheaper
-            dist = np.minimum(dist, near.nearest(*origin, angles))
+            dist = np.minimum(dist, near.nearest(ox, oy, dx, dy))
         return dist.reshape(x.size, beams)
+
+    def _cast_one(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """:meth:`cast` for a single pose: one shared origin, which is cheaper."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx = c * self._cos - s * self._sin
+        dy = s * self._cos + c * self._sin
+        dist, _ = self.caster.cast(x, y, None, self.config.range_max, directions=(dx, dy))
+        near = self._obstacle_set.reachable(x, y, self.config.range_max)
+        if len(near):
+            dist = np.minimum(dist, near.nearest(x, y, dx, dy))
+        return dist
 
     def _limit(self, ranges: np.ndarray) -> np.ndarray:
         cfg = self.config

@@ -15,8 +15,14 @@ The filter tracks the robot pose ``(x, y, yaw)`` in the map frame of a static
   Beams without a return (``inf``/``nan``/``>= range_max``) or below ``range_min``
   carry no information and are skipped. Particles that are not on a ``FREE`` cell
   (inside a wall, in ``UNKNOWN`` space or off the map) get a likelihood of ~0.
+  Beam skipping (as ROS AMCL's ``do_beamskip``): a beam whose end point is far from any
+  wall for most of the belief probably hit something the map does not have (an
+  obstacle at a checkpoint, a person) and is left out for every particle; without it a
+  0.4 m box next to the route pulled the estimate 2-3 m away in tests. When nearly all
+  beams would be skipped the filter is lost rather than occluded, and all are used.
 * **Resampling** -- low-variance (systematic) resampling when the effective sample
-  size drops below ``resample_neff_ratio * n_particles``. It is deferred to the start
+  size drops below ``resample_neff_ratio * n_particles`` or when random particles are
+  due to be injected. It is deferred to the start
   of the next sensor update, so that between updates the particle set carries the
   weights of the last scan and :meth:`estimate` is the weighted posterior mean.
 * **Recovery** -- augmented MCL: short- and long-term averages (``w_fast``,
@@ -76,9 +82,12 @@ class MclParams:
     resample_neff_ratio: float = 0.5  # resample when N_eff < ratio * n_particles
     recovery_alpha_slow: float = 0.001
     recovery_alpha_fast: float = 0.1
+    beam_skip_distance: float = 0.3  # m; an end point this near a wall "explains" a beam (0: off)
+    beam_skip_threshold: float = 0.3  # skip beams explained for less of the belief than this
+    beam_skip_max_fraction: float = 0.9  # skipping more than this many beams: use them all
     fit_floor: float = 0.75  # inject while the mean beam likelihood is below this (0: off)
     diverged_spread: float = 0.5  # m; spread above this means the filter is lost
-    diverged_injection: float = 0.25  # injection probability above this also means lost
+    diverged_injection: float = 0.15  # injection probability above this also means lost
     laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # LiDAR pose in the robot frame
 
     def __post_init__(self) -> None:
@@ -92,8 +101,9 @@ class MclParams:
             raise ValueError("sigma_hit and likelihood_max_dist must be > 0")
         if self.z_hit < 0 or self.z_rand < 0 or self.z_hit + self.z_rand <= 0:
             raise ValueError("z_hit and z_rand must be >= 0 and not both 0")
-        if not 0 <= self.fit_floor <= 1:
-            raise ValueError("fit_floor must be in [0, 1]")
+        for name in ("fit_floor", "beam_skip_threshold", "beam_skip_max_fraction"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in [0, 1]")
         if not 0 <= self.recovery_alpha_slow <= self.recovery_alpha_fast <= 1:
             raise ValueError("need 0 <= recovery_alpha_slow <= recovery_alpha_fast <= 1")
 
@@ -320,13 +330,14 @@ class ParticleFilter:
         p = self.params
         log_table, table = self._tables_for(range_max)
         cells = self._field.flat_index(*self._endpoints(ranges, angles))  # (n, beams)
-        log_lik = log_table[cells].sum(axis=1)
+        keep = self._consistent_beams(cells)
+        log_lik = log_table[cells[:, keep]].sum(axis=1)
         x, y = self._particles[:, 0], self._particles[:, 1]
         outside = ~_lookup(self._free_padded, self.map, x, y)
         log_outside = math.log(p.outside_likelihood) * outside
-        # Mean beam likelihood: how well the scan fits, independent of the number of beams
-        # and (unlike the product) robust to a few beams on unmapped obstacles.
-        fit = table[cells].mean(axis=1) * np.where(outside, p.outside_likelihood, 1.0)
+        # Mean likelihood of the kept beams: how well the scan fits, independent of the
+        # number of beams and (unlike the product) not swamped by a few bad beams.
+        fit = table[cells[:, keep]].mean(axis=1) * np.where(outside, p.outside_likelihood, 1.0)
         w_avg = float(np.dot(self._weights, fit))
         self._update_recovery_averages(w_avg)
 
@@ -339,6 +350,19 @@ class ParticleFilter:
             self._n_inject = int(self.rng.binomial(p.n_particles, self.injection_probability))
             neff_low = self.n_eff < p.resample_neff_ratio * p.n_particles
             self._resample_pending = neff_low or self._n_inject > 0
+
+    def _consistent_beams(self, cells: np.ndarray) -> np.ndarray:
+        """Beams that enough of the belief explains (AMCL's beam skipping)."""
+        p = self.params
+        keep = np.ones(cells.shape[1], bool)
+        if p.beam_skip_distance <= 0:
+            return keep
+        near = self._field.distance.ravel()[cells] < p.beam_skip_distance
+        support = self._weights @ near
+        keep = support >= p.beam_skip_threshold
+        if keep.sum() < (1.0 - p.beam_skip_max_fraction) * keep.size:
+            keep[:] = True
+        return keep
 
     def _update_recovery_averages(self, w_avg: float) -> None:
         p = self.params

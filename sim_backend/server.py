@@ -30,8 +30,12 @@ MAX_STEP_REQUEST_S = 10.0
 
 class SimServer:
     def __init__(
-        self, sim: Simulation, session: zenoh.Session, robot: str = protocol.DEFAULT_ROBOT,
-        speed: float | None = None, truth_path: Path | None = None,
+        self,
+        sim: Simulation,
+        session: zenoh.Session,
+        robot: str = protocol.DEFAULT_ROBOT,
+        speed: float | None = None,
+        truth_path: Path | None = None,
     ) -> None:
         self.sim = sim
         self.session = session
@@ -47,8 +51,16 @@ class SimServer:
     # -- set-up ---------------------------------------------------------------------------
     def _declare(self) -> None:
         k = self.keys
-        for name in ("state", "step", "world_info", "camera/rgb", "camera/ir", "kidnap",
-                     "perception", "view_poses"):
+        for name in (
+            "state",
+            "step",
+            "world_info",
+            "camera/rgb",
+            "camera/ir",
+            "kidnap",
+            "perception",
+            "view_poses",
+        ):
             self.inbox.serve(f"srv:{name}", k.service(name))
         for action in protocol.ACTIONS:
             for part in ("send_goal", "cancel", "result"):
@@ -56,8 +68,13 @@ class SimServer:
         self.inbox.listen("cmd_vel", k.cmd_vel)
         self.inbox.listen("takeover", k.teleop_takeover)
         for name, key in (
-            ("pose", k.pose), ("odom", k.odom), ("scan", k.scan), ("gas", k.gas),
-            ("battery", k.battery), ("clock", k.clock), ("result", k.key("action", "status")),
+            ("pose", k.pose),
+            ("odom", k.odom),
+            ("scan", k.scan),
+            ("gas", k.gas),
+            ("battery", k.battery),
+            ("clock", k.clock),
+            ("result", k.key("action", "status")),
         ):
             self._publishers[name] = self.session.declare_publisher(key)
         for detector in self.sim.world.gas_detectors:
@@ -165,10 +182,21 @@ class SimServer:
         elif name in ("camera/rgb", "camera/ir"):
             from sim_backend import camera  # rendering is only loaded when asked for
 
-            image = camera.render_rgb(sim.world.grid, sim.world.obstacles, sim.body.pose) if name == "camera/rgb" \
-                else camera.render_ir(sim.world.grid, sim.world.obstacles, sim.world.gas_leaks, sim.body.pose)
-            meta = {"v": protocol.SCHEMA_VERSION, "t": sim.t, "pose": list(sim.estimated_pose),
-                    "width": int(image.shape[1]), "height": int(image.shape[0]), "hfov_deg": sim.spec.camera_hfov_deg}
+            image = (
+                camera.render_rgb(sim.world.grid, sim.world.obstacles, sim.body.pose)
+                if name == "camera/rgb"
+                else camera.render_ir(
+                    sim.world.grid, sim.world.obstacles, sim.world.gas_leaks, sim.body.pose
+                )
+            )
+            meta = {
+                "v": protocol.SCHEMA_VERSION,
+                "t": sim.t,
+                "pose": list(sim.estimated_pose),
+                "width": int(image.shape[1]),
+                "height": int(image.shape[0]),
+                "hfov_deg": sim.spec.camera_hfov_deg,
+            }
             reply_bytes(query, camera.encode_png(image), meta)
         elif name == "kidnap":
             pose = request.get("pose")

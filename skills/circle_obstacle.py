@@ -50,12 +50,19 @@ class CircleObstacle(ActionSkill):
 
     def _start_poses(self) -> list[list[float]]:
         """Candidate start poses (tangent heading) that fit and can be reached, nearest first."""
-        answer = self.backend.call("view_poses", {
-            "target": list(self.xy), "radius": float(self.args["radius"]),
-            "candidates": START_CANDIDATES, "size": self.size, "heading": "tangent",
-        })
-        found = [c for c in answer.get("candidates", [])
-                 if c["fits"] and c["path_length"] is not None]
+        answer = self.backend.call(
+            "view_poses",
+            {
+                "target": list(self.xy),
+                "radius": float(self.args["radius"]),
+                "candidates": START_CANDIDATES,
+                "size": self.size,
+                "heading": "tangent",
+            },
+        )
+        found = [
+            c for c in answer.get("candidates", []) if c["fits"] and c["path_length"] is not None
+        ]
         found.sort(key=lambda c: c["path_length"])
         return [c["pose"] for c in found]
 
@@ -69,8 +76,11 @@ class CircleObstacle(ActionSkill):
     def on_success(self, result: dict[str, Any]) -> Status:
         if self.phase == "approach":
             self.phase = "circle"
-            goal = {"center": list(self.xy), "radius": float(self.args["radius"]),
-                    "speed": float(self.args["speed"])}
+            goal = {
+                "center": list(self.xy),
+                "radius": float(self.args["radius"]),
+                "speed": float(self.args["speed"]),
+            }
             status = self.send(goal, action="circle")
             return Status.RUNNING if status is None else status
         return self._finish(result)
@@ -83,11 +93,20 @@ class CircleObstacle(ActionSkill):
         if not answer.get("ok", False):
             return self.fail("perception_error", str(answer.get("error", "")))
         outline = answer.get("outline", [])
-        value = {"outline": outline, "arc_deg": result.get("arc_deg_done"),
-                 "blocked_arcs": result.get("blocked_arcs", [])}
-        self.ctx.record("circled", self.name, target=list(self.xy), outline=outline,
-                        arc_deg=value["arc_deg"], blocked_arcs=value["blocked_arcs"],
-                        collisions_avoided=result.get("collisions_avoided"))
+        value = {
+            "outline": outline,
+            "arc_deg": result.get("arc_deg_done"),
+            "blocked_arcs": result.get("blocked_arcs", []),
+        }
+        self.ctx.record(
+            "circled",
+            self.name,
+            target=list(self.xy),
+            outline=outline,
+            arc_deg=value["arc_deg"],
+            blocked_arcs=value["blocked_arcs"],
+            collisions_avoided=result.get("collisions_avoided"),
+        )
         if self.target_id is not None:
             record = self.ctx.obstacles.setdefault(self.target_id, dict(self.args["target"]))
             record["outline"] = outline
@@ -95,18 +114,32 @@ class CircleObstacle(ActionSkill):
         return Status.SUCCESS
 
 
-CircleObstacle.manifest = register(Manifest(
-    name="circle_obstacle",
-    doc="Drive around the target closed loop, keeping clear of walls, mapping; output its outline.",
-    args=(
-        Arg("target", "target", doc="obstacle record {id, x, y, size} or a point [x, y]", unit="m"),
-        Arg("radius", "float", 0.6, "radius of the circle around the target", "m", 0.3, 2.0),
-        Arg("speed", "float", 0.125, "driving speed along the circle", "m/s", 0.02, 0.26),
-        Arg("timeout", "float", 600.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-        Arg("output", "str", "", "blackboard variable for {outline, arc_deg, blocked_arcs}"),
-    ),
-    outputs=("outline", "arc_deg", "blocked_arcs"),
-    failure_reasons=("no_start", "unreachable", "blocked", "not_on_circle", "perception_error",
-                     "timeout", "backend_lost"),
-    factory=CircleObstacle,
-))
+CircleObstacle.manifest = register(
+    Manifest(
+        name="circle_obstacle",
+        doc="Drive around the target closed loop, keeping clear of walls, mapping; output its outline.",
+        args=(
+            Arg(
+                "target",
+                "target",
+                doc="obstacle record {id, x, y, size} or a point [x, y]",
+                unit="m",
+            ),
+            Arg("radius", "float", 0.6, "radius of the circle around the target", "m", 0.3, 2.0),
+            Arg("speed", "float", 0.125, "driving speed along the circle", "m/s", 0.02, 0.26),
+            Arg("timeout", "float", 600.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+            Arg("output", "str", "", "blackboard variable for {outline, arc_deg, blocked_arcs}"),
+        ),
+        outputs=("outline", "arc_deg", "blocked_arcs"),
+        failure_reasons=(
+            "no_start",
+            "unreachable",
+            "blocked",
+            "not_on_circle",
+            "perception_error",
+            "timeout",
+            "backend_lost",
+        ),
+        factory=CircleObstacle,
+    )
+)

@@ -34,8 +34,10 @@ def target_of(value: Any) -> tuple[tuple[float, float], str | None, float]:
 
 def usable(candidate: dict[str, Any]) -> bool:
     """A candidate of ``view_poses`` that fits, sees the target and can be reached."""
-    return bool(candidate.get("fits")) and bool(candidate.get("line_of_sight")) and (
-        candidate.get("path_length") is not None
+    return (
+        bool(candidate.get("fits"))
+        and bool(candidate.get("line_of_sight"))
+        and (candidate.get("path_length") is not None)
     )
 
 
@@ -55,10 +57,15 @@ class Photograph(ActionSkill):
 
     def make_goal(self) -> dict[str, Any] | None:
         if self.queue is None:
-            answer = self.backend.call("view_poses", {
-                "target": list(self.xy), "radius": float(self.args["radius"]),
-                "candidates": int(self.args["candidates"]), "size": self.size,
-            })
+            answer = self.backend.call(
+                "view_poses",
+                {
+                    "target": list(self.xy),
+                    "radius": float(self.args["radius"]),
+                    "candidates": int(self.args["candidates"]),
+                    "size": self.size,
+                },
+            )
             found = answer.get("candidates", [])
             self.queue = [c["pose"] for c in found if usable(c)]
             self.ctx.record("view_candidates", self.name, total=len(found), usable=len(self.queue))
@@ -93,18 +100,27 @@ class Photograph(ActionSkill):
         return Status.SUCCESS
 
 
-Photograph.manifest = register(Manifest(
-    name="photograph",
-    doc="Drive to the nearest (by path) pose that sees the target and save a photo of it.",
-    args=(
-        Arg("target", "target", doc="obstacle record {id, x, y, size} or a point [x, y]", unit="m"),
-        Arg("radius", "float", 1.0, "distance of the camera pose from the target", "m", 0.3, 3.0),
-        Arg("candidates", "int", 10, "candidate poses on the circle", None, 1, 72),
-        Arg("tolerance", "float", 0.1, "reached within this of the pose", "m", 0.02, 0.5),
-        Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-        Arg("output", "str", "", "blackboard variable for {photo, pose}"),
-    ),
-    outputs=("photo", "pose"),
-    failure_reasons=("no_view", "unreachable", "blocked", "timeout", "backend_lost"),
-    factory=Photograph,
-))
+Photograph.manifest = register(
+    Manifest(
+        name="photograph",
+        doc="Drive to the nearest (by path) pose that sees the target and save a photo of it.",
+        args=(
+            Arg(
+                "target",
+                "target",
+                doc="obstacle record {id, x, y, size} or a point [x, y]",
+                unit="m",
+            ),
+            Arg(
+                "radius", "float", 1.0, "distance of the camera pose from the target", "m", 0.3, 3.0
+            ),
+            Arg("candidates", "int", 10, "candidate poses on the circle", None, 1, 72),
+            Arg("tolerance", "float", 0.1, "reached within this of the pose", "m", 0.02, 0.5),
+            Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+            Arg("output", "str", "", "blackboard variable for {photo, pose}"),
+        ),
+        outputs=("photo", "pose"),
+        failure_reasons=("no_view", "unreachable", "blocked", "timeout", "backend_lost"),
+        factory=Photograph,
+    )
+)

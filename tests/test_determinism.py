@@ -14,13 +14,22 @@ def _strip(report: dict) -> dict:
 
 
 def test_two_runs_with_one_seed_give_the_same_report(tmp_path: Path) -> None:
-    args = ("run", "missions/route.yaml", "--seed", "7", "--param", "route=[[1.0, -2.3], [2.75, -0.8]]")
+    args = (
+        "run",
+        "missions/route.yaml",
+        "--seed",
+        "7",
+        "--param",
+        "route=[[1.0, -2.3], [2.75, -0.8]]",
+    )
     first = eva(*args, "--report", str(tmp_path / "a"))
     second = eva(*args, "--report", str(tmp_path / "b"))
     assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
     a, b = read_json(tmp_path / "a" / "report.json"), read_json(tmp_path / "b" / "report.json")
     assert _strip(a) == _strip(b)
-    assert read_json(tmp_path / "a" / "sim_truth.json") == read_json(tmp_path / "b" / "sim_truth.json")
+    assert read_json(tmp_path / "a" / "sim_truth.json") == read_json(
+        tmp_path / "b" / "sim_truth.json"
+    )
 
 
 def test_another_seed_gives_another_run(tmp_path: Path) -> None:

@@ -58,7 +58,10 @@ def test_cancelled_goal_stops_the_robot_within_half_a_second(sim_process, backen
     backend = backend_of(sim_process())
     goal_id, _ = backend.send_goal("navigate", {"pose": [2.75, -0.8]})
     _step(backend, 3.0)
-    assert abs(backend.snapshot["velocity"]["linear"]) + abs(backend.snapshot["velocity"]["angular"]) > 0
+    assert (
+        abs(backend.snapshot["velocity"]["linear"]) + abs(backend.snapshot["velocity"]["angular"])
+        > 0
+    )
     backend.cancel_goal("navigate", goal_id)
     snapshot = _step(backend, 0.5)
     assert snapshot["velocity"] == {"linear": 0.0, "angular": 0.0}
@@ -73,8 +76,16 @@ def test_kidnapped_robot_is_reported_and_localisation_recovers(sim_process, back
     for _ in range(400):
         snapshot = backend.advance(0.1)
         spreads.append(snapshot["localisation"]["spread"])
-        if math.dist(backend.pose[:2], (2.5, -1.5)) < 0.3 and not snapshot["localisation"]["diverged"]:
+        if (
+            math.dist(backend.pose[:2], (2.5, -1.5)) < 0.3
+            and not snapshot["localisation"]["diverged"]
+        ):
             break
-        if backend.goal_status(goal_id) and backend.goal_status(goal_id)["status"] != protocol.EXECUTING:
+        if (
+            backend.goal_status(goal_id)
+            and backend.goal_status(goal_id)["status"] != protocol.EXECUTING
+        ):
             goal_id, _ = backend.send_goal("rotate", {"angle": 6.0, "speed": 0.8})
-    assert math.dist(backend.pose[:2], (2.5, -1.5)) < 0.3, f"estimate {backend.pose}, spreads {spreads[-5:]}"
+    assert math.dist(backend.pose[:2], (2.5, -1.5)) < 0.3, (
+        f"estimate {backend.pose}, spreads {spreads[-5:]}"
+    )

@@ -1,13 +1,22 @@
 """Mission file -> py_trees tree: the loader's marked nodes, checked against manifests.
 
 The compiler walks the marked YAML tree once; every problem becomes a ``Diagnostic``
-(``FILE:LINE:COL: message``) and all of them are reported together. Nodes are
-single-key mappings; composites and the language's own nodes are built by
-``NODE_BUILDERS``, every other key must be a registered skill.
+(``FILE:LINE:COL: message``) and all of them are reported together, sorted by position.
+A node is a mapping with exactly one *type* key (a language node from
+``NODE_BUILDERS`` or a registered skill) plus optional modifiers: ``name`` (a readable
+base name), ``on_failure`` (a failure policy) and, for ``use``/``include``, ``with``.
+
+Names: ``$name`` that is a parameter (the subtree's own first, then its file's mission
+parameters) is substituted at compile time; any other ``$name`` is a ``Ref`` read from
+the blackboard at run time and must be defined somewhere in the mission (a skill's
+``output:``, a ``set`` variable, a ``for_each`` variable, or a built-in). Expressions
+(``check``, ``when``, ``log`` templates) follow the same rule for their free names.
+The language's own nodes are built in :mod:`eva_missions.language.builders`.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,19 +25,57 @@ from typing import Any
 import py_trees
 
 from eva_missions.language.errors import Diagnostic, MissionError
-from eva_missions.language.values import Ref, parse_ref
+from eva_missions.language.expressions import (
+    Expression,
+    ExpressionError,
+    Template,
+    parse_expression,
+    parse_template,
+)
+from eva_missions.language.params import ParamSpec, is_typed, typed_spec
+from eva_missions.language.values import Ref, ResolveError, parse_ref
 from eva_missions.language.yaml_loader import MapNode, Node, ScalarNode, SeqNode, load_yaml
 from eva_missions.manifest import Manifest, check_value, skill_registry
 
-MISSION_KEYS = ("mission", "description", "params", "root")
+MISSION_KEYS = (
+    "mission", "description", "params", "teleop_override", "guards", "triggers", "subtrees",
+    "root",
+)
+SUBTREE_KEYS = ("params", "root", "description")
+MODIFIERS = ("name", "on_failure", "with")
+BUILTIN_NAMES = frozenset({"battery", "robot", "time", "last_failure", "outcome"})
+"""Names every mission may read: robot state from the backend, and failure bookkeeping."""
+MAX_NODE_DEPTH = 120
+"""Deepest nesting of nodes (through subtrees and includes) the compiler accepts."""
+MAX_INCLUDE_DEPTH = 16
+NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
+
+
+class Placeholder(Ref):
+    """Stands for a parameter whose value is missing or wrong (already reported): nodes
+    that need a literal accept it silently, so one mistake gives one message."""
 
 
 @dataclass
 class Mission:
+    """What the executive needs besides the tree; ``guards``/``triggers`` as plain data."""
+
     name: str
     path: Path
     description: str = ""
     params: dict[str, Any] = field(default_factory=dict)
+    teleop_override: bool = False
+    guards: list[dict[str, Any]] = field(default_factory=list)
+    triggers: list[dict[str, Any]] = field(default_factory=list)
+    param_specs: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -41,13 +88,34 @@ class CompiledMission:
         return self.tree.root
 
 
-Builder = Callable[["Compiler", Node, str], "py_trees.behaviour.Behaviour | None"]
+@dataclass
+class Param:
+    spec: ParamSpec
+    default: Any  # REQUIRED when it has none
+    node: Node
+
+
+@dataclass
+class Unit:
+    """One mission file as a source of nodes: its parameters and subtrees."""
+
+    path: Path
+    doc: MapNode
+    params: dict[str, Param]
+    subtrees: dict[str, MapNode]
+    bound: dict[str, Any] = field(default_factory=dict)  # its mission params' values
+
+
+Builder = Callable[["Compiler", Node, str, str], "py_trees.behaviour.Behaviour | None"]
 NODE_BUILDERS: dict[str, Builder] = {}
 
 
-def node_builder(name: str) -> Callable[[Builder], Builder]:
+def node_builder(*names: str) -> Callable[[Builder], Builder]:
+    """Register a builder ``fn(compiler, body, kind, name)`` for node types ``names``."""
+
     def register(fn: Builder) -> Builder:
-        NODE_BUILDERS[name] = fn
+        for name in names:
+            NODE_BUILDERS[name] = fn
         return fn
 
     return register
@@ -60,35 +128,76 @@ class Compiler:
         self.overrides = dict(overrides or {})
         self.registry: dict[str, Manifest] = skill_registry()
         self.diagnostics: list[Diagnostic] = []
-        self.params: dict[str, Any] = {}
+        self.params: dict[str, Any] = {}  # the current scope's parameter values
+        self.unit: Unit | None = None
+        self.known_vars: set[str] = set(BUILTIN_NAMES)
+        self.names_to_check: list[tuple[Node, str, str]] = []  # (where, name, "ref"|"expr")
+        self.outcome_sets: list[set[str]] = []  # custom outcomes written, per open state
+        self.include_stack: list[Path] = []
+        self.subtree_stack: list[tuple[Path, str]] = []
+        self.used_subtrees: set[tuple[Path, str]] = set()
         self._names: dict[str, int] = {}
+        self._depth = 0
 
     # -- entry point ------------------------------------------------------------------------
     def compile(self) -> CompiledMission:
         doc = load_yaml(self.path)  # raises MissionError on YAML faults
         if not isinstance(doc, MapNode):
             raise doc.error("a mission file must be a mapping with 'mission' and 'root'")
+        self.include_stack = [self.path.resolve()]
         self._check_keys(doc, MISSION_KEYS, "mission file")
         name = self._mission_name(doc)
-        self.params = self._params(doc)
+        unit = self.load_unit(doc, self.path)
+        unit.bound = self.bind_params(unit.params, None, doc, overrides=self.overrides)
+        self.unit, self.params = unit, dict(unit.bound)
         root_node = doc.get("root")
         root = None
         if root_node is None:
             self.error(doc, "missing 'root' (the mission's top node)")
         else:
             root = self.build(root_node)
+        from eva_missions.language.builders import build_guards
+
+        guards, guard_records = build_guards(self, doc.get("guards"))
+        self._check_unused_subtrees(unit)
+        teleop = self._teleop(doc)
+        triggers = self._triggers(doc)
+        self._check_names()
         if self.diagnostics:
-            raise MissionError(self.diagnostics)
+            raise MissionError(self._sorted_diagnostics())
         assert root is not None
+        root = self._wrap(root, guards, teleop)
         description = doc.get("description")
         mission = Mission(
-            name, self.path, str(description.to_python()) if description else "", self.params
+            name, self.path, str(description.to_python()) if description else "",
+            dict(unit.bound), teleop, guard_records, triggers,
+            {k: p.spec.to_record() for k, p in unit.params.items()},
         )
         return CompiledMission(mission, py_trees.trees.BehaviourTree(root))
 
+    def _wrap(
+        self, root: py_trees.behaviour.Behaviour, guards: list[Any], teleop: bool
+    ) -> py_trees.behaviour.Behaviour:
+        from eva_missions.nodes.guards import Guarded
+        from eva_missions.nodes.teleop import TeleopOverride
+
+        if guards:
+            root = Guarded(self.unique_name("guards"), root, guards)
+        if teleop:
+            root = TeleopOverride(self.unique_name("teleop_override"), root)
+        return root
+
     # -- diagnostics ---------------------------------------------------------------------------
-    def error(self, node: Node, message: str) -> None:
-        self.diagnostics.append(node.diagnostic(message))
+    def error(self, node: Node | None, message: str) -> None:
+        if node is None:
+            self.diagnostics.append(Diagnostic(self.file, 1, 1, message))
+        else:
+            self.diagnostics.append(node.diagnostic(message))
+
+    def _sorted_diagnostics(self) -> list[Diagnostic]:
+        unique = [Diagnostic(d.file, d.line, d.col, _one_line(d.message))
+                  for d in dict.fromkeys(self.diagnostics)]
+        return sorted(unique, key=lambda d: (d.file != self.file, d.file, d.line, d.col))
 
     def _check_keys(self, node: MapNode, allowed: tuple[str, ...], what: str) -> None:
         for key in node.keys():
@@ -109,28 +218,117 @@ class Compiler:
             return self.path.stem
         return node.value
 
-    def _params(self, doc: MapNode) -> dict[str, Any]:
-        params: dict[str, Any] = {}
-        node = doc.get("params")
+    def _teleop(self, doc: MapNode) -> bool:
+        node = doc.get("teleop_override")
+        if node is None:
+            return False
+        if not isinstance(node, ScalarNode) or not isinstance(node.value, bool):
+            self.error(node, "'teleop_override' must be true or false")
+            return False
+        return node.value
+
+    def _triggers(self, doc: MapNode) -> list[dict[str, Any]]:
+        node = doc.get("triggers")
+        if node is None:
+            return []
+        if not isinstance(node, SeqNode) or not all(isinstance(i, MapNode) for i in node):
+            self.error(node, "'triggers' must be a list of mappings")
+            return []
+        return [item.to_python() for item in node]
+
+    def load_unit(self, doc: MapNode, path: Path) -> Unit:
+        """Parameters and subtrees of one file (the header checks; nodes come later)."""
+        params = self.param_specs(doc.get("params"))
+        subtrees: dict[str, MapNode] = {}
+        node = doc.get("subtrees")
         if node is not None and not isinstance(node, MapNode):
-            self.error(node, "'params' must be a mapping of name: value")
+            self.error(node, "'subtrees' must be a mapping of name: {params, root}")
         elif node is not None:
-            for key, value in node.items():
-                params[key] = value.to_python()
-        for key, value in self.overrides.items():
-            if key not in params:
-                known = ", ".join(params) or "none"
-                self.diagnostics.append(
-                    Diagnostic(
-                        self.file,
-                        1,
-                        1,
-                        f"--param {key}: the mission has no parameter '{key}' (parameters: {known})",
-                    )
-                )
-            else:
-                params[key] = value
+            for key, body in node.items():
+                if not NAME_PATTERN.match(key):
+                    self.error(node.key_node(key), f"subtree name '{key}' must be an identifier")
+                if not isinstance(body, MapNode):
+                    self.error(body, f"subtree '{key}' must be a mapping with 'root'")
+                    continue
+                self._check_keys(body, SUBTREE_KEYS, f"subtree '{key}'")
+                if body.get("root") is None:
+                    self.error(body, f"subtree '{key}' needs a 'root' node")
+                    continue
+                subtrees[key] = body
+        return Unit(path, doc, params, subtrees)
+
+    def param_specs(self, node: Node | None) -> dict[str, Param]:
+        """``params:`` entries -> specs with defaults; problems go to the diagnostics."""
+        params: dict[str, Param] = {}
+        if node is None:
+            return params
+        if not isinstance(node, MapNode):
+            self.error(node, "'params' must be a mapping of name: value")
+            return params
+        for key, value_node in node.items():
+            if not NAME_PATTERN.match(key):
+                self.error(node.key_node(key), f"parameter name '{key}' must be an identifier")
+                continue
+            value = value_node.to_python()
+            if not is_typed(value):
+                params[key] = Param(ParamSpec(key, None), value, value_node)
+                continue
+            spec, problem = typed_spec(key, value)
+            if spec is None:
+                self.error(value_node, problem or "bad parameter")
+                continue
+            default = REQUIRED if spec.required else value["default"]
+            if default is not REQUIRED:
+                problem = spec.check(default)
+                if problem:
+                    assert isinstance(value_node, MapNode)
+                    self.error(value_node.get("default"), f"default of parameter {problem}")
+            params[key] = Param(spec, default, value_node)
         return params
+
+    def bind_params(
+        self, params: dict[str, Param], with_node: Node | None, where: Node,
+        overrides: dict[str, Any] | None = None, what: str = "the mission",
+    ) -> dict[str, Any]:
+        """Values for ``params``: defaults, then ``with:`` (caller's scope) or overrides."""
+        values = {k: p.default for k, p in params.items()}
+        if overrides is not None:
+            for key, value in overrides.items():
+                if key not in params:
+                    known = ", ".join(params) or "none"
+                    self.error(None, f"--param {key}: the mission has no parameter '{key}' "
+                                     f"(parameters: {known})")
+                    continue
+                problem = params[key].spec.check(value)
+                if problem:
+                    self.error(None, f"--param {key}: {problem}")
+                    continue
+                values[key] = value
+        if with_node is not None:
+            if not isinstance(with_node, MapNode):
+                self.error(with_node, "'with' must be a mapping of parameter: value")
+            else:
+                for key, node in with_node.items():
+                    if key not in params:
+                        known = ", ".join(params) or "none"
+                        self.error(with_node.key_node(key),
+                                   f"{what} has no parameter '{key}' (parameters: {known})")
+                        continue
+                    value = self.value(node)
+                    if not contains_ref(value):
+                        problem = params[key].spec.check(value)
+                        if problem:
+                            self.error(node, problem)
+                            values[key] = Placeholder(key)
+                            continue
+                    values[key] = value
+        for key, value in values.items():
+            if value is REQUIRED:
+                how = "--param" if overrides is not None else "'with'"
+                self.error(where if overrides is None else params[key].node,
+                           f"{what} needs parameter '{key}' (give it with {how})")
+                values[key] = Ref(key)
+        return values
 
     # -- nodes -------------------------------------------------------------------------------------
     def unique_name(self, base: str) -> str:
@@ -139,30 +337,81 @@ class Compiler:
         return base if count == 1 else f"{base}_{count}"
 
     def build(self, node: Node) -> py_trees.behaviour.Behaviour | None:
-        if not isinstance(node, MapNode) or len(node) != 1:
+        """One node (with its modifiers), or None after reporting why it cannot be built."""
+        self._depth += 1
+        try:
+            if self._depth > MAX_NODE_DEPTH:
+                self.error(node, f"nodes nested too deeply (more than {MAX_NODE_DEPTH} levels)")
+                return None
+            return self._build(node)
+        finally:
+            self._depth -= 1
+
+    def _build(self, node: Node) -> py_trees.behaviour.Behaviour | None:
+        if not isinstance(node, MapNode) or len(node) == 0:
             self.error(
                 node,
-                "a node must be a mapping with exactly one key (its type), e.g. 'navigate: {goal: [1, 2]}'",
+                "a node must be a mapping with exactly one key (its type), "
+                "e.g. 'navigate: {goal: [1, 2]}'",
             )
             return None
-        kind, body = next(node.items())
-        builder = NODE_BUILDERS.get(kind)
-        if builder is not None:
-            return builder(self, body, kind)
-        manifest = self.registry.get(kind)
-        if manifest is None:
-            known = ", ".join(sorted([*NODE_BUILDERS, *self.registry]))
-            self.error(node.key_node(kind), f"unknown node '{kind}' (known: {known})")
+        kinds = [k for k in node.keys() if k not in MODIFIERS]
+        if len(kinds) != 1:
+            found = ", ".join(kinds) if kinds else "only " + ", ".join(node.keys())
+            self.error(node, f"a node must have exactly one type key (found: {found})")
             return None
-        return self.build_skill(manifest, body)
+        kind = kinds[0]
+        body = node.get(kind)
+        assert body is not None
+        with_key = node.key_node("with")
+        if with_key is not None and kind not in ("use", "include"):
+            self.error(with_key, "'with' only goes with 'use' or 'include'")
+        label = self._label(node)
+        builder = NODE_BUILDERS.get(kind)
+        behaviour: py_trees.behaviour.Behaviour | None
+        if builder is not None:
+            name = "" if kind in ("use", "include") else self.unique_name(label or kind)
+            self._with = node.get("with")
+            behaviour = builder(self, body, kind, name)
+        else:
+            manifest = self.registry.get(kind)
+            if manifest is None:
+                known = ", ".join(sorted([*NODE_BUILDERS, *self.registry]))
+                self.error(node.key_node(kind), f"unknown node '{kind}' (known: {known})")
+                return None
+            behaviour = self.build_skill(manifest, body, self.unique_name(label or kind))
+        policy = node.get("on_failure")
+        if policy is not None:
+            from eva_missions.language.builders import wrap_policy
 
-    def build_skill(self, manifest: Manifest, body: Node) -> py_trees.behaviour.Behaviour | None:
+            behaviour = wrap_policy(self, policy, behaviour)
+        return behaviour
+
+    def _label(self, node: MapNode) -> str | None:
+        label = node.get("name")
+        if label is None:
+            return None
+        if not isinstance(label, ScalarNode) or not isinstance(label.value, str) \
+                or not NAME_PATTERN.match(label.value):
+            self.error(label, "'name' must be an identifier (letters, digits, _)")
+            return None
+        return label.value
+
+    def take_with(self) -> Node | None:
+        """The ``with:`` of the node being built (for ``use`` / ``include``)."""
+        node, self._with = getattr(self, "_with", None), None
+        return node
+
+    def build_skill(
+        self, manifest: Manifest, body: Node, name: str
+    ) -> py_trees.behaviour.Behaviour | None:
         if isinstance(body, ScalarNode) and body.value is None:
             body = MapNode(body.file, body.line, body.col, ())
         if not isinstance(body, MapNode):
             self.error(body, f"arguments of '{manifest.name}' must be a mapping")
             return None
         args: dict[str, Any] = {}
+        ok = True
         for key, value_node in body.items():
             arg = manifest.arg(key)
             if arg is None:
@@ -171,35 +420,35 @@ class Compiler:
                     body.key_node(key),
                     f"'{manifest.name}' has no argument '{key}' (arguments: {known})",
                 )
+                ok = False
                 continue
             value = self.value(value_node)
-            if not _contains_ref(value):
+            if not contains_ref(value):
                 problem = check_value(arg, value)
                 if problem:
                     self.error(value_node, problem)
+                    ok = False
                     continue
+            if key == "output" and isinstance(value, str) and value:
+                self.known_vars.add(value)
             args[key] = value
         for arg in manifest.args:
             if arg.required and arg.name not in args and body.get(arg.name) is None:
                 self.error(
                     body, f"'{manifest.name}' needs argument '{arg.name}' ({arg.doc or arg.type})"
                 )
+                ok = False
+        if not ok:
+            return None
         assert manifest.factory is not None
-        return manifest.factory(self.unique_name(manifest.name), args)
+        return manifest.factory(name, args)
 
+    # -- values, names and expressions ----------------------------------------------------------
     def value(self, node: Node) -> Any:
         """Plain data with ``$name`` parameters substituted and other ``$name`` as Refs."""
         if isinstance(node, ScalarNode):
             if isinstance(node.value, str) and node.value.startswith("$"):
-                ref = parse_ref(node.value)
-                if ref is None:
-                    self.error(
-                        node, f"'{node.value}' is not a valid reference ($name or $name.field)"
-                    )
-                    return None
-                if ref.name in self.params:
-                    return ref.lookup(self.params) if ref.path else self.params[ref.name]
-                return ref
+                return self._reference(node)
             return node.value
         if isinstance(node, SeqNode):
             return [self.value(item) for item in node]
@@ -207,38 +456,123 @@ class Compiler:
             return {key: self.value(value) for key, value in node.items()}
         return node.to_python()
 
-    def children(self, body: Node, kind: str) -> list[py_trees.behaviour.Behaviour]:
-        if not isinstance(body, SeqNode) or len(body) == 0:
-            self.error(body, f"'{kind}' needs a non-empty list of child nodes")
-            return []
-        built = [self.build(child) for child in body]
-        return [child for child in built if child is not None]
+    def _reference(self, node: ScalarNode) -> Any:
+        assert isinstance(node.value, str)
+        ref = parse_ref(node.value)
+        if ref is None:
+            self.error(node, f"'{node.value}' is not a valid reference ($name or $name.field)")
+            return None
+        if ref.name not in self.params:
+            self.names_to_check.append((node, ref.name, "ref"))
+            return ref
+        value = self.params[ref.name]
+        if isinstance(value, Placeholder):
+            return value
+        if isinstance(value, Ref):  # a subtree parameter bound to a blackboard variable
+            return Ref(value.name, value.path + ref.path)
+        if not ref.path:
+            return value
+        try:
+            return ref.lookup(self.params)
+        except ResolveError as exc:
+            self.error(node, str(exc))
+            return None
+
+    def expression(
+        self, node: Node, what: str, template: bool = False
+    ) -> tuple[Expression | Template | None, dict[str, Any]]:
+        """Parse an expression (or template) scalar; its parameter names become bindings."""
+        if not isinstance(node, ScalarNode) or node.value is None:
+            self.error(node, f"{what} must be {'text' if template else 'an expression'}")
+            return None, {}
+        source = node.text if not isinstance(node.value, str) else node.value
+        try:
+            parsed: Expression | Template = (
+                parse_template(source) if template else parse_expression(source)
+            )
+        except ExpressionError as exc:
+            col = node.col + (0 if node.plain else 1) + max((exc.column or 1) - 1, 0)
+            self.diagnostics.append(
+                Diagnostic(node.file, node.line, col, f"{what}: {exc.message}")
+            )
+            return None, {}
+        bindings: dict[str, Any] = {}
+        for name in sorted(parsed.names):
+            if name in self.params:
+                bindings[name] = self.params[name]
+            else:
+                self.names_to_check.append((node, name, "expr"))
+        return parsed, bindings
+
+    def _check_names(self) -> None:
+        for node, name, how in self.names_to_check:
+            if name in self.known_vars:
+                continue
+            if how == "ref":
+                self.error(node, f"'${name}' is not defined (not a parameter, subtree parameter, "
+                                 "for_each variable, skill output or set variable)")
+            else:
+                self.error(node, f"unknown name '{name}' in expression (not a parameter, "
+                                 "for_each variable, skill output, set variable or built-in)")
+
+    # -- subtrees and includes -------------------------------------------------------------------
+    def build_in(
+        self, unit: Unit, params: dict[str, Any], node: Node
+    ) -> py_trees.behaviour.Behaviour | None:
+        """Build ``node`` with ``unit``'s subtrees and ``params`` as the parameter scope."""
+        saved = (self.unit, self.params)
+        self.unit, self.params = unit, params
+        try:
+            return self.build(node)
+        finally:
+            self.unit, self.params = saved
+
+    def _check_unused_subtrees(self, unit: Unit) -> None:
+        """Subtrees never used are still checked, with their defaults."""
+        for name, body in unit.subtrees.items():
+            if (unit.path.resolve(), name) in self.used_subtrees:
+                continue
+            specs = self.param_specs(body.get("params"))
+            values = {k: (Placeholder(k) if p.default is REQUIRED else p.default)
+                      for k, p in specs.items()}
+            root = body.get("root")
+            assert root is not None
+            self.subtree_stack.append((unit.path.resolve(), name))
+            self.build_in(unit, {**unit.bound, **values}, root)
+            self.subtree_stack.pop()
 
 
-def _contains_ref(value: Any) -> bool:
-    if isinstance(value, Ref):
+def _one_line(message: str) -> str:
+    """Messages quote user text: keep them on one line whatever that text holds."""
+    return message.replace("\r", "\\r").replace("\n", "\\n").replace("\t", "\\t")
+
+
+def contains_placeholder(value: Any) -> bool:
+    if isinstance(value, Placeholder):
         return True
     if isinstance(value, list):
-        return any(_contains_ref(v) for v in value)
+        return any(contains_placeholder(v) for v in value)
     if isinstance(value, dict):
-        return any(_contains_ref(v) for v in value.values())
+        return any(contains_placeholder(v) for v in value.values())
     return False
 
 
-@node_builder("sequence")
-def _sequence(compiler: Compiler, body: Node, kind: str) -> py_trees.behaviour.Behaviour:
-    node = py_trees.composites.Sequence(compiler.unique_name(kind), memory=True)
-    node.add_children(compiler.children(body, kind))
-    return node
-
-
-@node_builder("fallback")
-def _fallback(compiler: Compiler, body: Node, kind: str) -> py_trees.behaviour.Behaviour:
-    node = py_trees.composites.Selector(compiler.unique_name(kind), memory=True)
-    node.add_children(compiler.children(body, kind))
-    return node
+def contains_ref(value: Any) -> bool:
+    if isinstance(value, Ref):
+        return True
+    if isinstance(value, list):
+        return any(contains_ref(v) for v in value)
+    if isinstance(value, dict):
+        return any(contains_ref(v) for v in value.values())
+    return False
 
 
 def compile_mission(path: str | Path, params: dict[str, Any] | None = None) -> CompiledMission:
-    """Compile a mission file; raises MissionError with every problem found."""
-    return Compiler(path, params).compile()
+    """Compile a mission file; raises MissionError with every problem found (never others)."""
+    try:
+        return Compiler(path, params).compile()
+    except RecursionError:
+        raise MissionError.at(str(path), 1, 1, "mission nested too deeply") from None
+
+
+from eva_missions.language import builders as _builders  # noqa: E402,F401  (registers nodes)

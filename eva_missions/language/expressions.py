@@ -239,7 +239,23 @@ def _parse(source: str, offset: int) -> Expression:
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise ExpressionError(f"invalid expression: {reason}") from None
     names = _Validator(body, lead).check(tree)
+    _reject_normalised_names(body, tree, lead)
     return Expression(source, frozenset(names), tree, lead)
+
+
+def _reject_normalised_names(body: str, tree: ast.AST, lead: int) -> None:
+    """Python folds identifiers to NFKC (``ª`` reads as ``a``): a name must be written as
+    it is looked up, or a mission would silently read another variable."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            name = node.id
+        elif isinstance(node, ast.Attribute):
+            name = node.attr
+        else:
+            continue
+        if not name.isascii() or name not in body:
+            column = lead + node.col_offset + 1
+            raise ExpressionError(f"name at column {column} must be plain ASCII", column)
 
 
 def _syntax_column(body: str, exc: SyntaxError) -> int:

@@ -44,7 +44,9 @@ def scope_of(ctx: MissionContext, bindings: dict[str, Any] | None) -> dict[str, 
 def record_failure(ctx: MissionContext, node: str, reason: str, detail: str = "") -> None:
     """Write a failure like a skill does (``<node>.reason``, ``last_failure``, an event)."""
     ctx.blackboard[f"{node}.reason"] = reason
-    ctx.blackboard["last_failure"] = {"node": node, "skill": None, "reason": reason, "detail": detail}
+    ctx.blackboard["last_failure"] = {
+        "node": node, "skill": None, "reason": reason, "detail": detail,
+    }
     ctx.record("node_failure", node, reason=reason, message=detail)
 
 

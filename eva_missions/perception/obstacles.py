@@ -9,13 +9,19 @@ occupied cells not in the original map dilated by a disc of 6 cells; closing and
 faults are kept on purpose (a single hit can make an obstacle, an obstacle closer to a
 wall than the dilation is erased, the centroid of the seen face is biased toward the
 robot, obstacles that stop being seen are dropped) so that it stays a faithful baseline.
+One implementation artefact is not kept: ``cv2.morphologyEx`` with a 2 x 2 kernel moves
+the mask one cell toward +x, +y per closing or opening (0.14 m for both, see
+:func:`square_morphology`); ``BaselineParams.opencv_even_kernel_shift`` restores it.
+The original had no removed-object detection, and the baseline reports none.
 
 :class:`ExpectedRangeDetector` -- the better method:
 
 1. Scans are integrated only while the pose is certain (``pose_std`` and
    ``angular_speed`` small), and each scan's pose is first aligned to the original map
    (a few Gauss-Newton steps on a distance field of the map's walls, robust weights, a
-   weak prior on the estimate), which removes most of a few-cm pose error.
+   weak prior on the estimate), which removes most of a few-cm pose error. A scan whose
+   beams pass through many mapped walls at that pose (a wrong alignment, or a pose too
+   far off) is tried at the unaligned estimate and dropped if that fails too.
 2. Each beam is compared with the range expected from the original map at that pose. A
    return much shorter than expected (``margin_abs + margin_rel * expected``) whose end
    point lies more than ``wall_clearance`` from every mapped wall is *new evidence*.
@@ -54,6 +60,7 @@ from eva_missions.perception.occupancy import (
     LogOddsGrid,
     Pose,
     UniqueCells,
+    as_ranges,
     beam_angles,
     trace_scan,
 )
@@ -248,8 +255,13 @@ class BaselineDetector:
         self.params = params or BaselineParams()
         p = self.params
         self.grid = LogOddsGrid(
-            static, p.p_hit, p.p_miss, p.clamp, p.occupied_threshold,
-            trace_no_return=p.trace_no_return, range_min=p.range_min,
+            static,
+            p.p_hit,
+            p.p_miss,
+            p.clamp,
+            p.occupied_threshold,
+            trace_no_return=p.trace_no_return,
+            range_min=p.range_min,
         )
         kernel = disc_kernel(p.dilation_radius_cells)
         self.static_dilated = cv2.dilate(static.occupied.astype(np.uint8), kernel) > 0
@@ -264,7 +276,7 @@ class BaselineDetector:
     def integrate(
         self,
         pose: Pose,
-        ranges: Sequence[float] | np.ndarray,
+        ranges: Sequence[float | None] | np.ndarray,
         angle_min: float,
         angle_increment: float,
         range_max: float,
@@ -308,15 +320,17 @@ class BaselineDetector:
         cells = inside > 0
         pts = contour.reshape(-1, 2)
         return DetectedObstacle(
-            id=0, x=x, y=y, size=length, width=width, length=length,
+            id=0,
+            x=x,
+            y=y,
+            size=length,
+            width=width,
+            length=length,
             outline=_cells_to_world(self.static, pts[:, 0], pts[:, 1]),
             scans=int(self.grid.hits[cells].max(initial=0)),
-            confidence=float(prob[cells].mean()) if cells.any() else 0.0, shape="blob",
+            confidence=float(prob[cells].mean()) if cells.any() else 0.0,
+            shape="blob",
         )
-
-    def removal_counts(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-cell (scans passed through, scans hit), for :func:`removed_objects`."""
-        return self.grid.misses, self.grid.hits
 
     def reset(self) -> None:
         self.grid.reset()
@@ -349,6 +363,9 @@ class ExpectedRangeParams:
     align_max_shift: float = 0.20  # larger corrections are not trusted
     align_max_turn: float = 0.10
     align_min_beams: int = 30
+    # a scan whose beams go through mapped walls this often (share of returns) has a
+    # wrong pose: it is tried at the unaligned estimate, then dropped
+    max_see_through: float = 0.15
     wall_offset_cells: float = 0.0  # where a wall surface lies in its cell (see MapField)
     # beam test
     margin_abs: float = 0.15
@@ -432,18 +449,16 @@ def align_scan(
     p0 = np.array([float(pose[0]), float(pose[1]), float(pose[2])])
     ok = np.isfinite(ranges) & (ranges >= params.range_min)
     r, a_rel = ranges[ok], rel_angles[ok]
-    prior = np.diag(
-        [1.0 / params.align_prior_xy**2] * 2 + [1.0 / params.align_prior_yaw**2]
-    ) * (params.align_huber**2)
+    prior = np.diag([1.0 / params.align_prior_xy**2] * 2 + [1.0 / params.align_prior_yaw**2]) * (
+        params.align_huber**2
+    )
     x = p0.copy()
-    n_in = 0
     for _ in range(params.align_iterations):
         a = x[2] + a_rel
         ca, sa = np.cos(a), np.sin(a)
         f, gx, gy = field_.sample(x[0] + r * ca, x[1] + r * sa)
         inlier = np.abs(f) < params.align_inlier
-        n_in = int(inlier.sum())
-        if n_in < params.align_min_beams:
+        if int(inlier.sum()) < params.align_min_beams:
             return (float(p0[0]), float(p0[1]), float(p0[2])), False
         af = np.abs(f[inlier])
         w = np.where(af <= params.align_huber, 1.0, params.align_huber / np.maximum(af, 1e-12))
@@ -465,7 +480,9 @@ class ExpectedRangeDetector:
 
     State kept per cell (``(height, width)`` int32): ``new_hits`` (scans with new
     evidence ending in the cell), ``passes`` (scans with a beam through it, beyond
-    ``pass_tolerance`` of its return) and ``hits_all`` (scans with any return in it).
+    ``pass_tolerance`` of its return), ``hits_all`` (scans with any return in it) and
+    ``removal_passes`` (scans with a beam that went clearly farther than the map allows
+    and passed through this cell as the first solid cell of the map on its way).
     ``grid`` is a log-odds grid of the same scans (aligned poses), for outlines.
     """
 
@@ -483,8 +500,10 @@ class ExpectedRangeDetector:
         self.new_hits = np.zeros(shape, np.int32)
         self.passes = np.zeros(shape, np.int32)
         self.hits_all = np.zeros(shape, np.int32)
-        self.scans_skipped = 0
-        self.scans_aligned = 0
+        self.removal_passes = np.zeros(shape, np.int32)
+        self.scans_skipped = 0  # pose uncertain or turning
+        self.scans_rejected = 0  # contradicted the map at every pose tried
+        self.scans_aligned = 0  # integrated at the map-aligned pose
         self.last_pose: tuple[float, float, float] | None = None
         self._unique = UniqueCells(static.width * static.height)
         self._points: list[np.ndarray] = []
@@ -501,7 +520,7 @@ class ExpectedRangeDetector:
     def integrate(
         self,
         pose: Pose,
-        ranges: Sequence[float] | np.ndarray,
+        ranges: Sequence[float | None] | np.ndarray,
         angle_min: float,
         angle_increment: float,
         range_max: float,
@@ -513,18 +532,56 @@ class ExpectedRangeDetector:
         if not _pose_certain(pose_std, angular_speed, p.max_pose_std, p.max_angular_speed):
             self.scans_skipped += 1
             return
-        r = np.asarray(ranges, dtype=np.float64).ravel()
+        r = as_ranges(ranges)
+        chosen = self._consistent_trace(pose, r, angle_min, angle_increment, range_max)
+        if chosen is None:
+            self.scans_rejected += 1
+            return
+        used, trace, through, keep = chosen
+        self.last_pose = used
+        self.grid.integrate_trace(trace)
+        self._count(trace, self._new_evidence(trace, used, range_max), used)
+        # Only the first mapped cell a beam went through: the one it should have hit. Cells
+        # behind a wall's surface are never hit, so a few scans at a bad pose would
+        # otherwise make them look removed.
+        rows = np.flatnonzero(through)
+        first = trace.flat[rows, np.argmax(keep[rows], axis=1)]
+        self.removal_passes.reshape(-1)[self._unique.unique(first)] += 1
+
+    def _consistent_trace(
+        self,
+        pose: Pose,
+        r: np.ndarray,
+        angle_min: float,
+        angle_increment: float,
+        range_max: float,
+    ) -> tuple[tuple[float, float, float], BeamTrace, np.ndarray, np.ndarray] | None:
+        """The scan traced at the map-aligned pose, else at the estimate, whichever first
+        puts at most ``max_see_through`` of its returns through mapped walls; None if
+        neither does. Returns (pose used, trace, see-through beams, their solid steps)."""
+        p = self.params
+        candidates = [(float(pose[0]), float(pose[1]), float(pose[2]))]
         if p.align_to_map:
             rel = beam_angles(0.0, r.size, angle_min, angle_increment)
             hit = np.isfinite(r) & (r < range_max)
-            pose, accepted = align_scan(self.field, pose, np.where(hit, r, np.nan), rel, p)
-            self.scans_aligned += int(accepted)
-        self.last_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
-        trace = trace_scan(
-            self.static, pose, r, angle_min, angle_increment, range_max, range_min=p.range_min
-        )
-        self.grid.integrate_trace(trace)
-        self._count(trace, self._new_evidence(trace, pose, range_max), pose)
+            aligned, accepted = align_scan(self.field, pose, np.where(hit, r, np.nan), rel, p)
+            if accepted:
+                candidates.insert(0, aligned)
+        for k, candidate in enumerate(candidates):
+            trace = trace_scan(
+                self.static,
+                candidate,
+                r,
+                angle_min,
+                angle_increment,
+                range_max,
+                range_min=p.range_min,
+            )
+            through, keep = self._see_through(trace, candidate, range_max)
+            if through.sum() <= p.max_see_through * max(int(trace.hit.sum()), 1):
+                self.scans_aligned += int(len(candidates) == 2 and k == 0)
+                return candidate, trace, through, keep
+        return None
 
     def expected_ranges(self, pose: Pose, angles: np.ndarray, range_max: float) -> np.ndarray:
         """Range at which each beam (map-frame ``angles``) would meet the original map.
@@ -561,7 +618,28 @@ class ExpectedRangeDetector:
             new[new] = trace.ranges[new] < limit
         return new
 
+    def _see_through(
+        self, trace: BeamTrace, pose: Pose, range_max: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Beams that went through cells the original map has solid, and those cells.
+
+        Returns (bool per beam, bool per traced step). A beam counts only when it went
+        clearly farther than the map allows (``margin_abs`` + ``margin_rel`` x the
+        expected range), so a digital line grazing a wall does not. Many such beams mean
+        a wrong pose (or a large removed object); a few, what was removed from the map.
+        """
+        p = self.params
+        keep = self.solid.reshape(-1)[np.maximum(trace.flat, 0)] & trace.inside
+        keep &= trace.along < np.where(trace.hit, trace.ranges - p.pass_tolerance, np.inf)[:, None]
+        beams = keep.any(axis=1)
+        if beams.any():
+            expected = self.expected_ranges(pose, trace.angles[beams], range_max)
+            far = trace.ranges[beams] > expected + p.margin_abs + p.margin_rel * expected
+            beams[beams] = far
+        return beams, keep
+
     def _count(self, trace: BeamTrace, new: np.ndarray, pose: Pose) -> None:
+        """Per-scan counts (each cell at most once a scan) and the new evidence points."""
         uniq = self._unique
         end_flat = trace.flat[trace.is_end]
         end_inside = trace.inside[trace.is_end]
@@ -573,10 +651,15 @@ class ExpectedRangeDetector:
         self.passes.reshape(-1)[passes] += 1
         if new.any():
             n = int(new.sum())
-            chunk = np.column_stack([
-                trace.end_x[new], trace.end_y[new], np.full(n, float(pose[0])),
-                np.full(n, float(pose[1])), np.full(n, float(self.grid.scans)),
-            ])
+            chunk = np.column_stack(
+                [
+                    trace.end_x[new],
+                    trace.end_y[new],
+                    np.full(n, float(pose[0])),
+                    np.full(n, float(pose[1])),
+                    np.full(n, float(self.grid.scans)),
+                ]
+            )
             self._points.append(chunk)
             self._n_points += n
             while self._n_points > self.params.max_points and len(self._points) > 1:
@@ -603,24 +686,32 @@ class ExpectedRangeDetector:
         plab[inb] = grown[iy[inb], ix[inb]].astype(np.int64)
         flat = labels.ravel()
         found, cells_of = [], []
+        reported = np.zeros(int(flat.max(initial=0)) + 1, dtype=bool)
         for k in np.unique(flat[flat > 0]):
-            obstacle = self._obstacle(pts[plab == k], np.flatnonzero(flat == k))
+            cells = np.flatnonzero(flat == k)
+            obstacle = self._obstacle(pts[plab == k], cells)
             if obstacle is not None:
                 found.append(obstacle)
-                cells_of.append(np.flatnonzero(flat == k))
+                cells_of.append(cells)
+                reported[k] = True
         current = self._tracker.update(found)
         for obstacle, cells in zip(found, cells_of, strict=True):
             self._track_cells[obstacle.id] = cells
         seen_now = {o.id for o in found}
         for obstacle in current:
-            if obstacle.id not in seen_now and self._went_away(obstacle.id):
+            if obstacle.id not in seen_now and self._stale(obstacle.id, reported[flat]):
                 self._tracker.drop(obstacle.id)
+                self._track_cells.pop(obstacle.id, None)
         return [o for o in current if o.id in self._tracker.tracks]
 
-    def _went_away(self, track_id: int) -> bool:
+    def _stale(self, track_id: int, reported_cells: np.ndarray) -> bool:
+        """A kept obstacle not detected now: gone (beams pass where it was) or absorbed
+        (its cells belong to an obstacle detected now, e.g. after two pieces merged)."""
         cells = self._track_cells.get(track_id)
         if cells is None or cells.size == 0:
             return False
+        if np.any(reported_cells[cells]):
+            return True
         nh = float(self.new_hits.reshape(-1)[cells].sum())
         npass = float(self.passes.reshape(-1)[cells].sum())
         return nh / max(nh + npass, 1.0) < self.params.drop_hit_ratio
@@ -636,8 +727,16 @@ class ExpectedRangeDetector:
         support = 1.0 - 0.5 ** (scans / p.min_scans)
         confidence = support * min(1.0, 2.0 * nh / max(nh + npass, 1.0))
         return DetectedObstacle(
-            id=0, x=fit.x, y=fit.y, size=fit.length, width=fit.width, length=fit.length,
-            outline=fit.outline, scans=scans, confidence=confidence, shape=fit.shape,
+            id=0,
+            x=fit.x,
+            y=fit.y,
+            size=fit.length,
+            width=fit.width,
+            length=fit.length,
+            outline=fit.outline,
+            scans=scans,
+            confidence=confidence,
+            shape=fit.shape,
         )
 
     def _clusters(self) -> np.ndarray:
@@ -651,6 +750,7 @@ class ExpectedRangeDetector:
         return labels
 
     def _merge_unseen(self, labels: np.ndarray, n: int) -> np.ndarray:
+        """Relabel: components within ``merge_gap`` whose gap no beam saw through join."""
         gap = self.params.merge_gap / self.static.resolution
         rows, cols = np.nonzero(labels)
         lab = labels[rows, cols]
@@ -694,10 +794,10 @@ class ExpectedRangeDetector:
 
     def removal_counts(self) -> tuple[np.ndarray, np.ndarray]:
         """Per-cell (scans passed through, scans hit), for :func:`removed_objects`."""
-        return self.passes, self.hits_all
+        return self.removal_passes, self.hits_all
 
     def reset(self) -> None:
-        for a in (self.new_hits, self.passes, self.hits_all):
+        for a in (self.new_hits, self.passes, self.hits_all, self.removal_passes):
             a[:] = 0
         self.grid.reset()
         self._points, self._n_points = [], 0
@@ -729,32 +829,39 @@ def removed_objects(
     detector: BaselineDetector | ExpectedRangeDetector,
     min_passes: int = 5,
     max_hit_fraction: float = 0.1,
-    min_cells: int = 2,
+    min_cells: int = 4,
 ) -> list[dict[str, float]]:
     """Objects of the original map that beams now pass through.
 
-    Cells occupied in the original map that at least ``min_passes`` scans passed
-    through and that were hit in at most ``max_hit_fraction`` of the scans that
-    observed them, grouped into 8-connected groups (after a 3 x 3 closing) of at least
-    ``min_cells`` cells. Each group is ``{x, y, size, cells}``: centre of its cells, its
-    largest extent (m) and its cell count; largest first.
+    Cells occupied in the original map that at least ``min_passes`` scans went through
+    (as the first mapped cell on a beam that reached clearly farther than the map
+    allows, see :class:`ExpectedRangeDetector`) and that were hit in at most
+    ``max_hit_fraction`` of the scans that observed them, grouped into 8-connected groups
+    (after a 3 x 3 closing) of at least ``min_cells`` cells. Each group is
+    ``{x, y, size, cells}``: the centre of its cells, its largest extent (m) and its cell
+    count; largest first. A detector without such counts (the baseline) gives ``[]``.
     """
-    passes, hits = detector.removal_counts()
+    counts = getattr(detector, "removal_counts", None)
+    if counts is None:
+        return []
+    passes, hits = counts()
     static = detector.static
     mask = static.occupied & (passes >= min_passes) & (hits <= max_hit_fraction * (hits + passes))
     closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     n, labels = cv2.connectedComponents(closed, connectivity=8)
     out = []
-    res = static.resolution
     for k in range(1, n):
         rows, cols = np.nonzero((labels == k) & mask)
         if rows.size < min_cells:
             continue
         xs, ys = static.cell_to_world(cols, rows)
-        pts = np.column_stack([cols, rows]).astype(np.float32)
-        (_, _), (w, h), _ = cv2.minAreaRect(pts)
-        out.append({
-            "x": round(float(xs.mean()), 4), "y": round(float(ys.mean()), 4),
-            "size": round(float((max(w, h) + 1.0) * res), 4), "cells": int(rows.size),
-        })
+        (_, _), (w, h), _ = cv2.minAreaRect(np.column_stack([cols, rows]).astype(np.float32))
+        out.append(
+            {
+                "x": round(float(xs.mean()), 4),
+                "y": round(float(ys.mean()), 4),
+                "size": round(float((max(w, h) + 1.0) * static.resolution), 4),
+                "cells": int(rows.size),
+            }
+        )
     return sorted(out, key=lambda g: -g["size"])

@@ -73,6 +73,13 @@ class BeamTrace:
         return self.flat[keep]
 
 
+def as_ranges(ranges: Sequence[float | None] | np.ndarray) -> np.ndarray:
+    """A scan's ranges as a float64 array; ``None`` (JSON null, "no return") becomes inf."""
+    if isinstance(ranges, np.ndarray):
+        return ranges.astype(np.float64, copy=False).ravel()
+    return np.array([math.inf if v is None else v for v in ranges], dtype=np.float64)
+
+
 def beam_angles(yaw: float, n: int, angle_min: float, angle_increment: float) -> np.ndarray:
     """Map-frame bearing of each of ``n`` beams of a scan taken at heading ``yaw``."""
     return yaw + angle_min + angle_increment * np.arange(n)
@@ -81,7 +88,7 @@ def beam_angles(yaw: float, n: int, angle_min: float, angle_increment: float) ->
 def trace_scan(
     like: GridMap,
     pose: Pose,
-    ranges: Sequence[float] | np.ndarray,
+    ranges: Sequence[float | None] | np.ndarray,
     angle_min: float,
     angle_increment: float,
     range_max: float,
@@ -95,7 +102,7 @@ def trace_scan(
     misses when ``trace_no_return``, else dropped. NaN, negative and below-``range_min``
     ranges are dropped (the LDS-01 reports 0 for "no measurement").
     """
-    r = np.asarray(ranges, dtype=np.float64).ravel()
+    r = as_ranges(ranges)
     angles = beam_angles(float(pose[2]), r.size, angle_min, angle_increment)
     finite = np.isfinite(r)
     hit = finite & (r >= max(range_min, 1e-9)) & (r < range_max)
@@ -195,7 +202,7 @@ class LogOddsGrid:
     def integrate(
         self,
         pose: Pose,
-        ranges: Sequence[float] | np.ndarray,
+        ranges: Sequence[float | None] | np.ndarray,
         angle_min: float,
         angle_increment: float,
         range_max: float,
@@ -207,8 +214,14 @@ class LogOddsGrid:
         (the default), else is ignored.
         """
         trace = trace_scan(
-            self.like, pose, ranges, angle_min, angle_increment, range_max,
-            range_min=self.range_min, trace_no_return=self.trace_no_return,
+            self.like,
+            pose,
+            ranges,
+            angle_min,
+            angle_increment,
+            range_max,
+            range_min=self.range_min,
+            trace_no_return=self.trace_no_return,
         )
         self.integrate_trace(trace)
 

@@ -46,8 +46,9 @@ class ShapeParams:
     depth_ratio: float = 1.0  # unseen depth = this x the seen face's length
     depth_min: float = 0.05
     depth_max: float = 0.6
-    angle_step_deg: float = 1.0
+    angle_step_deg: float = 0.5  # resolution of the rectangle's orientation
     closeness_d0: float = 0.01  # m, floor of the closeness criterion's distances
+    max_points: int = 3000  # more are thinned evenly (in the order given) before fitting
 
 
 @dataclass(frozen=True)
@@ -107,16 +108,29 @@ def _arc_span(points: np.ndarray, cx: float, cy: float) -> float:
     return float(2.0 * math.pi - gaps.max())
 
 
-def _best_orientation(q: np.ndarray, params: ShapeParams) -> float:
-    """Rectangle orientation in [0, pi/2) that maximises the closeness criterion."""
-    theta = np.radians(np.arange(0.0, 90.0, params.angle_step_deg))
+def _closeness(q: np.ndarray, theta: np.ndarray, d0: float) -> np.ndarray:
+    """Closeness criterion of the rectangle orientations ``theta`` for points ``q``."""
     c, s = np.cos(theta), np.sin(theta)
     edge_dist = []
     for coord in (q[:, :1] * c + q[:, 1:] * s, -q[:, :1] * s + q[:, 1:] * c):
         lo, hi = np.quantile(coord, [0.01, 0.99], axis=0)
         edge_dist.append(np.clip(np.minimum(coord - lo, hi - coord), 0.0, None))
-    d = np.maximum(np.minimum(*edge_dist), params.closeness_d0)
-    return float(theta[int(np.argmax((1.0 / d).sum(axis=0)))])
+    return (1.0 / np.maximum(np.minimum(*edge_dist), d0)).sum(axis=0)
+
+
+def _best_orientation(q: np.ndarray, params: ShapeParams) -> float:
+    """Rectangle orientation in [0, pi/2) that maximises the closeness criterion.
+
+    Searched on at most 800 of the points, every 3 degrees, then refined around the best
+    to ``angle_step_deg``.
+    """
+    q = q[:: max(1, len(q) // 800)]
+    coarse = np.radians(np.arange(0.0, 90.0, 3.0))
+    best = coarse[int(np.argmax(_closeness(q, coarse, params.closeness_d0)))]
+    step = math.radians(params.angle_step_deg)
+    fine = best + np.arange(-math.radians(3.0), math.radians(3.0) + 1e-9, step)
+    theta = fine[int(np.argmax(_closeness(q, fine, params.closeness_d0)))]
+    return float(theta % (math.pi / 2.0))
 
 
 def _assign_faces(
@@ -129,9 +143,9 @@ def _assign_faces(
     face_pos = np.array([lo[0], hi[0], lo[1], hi[1]])
     axis = np.array([0, 0, 1, 1])
     dist = np.abs(coords[:, axis] - face_pos)
-    visible = np.column_stack([
-        sensors[:, 0] < lo[0], sensors[:, 0] > hi[0], sensors[:, 1] < lo[1], sensors[:, 1] > hi[1]
-    ])
+    visible = np.column_stack(
+        [sensors[:, 0] < lo[0], sensors[:, 0] > hi[0], sensors[:, 1] < lo[1], sensors[:, 1] > hi[1]]
+    )
     visible[~visible.any(axis=1)] = True  # sensor inside the box: noise, allow any face
     dist = np.where(visible, dist, np.inf)
     face = np.argmin(dist, axis=1)
@@ -139,8 +153,15 @@ def _assign_faces(
 
 
 def _resolve_axis(
-    k: int, coords: np.ndarray, face: np.ndarray, seen: np.ndarray, pos: np.ndarray,
-    q_lo: np.ndarray, q_hi: np.ndarray, other_length: float, params: ShapeParams,
+    k: int,
+    coords: np.ndarray,
+    face: np.ndarray,
+    seen: np.ndarray,
+    pos: np.ndarray,
+    q_lo: np.ndarray,
+    q_hi: np.ndarray,
+    other_length: float,
+    params: ShapeParams,
 ) -> tuple[float, float]:
     """Bounds ``(lo, hi)`` of the rectangle along axis ``k`` (0: u, 1: v).
 
@@ -155,7 +176,7 @@ def _resolve_axis(
         return float(q_lo[k]), float(q_hi[k])
     perpendicular = [f for f in (2 * (1 - k), 2 * (1 - k) + 1) if seen[f]]
     side_pts = coords[np.isin(face, perpendicular), k]
-    near, sign, quant = (pos[neg], 1.0, 0.98) if seen[neg] else (pos[pos_face], -1.0, 0.02)
+    near, sign, quant = (pos[neg], 1.0, 0.99) if seen[neg] else (pos[pos_face], -1.0, 0.01)
     depth = sign * (float(np.quantile(side_pts, quant)) - near) if side_pts.size else math.nan
     if not math.isfinite(depth) or depth < params.depth_min:
         prior = params.depth_ratio * other_length
@@ -176,13 +197,13 @@ def fit_rectangle(
     theta = _best_orientation(q, params)
     axes = np.array([[math.cos(theta), math.sin(theta)], [-math.sin(theta), math.cos(theta)]])
     coords, scoords = q @ axes.T, (s - mean) @ axes.T
-    q_lo, q_hi = np.quantile(coords, [0.02, 0.98], axis=0)
+    q_lo, q_hi = np.quantile(coords, [0.01, 0.99], axis=0)
     face, dist = _assign_faces(coords, scoords, q_lo, q_hi)
     counts = np.bincount(face, minlength=4)
     seen = counts >= max(params.face_min_points, params.face_min_fraction * len(p))
-    pos = np.array([
-        np.median(coords[face == f, f // 2]) if counts[f] else math.nan for f in range(4)
-    ])
+    pos = np.array(
+        [np.median(coords[face == f, f // 2]) if counts[f] else math.nan for f in range(4)]
+    )
     # u first, with v's raw extent as the prior's face length (right when v has no seen
     # face, i.e. u's face is the only one); then v with u's resolved length.
     u = _resolve_axis(0, coords, face, seen, pos, q_lo, q_hi, float(q_hi[1] - q_lo[1]), params)
@@ -199,11 +220,15 @@ def fit_rectangle(
     resid = np.where(np.isfinite(resid), resid, dist)
     angle = theta if lu >= lv else theta + math.pi / 2.0
     return ShapeFit(
-        shape="rectangle", x=float(centre[0]), y=float(centre[1]),
-        width=float(min(lu, lv)), length=float(max(lu, lv)),
+        shape="rectangle",
+        x=float(centre[0]),
+        y=float(centre[1]),
+        width=float(min(lu, lv)),
+        length=float(max(lu, lv)),
         angle=float(math.remainder(angle, math.pi)),
         outline=[(float(c[0]), float(c[1])) for c in corners],
-        rms=float(np.sqrt(np.mean(resid**2))), faces=int(seen.sum()),
+        rms=float(np.sqrt(np.mean(resid**2))),
+        faces=int(seen.sum()),
     )
 
 
@@ -216,8 +241,14 @@ def _blob(points: np.ndarray) -> ShapeFit:
     else:
         hull, w, h, ang = p, float(np.ptp(p[:, 0])), float(np.ptp(p[:, 1])), 0.0
     return ShapeFit(
-        shape="blob", x=float(cx), y=float(cy), width=float(min(w, h)), length=float(max(w, h)),
-        angle=math.radians(float(ang)), outline=[(float(a), float(b)) for a, b in hull], rms=0.0,
+        shape="blob",
+        x=float(cx),
+        y=float(cy),
+        width=float(min(w, h)),
+        length=float(max(w, h)),
+        angle=math.radians(float(ang)),
+        outline=[(float(a), float(b)) for a, b in hull],
+        rms=0.0,
     )
 
 
@@ -237,6 +268,9 @@ def fit_shape(
     params = params or ShapeParams()
     p = np.asarray(points, dtype=np.float64)
     s = np.asarray(sensors, dtype=np.float64)
+    if len(p) > params.max_points:
+        keep = np.linspace(0, len(p) - 1, params.max_points).astype(np.int64)
+        p, s = p[keep], s[keep]
     if len(p) < params.min_points:
         return _blob(p)
     rect = fit_rectangle(p, s, params)
@@ -251,8 +285,14 @@ def fit_shape(
             and rms < params.circle_preference * rect.rms
         ):
             return ShapeFit(
-                shape="circle", x=cx, y=cy, width=2.0 * r, length=2.0 * r, angle=0.0,
-                outline=_circle_outline(cx, cy, r), rms=rms,
+                shape="circle",
+                x=cx,
+                y=cy,
+                width=2.0 * r,
+                length=2.0 * r,
+                angle=0.0,
+                outline=_circle_outline(cx, cy, r),
+                rms=rms,
             )
     return rect
 
@@ -294,8 +334,14 @@ def refine_outline(
     if not patch.any():
         return []
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_size, close_size))
-    closed = cv2.morphologyEx(patch, cv2.MORPH_CLOSE, kernel)
-    contours, _ = cv2.findContours(closed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    # Pad with empty cells: OpenCV's erosion takes the outside of the image as occupied,
+    # which would glue anything the dilation brought to the square's edge onto it.
+    pad = close_size
+    padded = cv2.copyMakeBorder(patch, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+    closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, kernel)[pad:-pad, pad:-pad]
+    contours, _ = cv2.findContours(
+        np.ascontiguousarray(closed), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+    )
     largest = max(contours, key=lambda c: (cv2.contourArea(c), len(c)))
     poly = cv2.approxPolyDP(largest, epsilon_cells, True).reshape(-1, 2)
     xs, ys = like.cell_to_world(poly[:, 0] + ix0, poly[:, 1] + iy0)

@@ -1,0 +1,618 @@
+"""Builders of the language's own nodes (composites, decorators, leaves, use, include).
+
+Each builder takes ``(compiler, body, kind, name)``: the YAML node under the type key,
+the type, and the node's unique name; it reports problems through ``compiler.error``
+and returns a behaviour or None.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import py_trees
+
+from eva_missions.language.compiler import (
+    NAME_PATTERN,
+    Compiler,
+    contains_placeholder,
+    contains_ref,
+    node_builder,
+)
+from eva_missions.language.errors import MissionError
+from eva_missions.language.yaml_loader import MapNode, Node, ScalarNode, SeqNode, load_yaml
+from eva_missions.manifest import REQUIRED, Arg, check_value
+from eva_missions.nodes import decorators, leaves
+from eva_missions.nodes.for_each import ForEach
+from eva_missions.nodes.guards import Guard
+from eva_missions.nodes.parallel import Parallel
+from eva_missions.nodes.policy import OnFailure
+from eva_missions.nodes.state_machine import ABORT, DONE, StateMachine
+
+Behaviour = py_trees.behaviour.Behaviour
+_NO_BODY = "takes no arguments (write '{kind}: {{}}')"
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _children(compiler: Compiler, body: Node, kind: str) -> list[Behaviour] | None:
+    if not isinstance(body, SeqNode) or len(body) == 0:
+        compiler.error(body, f"'{kind}' needs a non-empty list of child nodes")
+        return None
+    built = [compiler.build(child) for child in body]
+    return None if any(b is None for b in built) else built  # type: ignore[return-value]
+
+
+def _fields(
+    compiler: Compiler, body: Node, kind: str, spec: tuple[Arg, ...], child_key: str | None = "do"
+) -> tuple[dict[str, Any] | None, Node | None]:
+    """Literal fields of a node body (parameters substituted, no blackboard refs) + child."""
+    if not isinstance(body, MapNode):
+        fields = ", ".join([a.name for a in spec] + ([child_key] if child_key else []))
+        compiler.error(body, f"'{kind}' needs a mapping with {fields}")
+        return None, None
+    allowed = tuple(a.name for a in spec) + ((child_key,) if child_key else ())
+    compiler._check_keys(body, allowed, f"'{kind}'")
+    values: dict[str, Any] = {}
+    ok = True
+    for arg in spec:
+        node = body.get(arg.name)
+        if node is None:
+            if arg.required:
+                compiler.error(body, f"'{kind}' needs '{arg.name}' ({arg.doc})")
+                ok = False
+            else:
+                values[arg.name] = arg.default
+            continue
+        value = compiler.value(node)
+        if contains_placeholder(value):  # a parameter already reported as wrong
+            values[arg.name] = arg.min if arg.min is not None else arg.default
+            continue
+        if contains_ref(value):
+            compiler.error(node, f"'{kind}' {arg.name} must be a literal or a parameter")
+            ok = False
+            continue
+        problem = check_value(arg, value)
+        if problem:
+            compiler.error(node, f"'{kind}': {problem}")
+            ok = False
+            continue
+        values[arg.name] = value
+    child = None
+    if child_key is not None:
+        child = body.get(child_key)
+        if child is None:
+            compiler.error(body, f"'{kind}' needs '{child_key}' (the node it decorates)")
+            ok = False
+    return (values if ok else None), child
+
+
+def _decorated(compiler: Compiler, body: Node) -> Behaviour | None:
+    """``invert: NODE`` or ``invert: {do: NODE}``."""
+    if isinstance(body, MapNode) and body.keys() == ["do"]:
+        body = body.get("do")  # type: ignore[assignment]
+    return compiler.build(body)
+
+
+def _empty(compiler: Compiler, body: Node, kind: str) -> bool:
+    if isinstance(body, ScalarNode) and body.value is None:
+        return True
+    if isinstance(body, MapNode) and len(body) == 0:
+        return True
+    compiler.error(body, f"'{kind}' " + _NO_BODY.format(kind=kind))
+    return False
+
+
+# --------------------------------------------------------------------------- composites
+
+
+@node_builder("sequence", "reactive_sequence")
+def _sequence(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    children = _children(compiler, body, kind)
+    if children is None:
+        return None
+    node = py_trees.composites.Sequence(name, memory=(kind == "sequence"))
+    node.add_children(children)
+    return node
+
+
+@node_builder("fallback", "reactive_fallback")
+def _fallback(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    children = _children(compiler, body, kind)
+    if children is None:
+        return None
+    node = py_trees.composites.Selector(name, memory=(kind == "fallback"))
+    node.add_children(children)
+    return node
+
+
+@node_builder("parallel")
+def _parallel(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    policy: Node | None = None
+    children_node: Node = body
+    if isinstance(body, MapNode):
+        compiler._check_keys(body, ("policy", "children"), "'parallel'")
+        policy = body.get("policy")
+        children_node = body.get("children") or body
+    children = _children(compiler, children_node, kind)
+    if children is None:
+        return None
+    n = len(children)
+    if policy is None or (isinstance(policy, ScalarNode) and policy.value == "all"):
+        pass
+    elif isinstance(policy, ScalarNode) and policy.value == "one":
+        n = 1
+    elif isinstance(policy, MapNode) and policy.keys() == ["n"]:
+        value = policy.get("n")
+        assert value is not None
+        v = value.to_python()
+        if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= len(children):
+            compiler.error(value, f"parallel policy n must be an integer from 1 to {len(children)}")
+            return None
+        n = v
+    else:
+        compiler.error(policy, "parallel policy must be 'all', 'one' or {n: N}")
+        return None
+    return Parallel(name, children, n)
+
+
+@node_builder("state_machine")
+def _state_machine(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    if not isinstance(body, MapNode):
+        compiler.error(body, "'state_machine' needs a mapping with 'initial' and 'states'")
+        return None
+    compiler._check_keys(body, ("initial", "states"), "'state_machine'")
+    states_node = body.get("states")
+    if not isinstance(states_node, MapNode) or len(states_node) == 0:
+        compiler.error(states_node or body, "'state_machine' needs 'states': a mapping of "
+                                            "name: {do: NODE, on: {outcome: state}}")
+        return None
+    names = states_node.keys()
+    initial_node = body.get("initial")
+    initial: str | None = None
+    if initial_node is None:
+        compiler.error(body, "'state_machine' needs 'initial' (the first state)")
+    elif not isinstance(initial_node, ScalarNode) or initial_node.value not in names:
+        compiler.error(initial_node, f"initial state {initial_node.to_python()!r} is not a state "
+                                     f"(states: {', '.join(names)})")
+    else:
+        initial = str(initial_node.value)
+    built: dict[str, Behaviour] = {}
+    transitions: dict[str, dict[str, str]] = {}
+    ok = initial is not None
+    for state, state_node in states_node.items():
+        if state in (DONE, ABORT) or not NAME_PATTERN.match(state):
+            compiler.error(states_node.key_node(state),
+                           f"state name '{state}' must be an identifier other than done/abort")
+            ok = False
+        child, on = _state(compiler, state, state_node, names)
+        if child is None or on is None:
+            ok = False
+            continue
+        built[state], transitions[state] = child, on
+    if initial is not None:
+        _check_reachable(compiler, states_node, initial, transitions)
+    if not ok:
+        return None
+    assert initial is not None
+    return StateMachine(name, initial, built, transitions)
+
+
+def _state(
+    compiler: Compiler, state: str, node: Node, names: list[str]
+) -> tuple[Behaviour | None, dict[str, str] | None]:
+    if not isinstance(node, MapNode):
+        compiler.error(node, f"state '{state}' must be a mapping {{do: NODE, on: {{...}}}}")
+        return None, None
+    compiler._check_keys(node, ("do", "on"), f"state '{state}'")
+    do = node.get("do")
+    if do is None:
+        compiler.error(node, f"state '{state}' needs 'do' (its node)")
+        return None, None
+    compiler.outcome_sets.append(set())
+    child = compiler.build(do)
+    written = compiler.outcome_sets.pop()
+    on_node = node.get("on")
+    on: dict[str, str] = {}
+    if on_node is not None and not isinstance(on_node, MapNode):
+        compiler.error(on_node, f"'on' of state '{state}' must map outcomes to states")
+        return child, None
+    targets = [*names, DONE, ABORT]
+    for outcome, target in (on_node.items() if on_node is not None else []):
+        key = on_node.key_node(outcome)  # type: ignore[union-attr]
+        if outcome not in ("success", "failure") and "*" not in written \
+                and outcome not in written:
+            compiler.error(key, f"unknown outcome '{outcome}' in state '{state}': its node never "
+                                f"sets it (outcomes: success, failure"
+                                f"{''.join(', ' + w for w in sorted(written))})")
+            continue
+        if not isinstance(target, ScalarNode) or target.value not in targets:
+            compiler.error(target, f"unknown state {target.to_python()!r} in 'on' of state "
+                                   f"'{state}' (states: {', '.join(targets)})")
+            continue
+        on[outcome] = str(target.value)
+    return child, on
+
+
+def _check_reachable(
+    compiler: Compiler, states: MapNode, initial: str, transitions: dict[str, dict[str, str]]
+) -> None:
+    seen = {initial}
+    queue = deque([initial])
+    while queue:
+        for target in transitions.get(queue.popleft(), {}).values():
+            if target not in seen and target not in (DONE, ABORT):
+                seen.add(target)
+                queue.append(target)
+    for state in states.keys():
+        if state not in seen:
+            compiler.error(states.key_node(state),
+                           f"state '{state}' is unreachable from initial state '{initial}'")
+
+
+# --------------------------------------------------------------------------- decorators
+
+_TIMES = Arg("times", "int", REQUIRED, "how many times", None, 0, 1_000_000)
+
+
+@node_builder("retry")
+def _retry(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    values, child_node = _fields(compiler, body, kind, (_TIMES,))
+    child = compiler.build(child_node) if child_node is not None else None
+    if values is None or child is None:
+        return None
+    return decorators.retry(name, child, int(values["times"]))
+
+
+@node_builder("repeat")
+def _repeat(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    spec = (Arg("times", "int", REQUIRED, "successes needed (-1: forever)", None, -1, 1_000_000),)
+    values, child_node = _fields(compiler, body, kind, spec)
+    child = compiler.build(child_node) if child_node is not None else None
+    if values is None or child is None:
+        return None
+    if values["times"] == 0:
+        compiler.error(body, "'repeat' times must be at least 1 (or -1 for forever)")
+        return None
+    return decorators.repeat(name, child, int(values["times"]))
+
+
+def _timed(kind: str, field: str, minimum: float) -> Arg:
+    return Arg(field, "float", REQUIRED, f"{kind} length in sim seconds", "s", minimum, 1e7)
+
+
+@node_builder("timeout", "delay")
+def _timeout(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    values, child_node = _fields(compiler, body, kind, (_timed(kind, "seconds", 0.0),))
+    child = compiler.build(child_node) if child_node is not None else None
+    if values is None or child is None:
+        return None
+    cls = decorators.Timeout if kind == "timeout" else decorators.Delay
+    return cls(name, child, float(values["seconds"]))
+
+
+@node_builder("rate")
+def _rate(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    values, child_node = _fields(compiler, body, kind, (_timed(kind, "period", 0.001),))
+    child = compiler.build(child_node) if child_node is not None else None
+    if values is None or child is None:
+        return None
+    return decorators.Rate(name, child, float(values["period"]))
+
+
+@node_builder("invert", "force_success", "force_failure")
+def _simple_decorator(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    child = _decorated(compiler, body)
+    if child is None:
+        return None
+    make = {"invert": decorators.invert, "force_success": decorators.force_success,
+            "force_failure": decorators.force_failure}[kind]
+    return make(name, child)
+
+
+@node_builder("once")
+def _once(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    if isinstance(body, MapNode) and "do" in body:
+        spec = (Arg("until", "enum", "completion", "completion | success",
+                    choices=("completion", "success")),)
+        values, child_node = _fields(compiler, body, kind, spec)
+        child = compiler.build(child_node) if child_node is not None else None
+        if values is None or child is None:
+            return None
+        return decorators.once(name, child, values["until"] == "completion")
+    child = compiler.build(body)
+    return None if child is None else decorators.once(name, child)
+
+
+@node_builder("for_each")
+def _for_each(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    if not isinstance(body, MapNode):
+        compiler.error(body, "'for_each' needs {items: $list, as: var, do: NODE}")
+        return None
+    compiler._check_keys(body, ("items", "as", "do"), "'for_each'")
+    ok = True
+    for key in ("items", "as", "do"):
+        if body.get(key) is None:
+            compiler.error(body, f"'for_each' needs '{key}'")
+            ok = False
+    if not ok:
+        return None
+    as_node, items_node, do = body.get("as"), body.get("items"), body.get("do")
+    assert as_node is not None and items_node is not None and do is not None
+    var = as_node.to_python()
+    if not isinstance(var, str) or not NAME_PATTERN.match(var):
+        compiler.error(as_node, "'for_each' as must be a variable name (an identifier)")
+        return None
+    items = compiler.value(items_node)
+    if not contains_ref(items) and not isinstance(items, list):
+        compiler.error(items_node, "'for_each' items must be a list or a $variable")
+        return None
+    compiler.known_vars.add(var)
+    child = compiler.build(do)
+    return None if child is None else ForEach(name, child, items, var)
+
+
+# --------------------------------------------------------------------------- leaves
+
+
+@node_builder("succeed", "running")
+def _constant(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    if not _empty(compiler, body, kind):
+        return None
+    return leaves.Succeed(name) if kind == "succeed" else leaves.Running(name)
+
+
+@node_builder("fail")
+def _fail(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    if isinstance(body, ScalarNode):
+        reason = "failed" if body.value is None else str(body.value)
+        return leaves.Fail(name, reason)
+    values, _ = _fields(compiler, body, kind, (Arg("reason", "str", "failed", "why"),), None)
+    return None if values is None else leaves.Fail(name, values["reason"])
+
+
+@node_builder("wait")
+def _wait(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    arg = _timed(kind, "seconds", 0.0)
+    if isinstance(body, ScalarNode):
+        value = compiler.value(body)
+        if contains_placeholder(value):
+            return leaves.Wait(name, 0.0)
+        problem = "'seconds' must be a literal or a parameter" if contains_ref(value) \
+            else check_value(arg, value)
+        if problem:
+            compiler.error(body, f"'wait': {problem}")
+            return None
+        return leaves.Wait(name, float(value))
+    values, _ = _fields(compiler, body, kind, (arg,), None)
+    return None if values is None else leaves.Wait(name, float(values["seconds"]))
+
+
+@node_builder("log")
+def _log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    level = "info"
+    message = body
+    if isinstance(body, MapNode):
+        compiler._check_keys(body, ("message", "level"), "'log'")
+        level_node = body.get("level")
+        if level_node is not None:
+            level = str(level_node.to_python())
+            if level not in ("info", "warn", "error"):
+                compiler.error(level_node, "'log' level must be info, warn or error")
+                return None
+        message = body.get("message")  # type: ignore[assignment]
+        if message is None:
+            compiler.error(body, "'log' needs 'message'")
+            return None
+    template, bindings = compiler.expression(message, "log message", template=True)
+    if template is None:
+        return None
+    return leaves.Log(name, template, level, bindings)  # type: ignore[arg-type]
+
+
+@node_builder("set")
+def _set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    if not isinstance(body, MapNode) or len(body) == 0:
+        compiler.error(body, "'set' needs a mapping of variable: value")
+        return None
+    values: dict[str, Any] = {}
+    for key, node in body.items():
+        if not NAME_PATTERN.match(key):
+            compiler.error(body.key_node(key), f"variable name '{key}' must be an identifier")
+            continue
+        values[key] = compiler.value(node)
+        compiler.known_vars.add(key)
+        if key == "outcome":
+            written = values[key] if isinstance(values[key], str) else "*"
+            for collected in compiler.outcome_sets:
+                collected.add(written)
+    return leaves.SetVars(name, values) if len(values) == len(body) else None
+
+
+@node_builder("check")
+def _check(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    expression, bindings = compiler.expression(body, "check")
+    if expression is None:
+        return None
+    return leaves.Check(name, expression, bindings)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- use / include
+
+
+@node_builder("use")
+def _use(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    with_node = compiler.take_with()
+    unit = compiler.unit
+    assert unit is not None
+    if not isinstance(body, ScalarNode) or not isinstance(body.value, str):
+        compiler.error(body, "'use' needs a subtree name")
+        return None
+    subtree = unit.subtrees.get(body.value)
+    if subtree is None:
+        known = ", ".join(unit.subtrees) or "none"
+        compiler.error(body, f"unknown subtree '{body.value}' (subtrees: {known})")
+        return None
+    return _build_subtree(compiler, unit, body.value, subtree, with_node, body)
+
+
+def _build_subtree(
+    compiler: Compiler, unit: Any, name: str, subtree: MapNode, with_node: Node | None,
+    where: Node,
+) -> Behaviour | None:
+    key = (unit.path.resolve(), name)
+    if key in compiler.subtree_stack:
+        chain = " -> ".join(n for _, n in [*compiler.subtree_stack[
+            compiler.subtree_stack.index(key):], key])
+        compiler.error(where, f"subtree cycle: {chain}")
+        return None
+    compiler.used_subtrees.add(key)
+    specs = compiler.param_specs(subtree.get("params"))
+    values = compiler.bind_params(specs, with_node, where, what=f"subtree '{name}'")
+    root = subtree.get("root")
+    assert root is not None
+    compiler.subtree_stack.append(key)
+    try:
+        return compiler.build_in(unit, {**unit.bound, **values}, root)
+    finally:
+        compiler.subtree_stack.pop()
+
+
+@node_builder("include")
+def _include(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    with_node = compiler.take_with()
+    subtree_name: str | None = None
+    file_node: Node | None = body
+    if isinstance(body, MapNode):
+        compiler._check_keys(body, ("file", "subtree"), "'include'")
+        file_node = body.get("file")
+        sub = body.get("subtree")
+        if sub is not None:
+            subtree_name = str(sub.to_python())
+    if not isinstance(file_node, ScalarNode) or not isinstance(file_node.value, str) \
+            or not file_node.value:
+        compiler.error(file_node or body, "'include' needs a relative file path")
+        return None
+    unit = compiler.unit
+    assert unit is not None
+    path = (unit.path.parent / file_node.value).resolve()
+    if not path.is_file():
+        compiler.error(file_node, f"cannot read included file '{file_node.value}'")
+        return None
+    if path in compiler.include_stack:
+        chain = [*compiler.include_stack[compiler.include_stack.index(path):], path]
+        compiler.error(file_node, "include cycle: " + " -> ".join(p.name for p in chain))
+        return None
+    if len(compiler.include_stack) >= 16:
+        compiler.error(file_node, "includes nested too deeply (more than 16 files)")
+        return None
+    try:
+        doc = load_yaml(path)
+    except MissionError as exc:
+        compiler.diagnostics.extend(exc.diagnostics)
+        return None
+    except OSError as exc:
+        compiler.error(file_node, f"cannot read included file '{file_node.value}': "
+                                  f"{exc.strerror or exc}")
+        return None
+    if not isinstance(doc, MapNode):
+        compiler.error(file_node, f"included file '{file_node.value}' is not a mission mapping")
+        return None
+    compiler.include_stack.append(path)
+    try:
+        return _build_included(compiler, doc, Path(path), subtree_name, with_node, body)
+    finally:
+        compiler.include_stack.pop()
+
+
+def _build_included(
+    compiler: Compiler, doc: MapNode, path: Path, subtree_name: str | None,
+    with_node: Node | None, where: Node,
+) -> Behaviour | None:
+    # Only the included file's params, subtrees and root are used (its guards do not run).
+    unit = compiler.load_unit(doc, path)
+    if subtree_name is not None:
+        unit.bound = compiler.bind_params(unit.params, None, where, what=f"'{path.name}'")
+        subtree = unit.subtrees.get(subtree_name)
+        if subtree is None:
+            known = ", ".join(unit.subtrees) or "none"
+            compiler.error(where, f"'{path.name}' has no subtree '{subtree_name}' "
+                                  f"(subtrees: {known})")
+            return None
+        return _build_subtree(compiler, unit, subtree_name, subtree, with_node, where)
+    unit.bound = compiler.bind_params(unit.params, with_node, where, what=f"'{path.name}'")
+    root = doc.get("root")
+    if root is None:
+        compiler.error(where, f"included file '{path.name}' has no 'root'")
+        return None
+    return compiler.build_in(unit, dict(unit.bound), root)
+
+
+# --------------------------------------------------------------------------- policy, guards
+
+_THEN = ("skip", "abort", "ask_operator")
+_POLICY_ARGS = (
+    Arg("retry", "int", 0, "retries before 'then'", None, 0, 1000),
+    Arg("then", "enum", "abort", "skip | abort | ask_operator", choices=_THEN),
+    Arg("question", "str", "", "ask_operator: the question"),
+    Arg("timeout", "float", None, "ask_operator: take 'default' after this long", "s", 0.0, 1e7),
+    Arg("default", "enum", "abort", "ask_operator: answer on timeout",
+        choices=("skip", "abort", "retry")),
+)
+
+
+def wrap_policy(compiler: Compiler, node: Node, child: Behaviour | None) -> Behaviour | None:
+    """``on_failure: skip`` or ``on_failure: {retry, then, question, timeout, default}``."""
+    if isinstance(node, ScalarNode):
+        if node.value not in _THEN:
+            compiler.error(node, f"on_failure must be one of {', '.join(_THEN)} or a mapping "
+                                 "{retry, then, question, timeout, default}")
+            return None
+        values: dict[str, Any] | None = {a.name: a.default for a in _POLICY_ARGS}
+        assert values is not None
+        values["then"] = node.value
+    else:
+        spec = tuple(a if a.name != "timeout" else Arg("timeout", "any", None) for a in
+                     _POLICY_ARGS)
+        values, _ = _fields(compiler, node, "on_failure", spec, None)
+        if values is not None and values["timeout"] is not None:
+            problem = check_value(_POLICY_ARGS[3], values["timeout"])
+            if problem:
+                compiler.error(node, f"'on_failure': {problem}")
+                return None
+    if values is None or child is None:
+        return None
+    timeout = None if values["timeout"] is None else float(values["timeout"])
+    return OnFailure(f"on_failure({child.name})", child, int(values["retry"]), values["then"],
+                     values["question"], timeout, values["default"])
+
+
+def build_guards(
+    compiler: Compiler, node: Node | None
+) -> tuple[list[Guard], list[dict[str, Any]]]:
+    """``guards: [{when: EXPR, do: NODE}, ...]`` -> guards (highest priority first)."""
+    if node is None:
+        return [], []
+    if not isinstance(node, SeqNode):
+        compiler.error(node, "'guards' must be a list of {when: EXPR, do: NODE}")
+        return [], []
+    guards: list[Guard] = []
+    records: list[dict[str, Any]] = []
+    for item in node:
+        if not isinstance(item, MapNode):
+            compiler.error(item, "a guard must be a mapping {when: EXPR, do: NODE}")
+            continue
+        compiler._check_keys(item, ("when", "do"), "guard")
+        when, do = item.get("when"), item.get("do")
+        if when is None or do is None:
+            compiler.error(item, "a guard needs 'when' (a condition) and 'do' (a node)")
+            continue
+        expression, bindings = compiler.expression(when, "guard condition")
+        child = compiler.build(do)
+        if expression is None or child is None:
+            continue
+        guards.append(Guard(expression, child, bindings))  # type: ignore[arg-type]
+        records.append({"when": expression.source, "do": do.to_python()})
+    return guards, records

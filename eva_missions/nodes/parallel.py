@@ -1,0 +1,45 @@
+"""``parallel``: tick every unfinished child each tick; succeed when ``n`` have succeeded.
+
+Policies: ``all`` (n = number of children), ``one`` (n = 1), ``{n: N}``. A child that
+finished (SUCCESS or FAILURE) is not ticked again in this run (synchronised). The
+parallel fails as soon as success has become impossible (more than M - n failures).
+When it finishes, children still RUNNING are halted.
+"""
+
+from __future__ import annotations
+
+import py_trees
+from py_trees.common import Status
+
+from eva_missions.nodes.base import LanguageComposite
+
+
+class Parallel(LanguageComposite):
+    def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour], n: int) -> None:
+        super().__init__(name, children)
+        self.n = n
+
+    def tick(self):  # type: ignore[override]
+        if self.status != Status.RUNNING:
+            for child in self.children:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+            self.initialise()
+        for child in self.children:
+            if child.status in (Status.SUCCESS, Status.FAILURE):
+                continue
+            yield from child.tick()
+        successes = sum(c.status == Status.SUCCESS for c in self.children)
+        failures = sum(c.status == Status.FAILURE for c in self.children)
+        self.feedback_message = f"{successes}/{self.n} succeeded, {failures} failed"
+        if successes >= self.n:
+            new_status = Status.SUCCESS
+        elif failures > len(self.children) - self.n:
+            new_status = Status.FAILURE
+        else:
+            self.status = Status.RUNNING
+            yield self
+            return
+        self.stop_running_children()
+        self.stop(new_status)
+        yield self

@@ -1,0 +1,366 @@
+"""``eva watch``: a background mission (a patrol) plus missions the platform's detectors trigger.
+
+One loop owns the backend clock. Each tick it reads the mounted detectors
+(``eva/site/gas/*``), feeds the debouncers, and queues alarms (one per detector at a
+time, highest level first). When an alarm is due, the background mission is suspended
+in place (its goals are cancelled and the robot stops), the triggered mission is
+compiled with the alarm as its ``alarm`` parameter and run to its end, and the
+background mission resumes where it was. ``DIR/watch.json`` records every alarm
+(``detector``, ``raised_at``, ``level``, ``outcome``, ``measured_level``,
+``response_time_s``) and each mission run has its own report directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import sys
+import threading
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from eva_missions import protocol
+from eva_missions.alarms import Alarm, AlarmQueue, DetectorWatch, TriggerError, triggers_of
+from eva_missions.backend import Backend
+from eva_missions.control import ControlServer
+from eva_missions.executive import CANCELLED, FAILURE, Executive, RunResult
+from eva_missions.language.compiler import CompiledMission, compile_mission
+from eva_missions.language.errors import MissionError
+from eva_missions.nodes.suspend import resume_tree, suspend_tree
+from eva_missions.progress import finish_line
+from eva_missions.runner import (
+    InputError,
+    cancel_on_signals,
+    check_backend_arguments,
+    connect_backend,
+    new_context,
+    restore_signals,
+    write_run_report,
+)
+from eva_missions.transport.errors import TransportError
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+OUTCOMES = ("confirmed", "dismissed")
+
+
+@dataclass
+class TriggeredMission:
+    path: str
+    compiled: CompiledMission  # compiled once with defaults, to validate it up front
+
+
+@dataclass
+class ActiveRun:
+    executive: Executive
+    directory: Path
+    alarm: Alarm | None
+    stack: ExitStack
+
+
+class Watcher:
+    def __init__(
+        self,
+        args: argparse.Namespace,
+        params: dict[str, Any],
+        background: CompiledMission | None,
+        triggered: list[TriggeredMission],
+        session: Any,
+        backend: Backend,
+        report_dir: Path,
+    ) -> None:
+        self.args = args
+        self.params = params
+        self.background_mission = background
+        self.triggered = triggered
+        self.session = session
+        self.backend = backend
+        self.report_dir = report_dir
+        self.alarm_queue = AlarmQueue()
+        self.watches = [DetectorWatch(triggers_of(t.compiled.mission.triggers)) for t in triggered]
+        self.alarms: list[dict[str, Any]] = []
+        self.runs: list[dict[str, Any]] = []
+        self.events: list[dict[str, Any]] = []
+        self._samples: queue.Queue[dict[str, Any]] = queue.Queue()
+        self._cancel = threading.Event()
+        self.control = ControlServer(session, args.robot)
+        self._alarm_pub = session.declare_publisher(backend.keys.mission("alarm"))
+        self._subscriber = session.declare_subscriber(
+            protocol.SITE_GAS_ALL,
+            lambda s: self._samples.put(protocol.decode(s.payload.to_bytes())),
+        )
+        self.background: ActiveRun | None = None
+        self.background_done = False
+        self.active: ActiveRun | None = None
+
+    def close(self) -> None:
+        self._subscriber.undeclare()
+        self._alarm_pub.undeclare()
+        self.control.close()
+
+    def request_cancel(self) -> None:
+        self._cancel.set()
+
+    # -- the loop -----------------------------------------------------------------------------
+    def run(self, duration_s: float | None) -> str:
+        start = self.backend.time
+        if self.background_mission is not None:
+            self.background = self._start(
+                self.background_mission, self.report_dir / "background", None
+            )
+        status = "SUCCESS"
+        while True:
+            if self._cancel.is_set():
+                status = CANCELLED
+                break
+            if duration_s is not None and self.backend.time - start >= duration_s:
+                break
+            if (
+                self.background_done
+                and self.active is None
+                and not len(self.alarm_queue)
+                and duration_s is None
+            ):
+                break
+            try:
+                self.backend.advance(self.args.tick)
+            except TransportError as exc:
+                self._event("backend_lost", message=str(exc))
+                status = FAILURE
+                break
+            self._read_detectors()
+            self._step()
+        self._shutdown(status)
+        return status
+
+    def _step(self) -> None:
+        if self.active is None:
+            alarm = self.alarm_queue.pop()
+            if alarm is not None:
+                self._start_alarm(alarm)
+        if self.active is not None:
+            self.active.executive.tick()
+            if self.active.executive.outcome() is not None:
+                self._finish_alarm()
+            return
+        if self.background is not None and not self.background_done:
+            self.background.executive.tick()
+            done = self.background.executive.outcome()
+            if done is not None:
+                self._end_run(self.background, *done)
+                self.background_done = True
+
+    # -- detectors ------------------------------------------------------------------------------
+    def _read_detectors(self) -> None:
+        while True:
+            try:
+                sample = self._samples.get_nowait()
+            except queue.Empty:
+                break
+            detector, level = str(sample.get("id")), sample.get("level")
+            if level is None:
+                continue
+            for index, watch in enumerate(self.watches):
+                for alarm in watch.sample(
+                    detector, list(sample.get("position", [0, 0])), float(sample["t"]), float(level)
+                ):
+                    alarm.trigger = index
+                    self._raise(alarm)
+        for watch in self.watches:
+            for detector in watch.newly_silent(self.backend.time):
+                self._event("detector_silent", detector=detector)
+
+    def _raise(self, alarm: Alarm) -> None:
+        accepted = self.alarm_queue.push(alarm)
+        self._event(
+            "alarm_raised" if accepted else "alarm_deduplicated",
+            detector=alarm.detector,
+            level=alarm.level,
+        )
+        if accepted:
+            alarm.record = {
+                "detector": alarm.detector,
+                "position": alarm.position,
+                "raised_at": alarm.raised_at,
+                "level": round(alarm.level, 3),
+                "outcome": None,
+                "measured_level": None,
+                "response_time_s": None,
+                "report": None,
+                "mission": self.triggered[alarm.trigger].path,
+            }
+            self.alarms.append(alarm.record)
+            self._publish_alarm(alarm.record, "queued")
+
+    def _publish_alarm(self, record: dict[str, Any], state: str) -> None:
+        self._alarm_pub.put(protocol.encode({**record, "state": state}))
+
+    # -- runs ---------------------------------------------------------------------------------------
+    def _start(self, compiled: CompiledMission, directory: Path, alarm: Alarm | None) -> ActiveRun:
+        stack = ExitStack()
+        context = new_context(self.backend, directory, compiled, stack)
+        control = self.control if alarm is None else None
+        executive = Executive(compiled, self.backend, context, self.args.tick, None, control)
+        executive.setup()
+        executive.begin()
+        return ActiveRun(executive, directory, alarm, stack)
+
+    def _start_alarm(self, alarm: Alarm) -> None:
+        mission = self.triggered[alarm.trigger]
+        n = len(self.runs) + 1
+        directory = self.report_dir / f"alarm-{n:02d}-{alarm.detector}"
+        try:
+            compiled = compile_mission(
+                mission.path, {**self._own_params(mission), "alarm": alarm.params()}
+            )
+        except MissionError as exc:
+            alarm.record["outcome"] = "failed"
+            self._event("alarm_failed", detector=alarm.detector, message=str(exc).splitlines()[0])
+            self.alarm_queue.done(alarm)
+            return
+        if self.background is not None and not self.background_done:
+            suspend_tree(self.background.executive.tree.root)
+            self.background.executive.ctx.record(
+                "preempted", None, by=compiled.mission.name, detector=alarm.detector
+            )
+            self.background.executive.halt_motion()
+        self._event("alarm_handling", detector=alarm.detector, mission=compiled.mission.name)
+        self._publish_alarm(alarm.record, "handling")
+        self.active = self._start(compiled, directory, alarm)
+
+    def _own_params(self, mission: TriggeredMission) -> dict[str, Any]:
+        declared = mission.compiled.mission.params
+        return {k: v for k, v in self.params.items() if k in declared and k != "alarm"}
+
+    def _finish_alarm(self) -> None:
+        run = self.active
+        assert run is not None and run.alarm is not None
+        status, reason = run.executive.outcome() or (FAILURE, None)
+        self._end_run(run, status, reason)
+        alarm = run.alarm
+        record = alarm.record
+        ctx = run.executive.ctx
+        outcome = ctx.blackboard.get("outcome")
+        record["outcome"] = outcome if status == "SUCCESS" and outcome in OUTCOMES else "failed"
+        checks = [e for e in ctx.events if e["type"] == "gas_check"]
+        if checks:
+            record["measured_level"] = checks[-1]["detail"].get("mean")
+        first = next((e for e in ctx.events if e["type"] == "gas_first_sample"), None)
+        if first is not None:
+            record["response_time_s"] = round(first["t"] - alarm.raised_at, 3)
+        record["report"] = str(run.directory.relative_to(self.report_dir))
+        self._event("alarm_closed", detector=alarm.detector, outcome=record["outcome"])
+        self._publish_alarm(record, "closed")
+        self.alarm_queue.done(alarm)
+        self.active = None
+        if self.background is not None and not self.background_done:
+            resume_tree(self.background.executive.tree.root)
+            self.background.executive.ctx.record(
+                "resumed_after_alarm", None, detector=alarm.detector
+            )
+
+    def _end_run(self, run: ActiveRun, status: str, reason: str | None) -> RunResult:
+        result = run.executive.finish(status, reason)
+        report = write_run_report(
+            run.executive.compiled, result, run.executive.ctx, self.backend, run.directory
+        )
+        if run.alarm is not None:
+            report_path = run.directory / "report.json"
+            report["alarm"] = run.alarm.record
+            report_path.write_text(json.dumps(report, indent=1, default=str))
+        run.stack.close()
+        self.runs.append(
+            {
+                "mission": run.executive.compiled.mission.name,
+                "status": status,
+                "reason": reason,
+                "report": str(run.directory.relative_to(self.report_dir)),
+            }
+        )
+        return result
+
+    def _shutdown(self, status: str) -> None:
+        if self.active is not None:
+            self.active.executive.halt()
+            self._end_run(self.active, CANCELLED, "watch_ended")
+            self.active.alarm.record["outcome"] = self.active.alarm.record["outcome"] or "failed"
+            self.active = None
+        if self.background is not None and not self.background_done:
+            self.background.executive.halt()
+            self._end_run(self.background, CANCELLED, "watch_ended")
+            self.background_done = True
+
+    def _event(self, type_: str, **detail: Any) -> None:
+        self.events.append({"t": round(self.backend.time, 3), "type": type_, "detail": detail})
+
+    def record(self, status: str) -> dict[str, Any]:
+        return {
+            "status": status,
+            "sim_time_s": self.backend.time,
+            "alarms": self.alarms,
+            "runs": self.runs,
+            "events": self.events,
+        }
+
+
+def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
+    try:
+        background, triggered = _load(args.files, params)
+        check_backend_arguments(args, "watch")
+    except (MissionError, InputError, TriggerError) as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    report_dir = Path(args.report)
+    try:
+        with ExitStack() as stack:
+            session, backend = connect_backend(args, report_dir, stack, "watch")
+            watcher = Watcher(args, params, background, triggered, session, backend, report_dir)
+            stack.callback(watcher.close)
+            previous = cancel_on_signals(watcher.request_cancel)
+            try:
+                status = watcher.run(args.duration)
+            finally:
+                restore_signals(previous)
+            report_dir.mkdir(parents=True, exist_ok=True)
+            (report_dir / "watch.json").write_text(
+                json.dumps(watcher.record(status), indent=1, default=str)
+            )
+    except InputError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    handled = sum(1 for a in watcher.alarms if a["outcome"])
+    finish_line(
+        sys.stderr,
+        f"watch: {status}, {len(watcher.alarms)} alarm(s), {handled} handled, "
+        f"report in {report_dir}/watch.json",
+    )
+    if status == CANCELLED:
+        return EXIT_INTERRUPTED
+    return EXIT_OK if status != FAILURE else EXIT_FAILURE
+
+
+def _load(
+    files: list[str], params: dict[str, Any]
+) -> tuple[CompiledMission | None, list[TriggeredMission]]:
+    background: CompiledMission | None = None
+    triggered: list[TriggeredMission] = []
+    for file in files:
+        probe = compile_mission(file, {})
+        if probe.mission.triggers:
+            try:
+                triggers_of(probe.mission.triggers)
+            except TriggerError as exc:
+                raise TriggerError(f"{file}: triggers: {exc}") from None
+            triggered.append(TriggeredMission(file, probe))
+        elif background is not None:
+            raise InputError(
+                f"eva watch: {file}: a second mission without triggers (only one background mission)"
+            )
+        else:
+            own = {k: v for k, v in params.items() if k in probe.mission.params}
+            background = compile_mission(file, own)
+    if not triggered:
+        raise InputError("eva watch: none of the files has a 'triggers' section")
+    return background, triggered

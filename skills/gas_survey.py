@@ -1,0 +1,110 @@
+"""Gas survey skills: ``record_gas`` logs the detector all the time, ``gas_map`` maps it.
+
+``record_gas`` never finishes by itself (run it beside the route in a ``parallel`` with
+policy ``one``): every fresh reading of the robot's detector goes with the estimated
+pose into the report's ``gas.readings``. ``gas_map`` turns the readings into a Kernel
+DM+V map (mean, variance, confidence), estimates the source with its uncertainty,
+triangulates the IR leak from the bearings ``ir_scan`` recorded, and writes the report's
+``gas`` section and ``heatmap_data.npy``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.perception.gas_map import GasMapParams, KernelDMV
+from eva_missions.perception.ir import triangulate
+from skills.base import Skill
+
+MARGIN_M = 1.0  # the map extends this far beyond the readings
+
+
+def gas_section(ctx) -> dict[str, Any]:
+    return ctx.report_extra.setdefault("gas", {})
+
+
+class RecordGas(Skill):
+    def on_start(self) -> None:
+        self.last_t = None
+        self.readings = gas_section(self.ctx).setdefault("readings", [])
+
+    def on_tick(self) -> Status:
+        snapshot = self.backend.snapshot
+        level, t = snapshot.get("gas"), snapshot.get("gas_t")
+        if level is not None and t is not None and t != self.last_t:
+            self.last_t = t
+            x, y, _ = self.backend.pose
+            self.readings.append([round(x, 3), round(y, 3), float(level)])
+        self.feedback(readings=len(self.readings))
+        return Status.RUNNING
+
+
+class GasMapSkill(Skill):
+    def on_tick(self) -> Status:
+        gas = gas_section(self.ctx)
+        readings = np.asarray(gas.get("readings", []), dtype=float).reshape(-1, 3)
+        if len(readings) < int(self.args["min_readings"]):
+            return self.fail(
+                "no_data", f"{len(readings)} readings; at least {self.args['min_readings']} needed"
+            )
+        lo, hi = readings[:, :2].min(axis=0) - MARGIN_M, readings[:, :2].max(axis=0) + MARGIN_M
+        width = self.args["kernel_width"]
+        mapper = KernelDMV((lo[0], hi[0], lo[1], hi[1]), GasMapParams(kernel_width=width or None))
+        mapper.add_many(readings[:, :2], readings[:, 2])
+        gas_map = mapper.compute()
+        record = gas_map.to_record()
+        if self.ctx.report_dir is not None:
+            self.ctx.report_dir.mkdir(parents=True, exist_ok=True)
+            np.save(self.ctx.report_dir / "heatmap_data.npy", gas_map.mean.astype(np.float32))
+            record["heatmap"] = "heatmap_data.npy"
+        gas["map"] = record
+        leak = self._ir_leak(gas.get("ir_observations", []))
+        if leak is not None:
+            gas["ir_leak"] = leak
+        self.output({"source": record.get("source"), "ir_leak": leak})
+        self.ctx.record(
+            "gas_map", self.name, readings=len(readings), source=record.get("source"), ir_leak=leak
+        )
+        return Status.SUCCESS
+
+    @staticmethod
+    def _ir_leak(observations: list[dict[str, Any]]) -> dict[str, Any] | None:
+        rays = [(o["x"], o["y"], o["bearing"]) for o in observations]
+        result = triangulate(rays) if len(rays) >= 2 else None
+        return result.to_record() if result is not None else None
+
+
+RecordGas.manifest = register(
+    Manifest(
+        name="record_gas",
+        doc="Log every reading of the robot's gas detector with the pose (runs until halted).",
+        factory=RecordGas,
+        failure_reasons=("backend_lost",),
+    )
+)
+GasMapSkill.manifest = register(
+    Manifest(
+        name="gas_map",
+        doc="Kernel DM+V gas map, source estimate and IR leak triangulation from the survey.",
+        args=(
+            Arg(
+                "kernel_width",
+                "float",
+                0.0,
+                "kernel width (0: chosen by cross-validation)",
+                "m",
+                0.0,
+                2.0,
+            ),
+            Arg("min_readings", "int", 10, "fewest readings to map", None, 1, 100000),
+            Arg("output", "str", "", "blackboard variable for {source, ir_leak}"),
+        ),
+        outputs=("source", "ir_leak"),
+        failure_reasons=("no_data",),
+        factory=GasMapSkill,
+    )
+)

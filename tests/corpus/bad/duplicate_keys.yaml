@@ -1,0 +1,3 @@
+mission: bad
+mission: again
+root: {succeed: {}}

@@ -1,0 +1,4 @@
+mission: bad
+guards:
+  - {when: "battery <", do: {succeed: {}}}
+root: {succeed: {}}

@@ -1,0 +1,4 @@
+mission: bad
+guards:
+  - {when: "battery < 0.2"}
+root: {succeed: {}}

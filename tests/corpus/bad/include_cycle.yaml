@@ -1,0 +1,3 @@
+mission: bad
+root:
+  include: include_cycle_b.yaml.txt

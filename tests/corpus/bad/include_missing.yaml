@@ -1,0 +1,3 @@
+mission: bad
+root:
+  include: no_such_file.yaml

@@ -1,0 +1,4 @@
+base: &b {x: 1}
+mission: bad
+root:
+  <<: *b

@@ -1,0 +1,2 @@
+mission: bad
+description: nothing

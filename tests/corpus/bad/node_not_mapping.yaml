@@ -1,0 +1,4 @@
+mission: bad
+root:
+  sequence:
+    - navigate

@@ -1,0 +1,4 @@
+mission: bad
+root:
+  succeed: {}
+  on_failure: {then: pray}

@@ -1,0 +1,3 @@
+mission: bad
+root:
+  parallel: {policy: most, children: [{succeed: {}}]}

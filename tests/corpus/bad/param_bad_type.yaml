@@ -1,0 +1,4 @@
+mission: bad
+params:
+  n: {type: widget}
+root: {succeed: {}}

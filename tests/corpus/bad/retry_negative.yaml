@@ -1,0 +1,3 @@
+mission: bad
+root:
+  retry: {times: -2, do: {succeed: {}}}

@@ -1,0 +1,6 @@
+mission: bad
+root:
+  state_machine:
+    initial: z
+    states:
+      a: {do: {succeed: {}}}

@@ -1,0 +1,5 @@
+mission: bad
+root:
+  state_machine:
+    states:
+      a: {do: {succeed: {}}}

@@ -1,0 +1,6 @@
+mission: bad
+root:
+  state_machine:
+    initial: a
+    states:
+      a: {do: {succeed: {}}, on: {success: b}}

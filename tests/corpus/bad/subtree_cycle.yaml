@@ -1,0 +1,4 @@
+mission: bad
+subtrees:
+  a: {root: {use: a}}
+root: {use: a}

@@ -1,0 +1,2 @@
+mission: bad
+root: !!python/object:os.system {succeed: {}}

@@ -1,0 +1,3 @@
+mission: bad
+teleop_override: maybe
+root: {succeed: {}}

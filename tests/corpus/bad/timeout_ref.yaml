@@ -1,0 +1,3 @@
+mission: bad
+root:
+  timeout: {seconds: $later, do: {succeed: {}}}

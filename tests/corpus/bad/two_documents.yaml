@@ -1,0 +1,4 @@
+mission: bad
+root: {succeed: {}}
+---
+mission: again

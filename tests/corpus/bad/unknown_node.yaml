@@ -1,0 +1,4 @@
+mission: bad
+root:
+  sequence:
+    - fly_to: {goal: [1, 2]}

@@ -1,0 +1,3 @@
+mission: bad
+root:
+  use: nothing

@@ -1,0 +1,3 @@
+mission: bad
+weather: rain
+root: {succeed: {}}

@@ -1,0 +1,2 @@
+mission: bad
+root: {succeed: {}, with: {a: 1}}

@@ -1,0 +1,3 @@
+mission: bad
+root:
+  navigate: {goal: [1, 2], tolerance: wide}
