@@ -100,6 +100,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("skills", help="list the skills and their arguments")
 
+    monitor = sub.add_parser("monitor", help="live terminal view of a running mission")
+    monitor.add_argument("--robot", default="eva", help="robot name")
+    monitor.add_argument(
+        "--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint"
+    )
+    monitor.add_argument("--duration", type=float, default=None, help="quit after this many s")
+    monitor.add_argument("--once", action="store_true", help="print one frame and quit")
+
+    teleop = sub.add_parser("teleop", help="drive the robot from the keyboard (t: take over)")
+    teleop.add_argument("--robot", default="eva", help="robot name")
+    teleop.add_argument(
+        "--connect",
+        default=DEFAULT_CONTROL_ENDPOINT,
+        help="a running executive's control endpoint, or a backend's endpoint",
+    )
+    teleop.add_argument("--rate", type=float, default=10.0, help="command rate in Hz")
+
     report = sub.add_parser(
         "report", help="re-render report.html and the pictures from DIR/report.json"
     )
@@ -112,6 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("status", "print the running mission's status"),
         ("answer", "answer the operator question a mission asks"),
         ("goto", "send a goal to a running mission (gas survey)"),
+        ("capture", "save a camera frame in a running teleop mission"),
     ):
         remote = sub.add_parser(name, help=text)
         if name == "answer":
@@ -168,6 +186,16 @@ def _dispatch(args: argparse.Namespace) -> int:
         if args.command == "skills":
             return commands.skills_command()
         return commands.schema_command()
+    if args.command == "monitor":
+        from eva_missions.monitor import monitor_command
+
+        return monitor_command(args.robot, args.connect, once=args.once, duration=args.duration)
+    if args.command == "teleop":
+        from eva_missions.teleop_cli import teleop_command
+
+        if not 0 < args.rate <= 100:
+            raise UsageError("eva teleop: --rate must be in (0, 100] Hz")
+        return teleop_command(args.robot, args.connect, args.rate)
     if args.command == "report":
         from pathlib import Path
 

@@ -1,7 +1,7 @@
 """The executive's side of Zenoh: pause, resume, cancel, status, answers, live tree.
 
 Queryables under ``eva/<robot>/mission/``: ``pause``, ``resume``, ``cancel``,
-``status``, ``answer`` (``{text, qid?}``) and ``goto`` (``{goal: [x, y, yaw?]}``, appended
+``status``, ``answer`` (``{text, qid?}``), ``capture`` (save a camera frame) and ``goto`` (``{goal: [x, y, yaw?]}``, appended
 to the blackboard list ``goto_goals``). Publications: ``tree`` (the tree with node
 states, at every change), ``status`` (1 Hz and at changes) and ``question`` (each new
 operator question). A liveliness token ``mission/alive`` says an executive runs.
@@ -19,7 +19,7 @@ from eva_missions import protocol
 from eva_missions.protocol import Keys
 from eva_missions.transport.rpc import Inbox, reply, reply_error, request_of
 
-COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto")
+COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "capture")
 
 
 class ControlServer:
@@ -52,9 +52,9 @@ class ControlServer:
     def refuse(query: zenoh.Query, message: str) -> None:
         reply_error(query, message)
 
-    def publish_tree(self, tree: dict[str, Any]) -> None:
+    def publish_tree(self, tree: dict[str, Any], force: bool = False) -> None:
         text = json.dumps(tree, sort_keys=True)
-        if text != self._last_tree:
+        if force or text != self._last_tree:
             self._last_tree = text
             self._tree.put(protocol.encode({"tree": tree}))
 

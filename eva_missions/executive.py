@@ -195,6 +195,10 @@ class Executive:
                 self.control.answer(query, self.status_record())
             elif name == "answer":
                 self._answer(query, request)
+            elif name == "capture":
+                count = int(self.ctx.blackboard.get("capture_requests", 0)) + 1
+                self.ctx.blackboard["capture_requests"] = count
+                self.control.answer(query, {"ok": True, "requests": count})
             elif name == "goto":
                 goal = request.get("goal")
                 if not isinstance(goal, list) or len(goal) not in (2, 3):
@@ -239,8 +243,10 @@ class Executive:
     def _publish(self) -> None:
         if self.control is None:
             return
-        self.control.publish_tree(self.tree_record())
-        if self.backend.time - self._last_status_t >= 1.0:
+        due = self.backend.time - self._last_status_t >= 1.0
+        # the tree at each change, and again each second for monitors that join late
+        self.control.publish_tree(self.tree_record(), force=due)
+        if due:
             self._last_status_t = self.backend.time
             self.control.publish_status(self.status_record())
 

@@ -22,6 +22,7 @@ import termios
 import time
 import tty
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import IO, Any
 
@@ -43,6 +44,7 @@ from eva_missions.transport.session import session_config, validate_endpoint
 STATUS_STYLES = {"RUNNING": "bold yellow", "SUCCESS": "green", "FAILURE": "bold red"}
 MAX_ALARMS = 5
 REFRESH_S = 0.25  # wall seconds between screen refreshes
+RETRY_S = 0.5  # wall seconds between attempts to reach a tool's endpoint
 NO_EXECUTIVE_AFTER_S = 2.0  # grace for the first link before saying "no executive"
 ONCE_WAIT_S = 5.0
 
@@ -59,11 +61,28 @@ _LINE_KEYS = {"w": "up", "s": "down", "a": "left", "d": "right", " ": "stop"}
 _FAST_RETRY = '{"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}'
 
 
-def open_tool_session(connect: str) -> zenoh.Session:
-    """A peer session to ``connect`` that re-links quickly when its peer (re)appears."""
-    config = session_config(connect=[connect])
+def open_tool_session(connect: str, mode: str = "peer") -> zenoh.Session:
+    """A session to ``connect`` that re-links quickly when its peer (re)appears.
+
+    ``peer`` (the monitor) opens at once, whether or not anyone listens there.
+    ``client`` (teleop) reaches, through an executive's control endpoint (a zenoh
+    router), the backend behind it as well; it can only open once that endpoint
+    answers, so ``open_client_session`` retries.
+    """
+    config = session_config(connect=[connect], mode=mode)
     config.insert_json5("connect/retry", _FAST_RETRY)
     return zenoh.open(config)
+
+
+def open_client_session(connect: str, give_up: Callable[[], bool]) -> zenoh.Session | None:
+    """Open a client session to ``connect``, retrying every RETRY_S until ``give_up()``."""
+    while True:
+        try:
+            return open_tool_session(connect, mode="client")
+        except zenoh.ZError:
+            if give_up():
+                return None
+            time.sleep(RETRY_S)
 
 
 # -- keys --------------------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from eva_missions.transport.rpc import RpcClient
 from eva_missions.transport.session import open_session, validate_endpoint
 
 DEFAULT_CONTROL_ENDPOINT = "tcp/127.0.0.1:7448"
-REMOTE_COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto")
+REMOTE_COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "capture")
 
 
 def add_remote_arguments(parser: argparse.ArgumentParser) -> None:

@@ -12,8 +12,8 @@ away. Quitting, Ctrl-C, SIGTERM and SIGHUP send a zero command and release first
 The takeover state is re-sent whenever the backend (re)appears as a subscriber, so a
 ``t`` typed before the link is up is not lost.
 
-The tool needs the backend's own data (``cmd_vel`` reaches the backend's subscriber
-only over a direct link), so ``--connect`` is the backend's endpoint.
+The tool is a zenoh client: ``--connect`` is a running executive's control endpoint
+(the executive routes to its backend, embedded or not) or a backend's own endpoint.
 """
 
 from __future__ import annotations
@@ -28,17 +28,19 @@ from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from typing import Any
 
+import zenoh
 from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
 from eva_missions import protocol
-from eva_missions.monitor import KeyReader, open_tool_session
+from eva_missions.monitor import KeyReader, open_client_session
 from eva_missions.protocol import Keys
 from eva_missions.transport.liveliness import LivelinessWatch
 from eva_missions.transport.rpc import Inbox
 from eva_missions.transport.session import DEFAULT_ENDPOINT, validate_endpoint
 
+FLUSH_S = 0.3  # wall seconds for the final zero command and release to leave
 IDLE_WAIT_S = 0.25  # wall seconds between screen refreshes while not taken over
 
 
@@ -184,7 +186,10 @@ def teleop_command(
         return 2
     state = TeleopState(limits or Limits())
     console = Console()
-    with open_tool_session(connect) as session:
+    session = _reach(connect, console, duration)
+    if session is None:
+        return 1
+    with session:
         link = _Link(session, keys)
         try:
             with _hangup_signals(), KeyReader() as reader:
@@ -196,6 +201,9 @@ def teleop_command(
                 link.send_cmd(0.0, 0.0)
                 link.send_takeover(False)
                 state.press("t")  # released, from a standstill
+            # Puts leave asynchronously (through a router, one hop more): let the last
+            # command and release go before the session closes under them.
+            time.sleep(FLUSH_S)
             link.close()
     try:
         console.print(status_line(state, link, help_text=False))
@@ -221,11 +229,14 @@ def _drive(
             wait = max(0.0, next_send - time.monotonic()) if state.active else IDLE_WAIT_S
             was_active = state.active
             pressed = reader.read(wait)
-            if not all(state.press(key) for key in pressed) or reader.eof:
-                return  # q, the end of scripted input, or the terminal went away
+            # q, the end of scripted input, or the terminal going away ends the loop, but
+            # only after a takeover change typed with it ("t" then "q") has been sent
+            go_on = all(state.press(key) for key in pressed) and not reader.eof
             link.update()
             if state.active != was_active or link.newly_matched():
                 link.send_takeover(state.active)
+            if not go_on:
+                return
             now = time.monotonic()
             if state.active and (now >= next_send or pressed):
                 link.send_cmd(state.linear, state.angular)
@@ -246,6 +257,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="quit after this many s")
     args = parser.parse_args(argv)
     return teleop_command(args.robot, args.connect, args.rate, duration=args.duration)
+
+
+def _reach(connect: str, console: Console, duration: float | None) -> zenoh.Session | None:
+    """Open the client session, saying so while the endpoint does not answer yet."""
+    started = time.monotonic()
+    told = False
+
+    def give_up() -> bool:
+        nonlocal told
+        if not told:
+            console.print(f"eva teleop: waiting for {connect} (Ctrl-C to quit)")
+            told = True
+        return duration is not None and time.monotonic() - started > duration
+
+    try:
+        return open_client_session(connect, give_up)
+    except KeyboardInterrupt:
+        return None
 
 
 if __name__ == "__main__":

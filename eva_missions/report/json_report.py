@@ -26,6 +26,7 @@ def build_report(
         "mission": mission,
         "status": result.status,
         "reason": result.reason,
+        "outcome": ctx.blackboard.get("outcome"),
         "sim_time_s": result.sim_time_s,
         "wall_time_s": result.wall_time_s,
         "final_pose": [round(v, 4) for v in final_pose],

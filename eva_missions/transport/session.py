@@ -17,12 +17,23 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1000
 
 
+MODES = ("peer", "router", "client")
+
+
 def session_config(
-    listen: Sequence[str] = (), connect: Sequence[str] = (), lease_ms: int = LEASE_MS
+    listen: Sequence[str] = (), connect: Sequence[str] = (), lease_ms: int = LEASE_MS,
+    mode: str = "peer",
 ) -> zenoh.Config:
-    """A peer configuration with only the given endpoints and a short link lease."""
+    """A configuration with only the given endpoints and a short link lease.
+
+    ``peer`` is the default for backends and executives. An executive that listens for
+    operator tools runs as ``router`` so that the tools, as ``client`` sessions on its
+    control endpoint, also reach the backend behind it (zenoh peers do not forward).
+    """
+    if mode not in MODES:
+        raise ValueError(f"zenoh mode '{mode}' is not one of {', '.join(MODES)}")
     config = zenoh.Config()
-    config.insert_json5("mode", '"peer"')
+    config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("scouting/gossip/enabled", "false")
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
@@ -35,9 +46,11 @@ def session_config(
     return config
 
 
-def open_session(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Session:
-    """Open a peer session; close it with ``session.close()`` or use it as a context manager."""
-    return zenoh.open(session_config(listen, connect))
+def open_session(
+    listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer"
+) -> zenoh.Session:
+    """Open a session; close it with ``session.close()`` or use it as a context manager."""
+    return zenoh.open(session_config(listen, connect, mode=mode))
 
 
 def free_loopback_endpoint() -> str:
