@@ -1,11 +1,12 @@
 """The executive's side of Zenoh: pause, resume, cancel, status, answers, live tree.
 
 Queryables under ``eva/<robot>/mission/``: ``pause``, ``resume``, ``cancel``,
-``status``, ``answer`` (``{text, qid?}``), ``capture`` (save a camera frame) and ``goto`` (``{goal: [x, y, yaw?]}``, appended
-to the blackboard list ``goto_goals``). Publications: ``tree`` (the tree with node
-states, at every change), ``status`` (1 Hz and at changes) and ``question`` (each new
-operator question). A liveliness token ``mission/alive`` says an executive runs.
-Callbacks only enqueue; the executive applies commands between ticks.
+``status``, ``answer`` (``{text, qid?}``), ``capture`` (save a camera frame) and
+``goto`` (``{goal: [x, y, yaw?]}``, appended to the blackboard list ``goto_goals``).
+Publications: ``tree`` (the tree with node states, at every change and each second),
+``status`` (1 Hz) and ``question`` (each new operator question). A liveliness token
+``mission/alive`` says an executive runs. Callbacks only enqueue; the executive
+applies commands between ticks.
 """
 
 from __future__ import annotations

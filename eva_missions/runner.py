@@ -85,7 +85,9 @@ def _open_executive_session(backend_endpoint: str, control_endpoint: str | None,
     executive has it) is not fatal: the mission runs, without remote control."""
     if control_endpoint:
         try:
-            return open_session(listen=[control_endpoint], connect=[backend_endpoint], mode="router")
+            return open_session(
+                listen=[control_endpoint], connect=[backend_endpoint], mode="router"
+            )
         except Exception as exc:  # zenoh raises ZError when the port is taken
             print(
                 f"eva {command}: warning: cannot listen on {control_endpoint} ({exc}); "

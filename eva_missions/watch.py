@@ -197,7 +197,7 @@ class Watcher:
     def _publish_alarm(self, record: dict[str, Any], state: str) -> None:
         self._alarm_pub.put(protocol.encode({**record, "state": state}))
 
-    # -- runs ---------------------------------------------------------------------------------------
+    # -- runs -------------------------------------------------------------------------
     def _start(self, compiled: CompiledMission, directory: Path, alarm: Alarm | None) -> ActiveRun:
         stack = ExitStack()
         context = new_context(self.backend, directory, compiled, stack)
@@ -356,7 +356,8 @@ def _load(
             triggered.append(TriggeredMission(file, probe))
         elif background is not None:
             raise InputError(
-                f"eva watch: {file}: a second mission without triggers (only one background mission)"
+                f"eva watch: {file}: a second mission without triggers "
+                "(there is one background mission)"
             )
         else:
             own = {k: v for k, v in params.items() if k in probe.mission.params}

@@ -124,7 +124,7 @@ class Recovery(Activity):
 
 
 class Rotate(Activity):
-    """Turn in place by ``angle`` radians (signed) at ``speed`` rad/s; closed loop on the estimate."""
+    """Turn in place by ``angle`` rad (signed) at ``speed`` rad/s, closed loop on the estimate."""
 
     name = "rotate"
 

@@ -117,7 +117,7 @@ class CircleObstacle(ActionSkill):
 CircleObstacle.manifest = register(
     Manifest(
         name="circle_obstacle",
-        doc="Drive around the target closed loop, keeping clear of walls, mapping; output its outline.",
+        doc="Drive around the target closed loop, clear of walls, mapping; output its outline.",
         args=(
             Arg(
                 "target",
