@@ -24,6 +24,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 TRIGGER_KEYS = {"detectors", "threshold", "hold_s", "k", "n", "priority"}
+# 5 s: six 1 Hz samples in a row. The original's case (mean 17.1, noise 0.5, threshold
+# 17.7) has a sample above the threshold 11.5 % of the time, six in a row about once in
+# 5 days of samples; with 2 s (three in a row) it would alarm every 10 minutes or so.
+DEFAULT_HOLD_S = 5.0
 SILENT_AFTER_S = 5.0  # a detector that says nothing for this long raises detector_silent
 
 
@@ -35,7 +39,7 @@ class TriggerError(ValueError):
 class GasAlarmTrigger:
     detectors: tuple[str, ...] = ("*",)
     threshold: float = 20.0
-    hold_s: float = 2.0
+    hold_s: float = DEFAULT_HOLD_S
     k: int | None = None
     n: int | None = None
 
@@ -53,7 +57,7 @@ class GasAlarmTrigger:
         if not isinstance(detectors, list) or not all(isinstance(d, str) and d for d in detectors):
             raise TriggerError("gas_alarm.detectors must be a list of detector ids or patterns")
         threshold = _number(spec.get("threshold", 20.0), "threshold", 0.0)
-        hold_s = _number(spec.get("hold_s", 2.0), "hold_s", 0.0)
+        hold_s = _number(spec.get("hold_s", DEFAULT_HOLD_S), "hold_s", 0.0)
         k, n = spec.get("k"), spec.get("n")
         if (k is None) != (n is None):
             raise TriggerError("gas_alarm needs both k and n, or neither")
@@ -94,8 +98,12 @@ class Alarm:
 
     def params(self) -> dict[str, Any]:
         """What the triggered mission sees as its ``alarm`` parameter."""
-        return {"detector": self.detector, "position": self.position, "level": self.level,
-                "raised_at": self.raised_at}
+        return {
+            "detector": self.detector,
+            "position": self.position,
+            "level": self.level,
+            "raised_at": self.raised_at,
+        }
 
 
 class Debouncer:
@@ -144,6 +152,10 @@ class AlarmQueue:
 
     def pop(self) -> Alarm | None:
         return heapq.heappop(self._heap)[2] if self._heap else None
+
+    def oldest(self) -> float | None:
+        """When the longest-waiting alarm was raised (None when empty)."""
+        return min(alarm.raised_at for _, _, alarm in self._heap) if self._heap else None
 
     def done(self, alarm: Alarm) -> None:
         self.busy.discard(alarm.detector)

@@ -32,6 +32,7 @@ class MissionContext:
         self.obstacles: dict[str, dict[str, Any]] = {}  # everything found, for the report
         self.report_extra: dict[str, Any] = {}  # sections skills add to report.json
         self.backend_lost = False
+        self.operator_seen: float | None = None  # backend time of the last operator contact
         self._journal: IO[str] | None = None
 
     # -- time ---------------------------------------------------------------------------
@@ -65,7 +66,10 @@ class MissionContext:
             "gas": snapshot.get("gas"),
             "t": snapshot.get("t", 0.0),
         }
+        seen = self.operator_seen if self.operator_seen is not None else 0.0
         return {
+            "comms_age": robot["t"] - seen,
+            "goto_goals": [],
             **self.params,
             **self.blackboard,
             "robot": robot,

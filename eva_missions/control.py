@@ -5,8 +5,9 @@ Queryables under ``eva/<robot>/mission/``: ``pause``, ``resume``, ``cancel``,
 ``goto`` (``{goal: [x, y, yaw?]}``, appended to the blackboard list ``goto_goals``).
 Publications: ``tree`` (the tree with node states, at every change and each second),
 ``status`` (1 Hz) and ``question`` (each new operator question). A liveliness token
-``mission/alive`` says an executive runs. Callbacks only enqueue; the executive
-applies commands between ticks.
+``mission/alive`` says an executive runs; operator tools publish ``heartbeat``, and any
+command or heartbeat counts as contact with the operator side (``comms_age``).
+Callbacks only enqueue; the executive applies commands between ticks.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ class ControlServer:
         self.inbox = Inbox(session)
         for command in COMMANDS:
             self.inbox.serve(command, self.keys.mission(command))
+        # operator stations (eva monitor, eva teleop) say they are there
+        self.inbox.listen("heartbeat", self.keys.mission("heartbeat"))
         self._tree = session.declare_publisher(self.keys.mission("tree"))
         self._status = session.declare_publisher(self.keys.mission("status"))
         self._question = session.declare_publisher(self.keys.mission("question"))

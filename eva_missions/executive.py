@@ -104,6 +104,8 @@ class Executive:
         """Record the start; ``tick()`` may be driven from outside after this (``eva watch``)."""
         self._wall_start = time.monotonic()
         self.started_t = self.backend.time
+        if self.ctx.operator_seen is None:
+            self.ctx.operator_seen = self.started_t  # comms_age counts from the start
         self.ctx.record(
             "mission_start", self.compiled.mission.name, params=self.compiled.mission.params
         )
@@ -184,6 +186,9 @@ class Executive:
         if self.control is None:
             return
         for name, query, request in self.control.pending():
+            self.ctx.operator_seen = self.backend.time
+            if name == "heartbeat":
+                continue
             if name == "pause":
                 self.control.answer(query, {"ok": self.pause(), "state": self.state})
             elif name == "resume":

@@ -44,6 +44,7 @@ from eva_missions.transport.session import session_config, validate_endpoint
 STATUS_STYLES = {"RUNNING": "bold yellow", "SUCCESS": "green", "FAILURE": "bold red"}
 MAX_ALARMS = 5
 REFRESH_S = 0.25  # wall seconds between screen refreshes
+HEARTBEAT_S = 1.0  # wall seconds between "an operator is watching" messages
 RETRY_S = 0.5  # wall seconds between attempts to reach a tool's endpoint
 NO_EXECUTIVE_AFTER_S = 2.0  # grace for the first link before saying "no executive"
 ONCE_WAIT_S = 5.0
@@ -334,6 +335,9 @@ class _Feed:
         self.executive = LivelinessWatch(session, keys.executive_alive)
         self.backend = LivelinessWatch(session, keys.alive)
         self._pending: tuple[str, Any] | None = None
+        # An operator station is watching: the mission's comms guard counts on this.
+        self._heartbeat = session.declare_publisher(keys.mission("heartbeat"))
+        self._beat_at = 0.0
 
     def wait(self, reader: KeyReader | None, timeout_s: float) -> list[str]:
         """Keys pressed within ``timeout_s``; without input, wait for a message instead."""
@@ -345,6 +349,9 @@ class _Feed:
 
     def update(self, state: MonitorState) -> None:
         """Fold every message received since the last call into ``state``."""
+        if time.monotonic() - self._beat_at >= HEARTBEAT_S:
+            self._beat_at = time.monotonic()
+            self._heartbeat.put(protocol.encode({"tool": "monitor"}))
         was_alive = state.executive_alive
         state.executive_alive = self.executive.poll()
         if state.executive_alive and not was_alive and state.executive_lost:
@@ -365,6 +372,7 @@ class _Feed:
         self.inbox.close()
         self.executive.close()
         self.backend.close()
+        self._heartbeat.undeclare()
 
 
 def monitor_command(

@@ -44,6 +44,7 @@ from eva_missions.transport.errors import TransportError
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 OUTCOMES = ("confirmed", "dismissed")
+GATHER_S = 1.5  # backend seconds an alarm waits for others raised with it (a storm)
 
 
 @dataclass
@@ -136,7 +137,9 @@ class Watcher:
         return status
 
     def _step(self) -> None:
-        if self.active is None:
+        oldest = self.alarm_queue.oldest()
+        # alarms raised within GATHER_S of each other are served by level, not by arrival
+        if self.active is None and oldest is not None and self.backend.time - oldest >= GATHER_S:
             alarm = self.alarm_queue.pop()
             if alarm is not None:
                 self._start_alarm(alarm)

@@ -4,7 +4,7 @@
 mission: gas_alarm_response
 description: Confirm or dismiss a mounted gas detector's alarm with the robot's own detector.
 triggers:
-  - gas_alarm: {detectors: ["*"], threshold: 20.0, hold_s: 2.0}
+  - gas_alarm: {detectors: ["*"], threshold: 20.0}   # held above for 5 s (the default)
 params:
   alarm:
     type: dict

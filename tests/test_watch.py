@@ -1,0 +1,118 @@
+"""eva watch: mounted detectors' alarms preempt the patrol, are confirmed or dismissed by
+the robot's own measurement, and hand the patrol back. Real simulator over zenoh."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import eva, read_json, write_world
+
+MISSIONS = ("missions/patrol.yaml", "missions/gas_alarm_response.yaml")
+SHORT_LAP = ("--param", "laps=1", "--param", "route=[[2.75, -0.8], [3.5, 0.25]]")
+
+
+def _watch(tmp_path: Path, world_body: str, *extra: str) -> tuple[dict, Path]:
+    world = write_world(tmp_path / "world", "map: map.yaml\ndock: [-0.5, 2.4, 0.0]\n" + world_body)
+    report = tmp_path / "report"
+    result = eva("watch", *extra, "--world", str(world), "--report", str(report), timeout=240)
+    assert result.returncode == 0, result.stderr
+    return read_json(report / "watch.json"), report
+
+
+def test_confirmed_alarm_preempts_the_patrol_which_then_completes_its_lap(tmp_path: Path) -> None:
+    # a leak 1.3 m from the detector: the detector reads about 34, above its threshold of 20
+    watch, report = _watch(
+        tmp_path,
+        "gas_leaks: [{center: [1.3, 0.2], spread: 2.0, noise: 0.5}]\n"
+        "gas_detectors: [{id: gd-1, position: [0.15, 0.84]}]\n",
+        *MISSIONS,
+        *SHORT_LAP,
+    )
+    assert len(watch["alarms"]) == 1
+    alarm = watch["alarms"][0]
+    assert alarm["detector"] == "gd-1" and alarm["outcome"] == "confirmed"
+    assert alarm["measured_level"] > 5.0 and alarm["level"] > 20.0
+    assert 0 < alarm["response_time_s"] <= 60.0
+    runs = {run["mission"]: run for run in watch["runs"]}
+    assert runs["gas_alarm_response"]["status"] == "SUCCESS"
+    assert runs["patrol"]["status"] == "SUCCESS"  # resumed after the alarm and finished
+    background = read_json(report / "background" / "report.json")
+    kinds = [e["type"] for e in background["events"]]
+    assert kinds.index("preempted") < kinds.index("resumed_after_alarm")
+    reached = [
+        e["detail"]["index"] for e in background["events"] if e["type"] == "checkpoint_reached"
+    ]
+    assert reached == [0, 1]
+    alarm_report = read_json(report / alarm["report"] / "report.json")
+    assert alarm_report["outcome"] == "confirmed" and alarm_report["alarm"]["detector"] == "gd-1"
+    assert read_json(report / "sim_truth.json")["collisions"] == 0
+
+
+def test_spike_without_gas_is_dismissed(tmp_path: Path) -> None:
+    watch, _ = _watch(
+        tmp_path,
+        "gas_detectors:\n"
+        "  - {id: gd-1, position: [0.15, 0.84],\n"
+        "     fault: {type: spike, at: 2.0, duration: 30.0, value: 45.0}}\n",
+        *MISSIONS,
+        *SHORT_LAP,
+    )
+    assert [a["outcome"] for a in watch["alarms"]] == ["dismissed"]
+    assert watch["alarms"][0]["measured_level"] < 5.0
+    assert {run["mission"]: run["status"] for run in watch["runs"]}["patrol"] == "SUCCESS"
+
+
+def test_noise_alone_raises_no_alarm_with_the_default_hold(tmp_path: Path) -> None:
+    # the original case: the detector's mean is 17.1 with noise 0.5 and the threshold 17.7
+    trigger_mission = tmp_path / "noise_alarm.yaml"
+    text = Path("missions/gas_alarm_response.yaml").read_text()
+    trigger_mission.write_text(text.replace("threshold: 20.0}", "threshold: 17.7}"))
+    watch, _ = _watch(
+        tmp_path,
+        "gas_leaks: [{center: [-1.5, 1.0], spread: 2.0, noise: 0.5}]\n"
+        "gas_detectors: [{id: gd-1, position: [0.15, 0.84]}]\n",
+        str(trigger_mission),
+        "--duration",
+        "600",
+    )
+    assert watch["alarms"] == []
+    assert watch["sim_time_s"] >= 600
+
+
+def test_alarm_storm_is_handled_once_per_detector_in_priority_order(tmp_path: Path) -> None:
+    watch, _ = _watch(
+        tmp_path,
+        "gas_detectors:\n"
+        "  - {id: gd-a, position: [0.15, 0.84],\n"
+        "     fault: {type: spike, at: 3.0, duration: 60, value: 30}}\n"
+        "  - {id: gd-b, position: [2.5, -1.5],\n"
+        "     fault: {type: spike, at: 3.3, duration: 60, value: 50}}\n"
+        "  - {id: gd-c, position: [4.5, -0.5],\n"
+        "     fault: {type: spike, at: 3.6, duration: 60, value: 40}}\n",
+        *MISSIONS,
+        *SHORT_LAP,
+    )
+    assert sorted(a["detector"] for a in watch["alarms"]) == ["gd-a", "gd-b", "gd-c"]
+    assert all(a["outcome"] == "dismissed" for a in watch["alarms"])
+    handled = [e["detail"]["detector"] for e in watch["events"] if e["type"] == "alarm_handling"]
+    assert handled == ["gd-b", "gd-c", "gd-a"]  # each once, the highest level first
+
+
+def test_silent_detector_is_reported(tmp_path: Path) -> None:
+    watch, _ = _watch(
+        tmp_path,
+        "gas_detectors:\n"
+        "  - {id: gd-1, position: [0.15, 0.84], fault: {type: dropout, at: 5.0, duration: 100}}\n",
+        "missions/gas_alarm_response.yaml",
+        "--duration",
+        "20",
+    )
+    silent = [e for e in watch["events"] if e["type"] == "detector_silent"]
+    assert silent and silent[0]["detail"]["detector"] == "gd-1"
+    assert 9.0 <= silent[0]["t"] <= 11.0  # last sample at 4 s, silent after 5 s without one
+
+
+def test_watch_needs_a_triggered_mission(tmp_path: Path) -> None:
+    result = eva("watch", "missions/patrol.yaml", "--report", str(tmp_path))
+    assert result.returncode == 2
+    assert "none of the files has a 'triggers' section" in result.stderr
