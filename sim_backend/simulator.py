@@ -71,7 +71,7 @@ class Simulation:
         self.localisation.initialise(world.start)
         self.navigator = Navigator(world.grid, self.spec)
         self.gas = GasField(world.gas_leaks, self.rng)
-        self.battery = Battery()
+        self.battery = Battery(level=world.battery)
         self.charging = False
         self.goals: dict[str, Goal] = {}
         self.motion_goal: str | None = None

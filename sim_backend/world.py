@@ -52,6 +52,7 @@ class World:
     gas_leaks: list[GasLeak] = field(default_factory=list)
     gas_detectors: list[GasDetector] = field(default_factory=list)
     dock: tuple[float, float, float] | None = None
+    battery: float = 1.0  # level at the start
     odometry: dict[str, Any] = field(default_factory=dict)
 
     def describe(self) -> dict[str, Any]:
@@ -104,10 +105,14 @@ def _parse(path: Path, data: Any) -> World:
         path=path, name=str(data.get("name", path.parent.name)), map_path=map_path, grid=grid
     )
     robot = data.get("robot", {}) or {}
-    if not isinstance(robot, dict) or set(robot) - {"start"}:
-        raise fail("'robot' must be a mapping with 'start: [x, y, yaw]'")
+    if not isinstance(robot, dict) or set(robot) - {"start", "battery"}:
+        raise fail("'robot' must be a mapping with 'start: [x, y, yaw]' and 'battery: level'")
     if "start" in robot:
         world.start = _pose(robot["start"], "robot.start", fail)
+    if "battery" in robot:
+        world.battery = _number(robot["battery"], "robot.battery", fail)
+        if not 0.0 <= world.battery <= 1.0:
+            raise fail("robot.battery must be a level between 0 and 1")
     world.lidar_name, world.lidar = _lidar(data.get("lidar", "standard"), fail)
     world.obstacles = [_obstacle(o, i, fail) for i, o in enumerate(_list(data, "obstacles", fail))]
     world.gas_leaks = [_leak(o, i, fail) for i, o in enumerate(_list(data, "gas_leaks", fail))]
