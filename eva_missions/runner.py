@@ -211,6 +211,7 @@ def _execute(
     context = new_context(backend, report_dir, compiled, stack)
     control = ControlServer(session, args.robot)
     stack.callback(control.close)
+    context.operator.listeners.append(lambda q: control.publish_question(q.to_record()))
     executive = Executive(
         compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr), control
     )

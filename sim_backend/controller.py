@@ -81,6 +81,7 @@ class PurePursuit:
         self.params = params or ControllerParams()
         self.path = np.zeros((0, 2))
         self._arc = np.zeros(0)
+        self._cells = np.zeros(0, dtype=np.intp)  # flat costmap index of each path point
         self._index = 0
         self._last = (0.0, 0.0)
         self._turning = False  # rotating in place toward the path (hysteresis)
@@ -91,7 +92,15 @@ class PurePursuit:
         self.path = np.asarray(path, dtype=float).reshape(-1, 2)
         seg = np.hypot(*np.diff(self.path, axis=0).T) if len(self.path) > 1 else np.zeros(0)
         self._arc = np.concatenate([[0.0], np.cumsum(seg)])
+        self._cells = self._flat_cells(self.path)
         self._index = 0
+
+    def _flat_cells(self, pts: np.ndarray) -> np.ndarray:
+        """Flat indices into the costmap's grids of the cells holding ``pts`` (clipped on
+        the map: a path never leaves it, as it is planned on it)."""
+        ix, iy = self.costmap.map.world_to_cell(pts[:, 0], pts[:, 1])
+        ny, nx = self.costmap.shape
+        return np.clip(iy, 0, ny - 1) * nx + np.clip(ix, 0, nx - 1)
 
     def reset(self) -> None:
         """Forget the last command (acceleration limits start again from rest)."""
@@ -135,10 +144,9 @@ class PurePursuit:
             return False
         i = self._index
         j = int(np.searchsorted(self._arc, self._arc[i] + distance)) + 1
-        pts = self.path[i:j]
-        ix, iy = self.costmap.map.world_to_cell(pts[:, 0], pts[:, 1])
-        lethal = self.costmap.cost[iy, ix] >= LETHAL
-        new = lethal & (self.costmap.static_cost[iy, ix] < LETHAL)
+        cells = self._cells[i:j]
+        lethal = self.costmap.cost.ravel()[cells] >= LETHAL
+        new = lethal & (self.costmap.static_cost.ravel()[cells] < LETHAL)
         if lethal.all():
             return bool(new.any())
         return bool(new[int(np.argmin(lethal)) :].any())
@@ -236,13 +244,17 @@ class PurePursuit:
         reach = math.hypot(carrot[0] - pose[0], carrot[1] - pose[1])
         t_end = min(self.params.horizon, max(reach, 0.05) / cmd.v)
         n = max(2, int(math.ceil(max(cmd.v * t_end / 0.04, abs(cmd.w) * t_end / 0.1))))
-        times = np.linspace(0.0, t_end, n + 1)[1:]
+        times = np.arange(1, n + 1) * (t_end / n)
+        times[-1] = t_end  # as np.linspace: the end exactly
         return not self._collides(pose, _arc_poses(pose, cmd.v, cmd.w, times))
 
     def _rotation_is_free(self, pose: Pose, w: float) -> bool:
         """Check the footprint over the next 0.5 s of turning (about 0.75 rad at most)."""
-        sweep = np.linspace(0.0, w * 0.5, 8)[1:]
-        poses = np.column_stack([np.full(7, pose[0]), np.full(7, pose[1]), pose[2] + sweep])
+        poses = np.empty((7, 3))
+        poses[:, 0], poses[:, 1] = pose[0], pose[1]
+        sweep = np.arange(1, 8) * (w * 0.5 / 7)
+        sweep[-1] = w * 0.5  # as np.linspace: the end exactly
+        poses[:, 2] = pose[2] + sweep
         return not self._collides(pose, poses)
 
     def _collides(self, pose: Pose, poses: np.ndarray) -> bool:
@@ -251,7 +263,9 @@ class PurePursuit:
         Otherwise a robot nudged within ``padding`` of a wall could never move again.
         """
         padding = self.params.padding
-        hits = self.costmap.footprints_collide(np.vstack([np.asarray(pose)[None], poses]), padding)
+        both = np.empty((len(poses) + 1, 3))
+        both[0], both[1:] = pose[:3], poses
+        hits = self.costmap.footprints_collide(both, padding)
         if padding and hits[0]:
             return bool(self.costmap.footprints_collide(poses).any())
         return bool(hits[1:].any())
@@ -284,13 +298,15 @@ def _to_robot(pose: Pose, point: np.ndarray) -> tuple[float, float]:
 def _arc_poses(pose: Pose, v: float, w: float, times: np.ndarray) -> np.ndarray:
     """Poses reached by holding ``(v, w)`` from ``pose`` for each of ``times``."""
     x, y, th = pose
-    ths = th + w * times
+    out = np.empty((times.size, 3))
+    out[:, 2] = ths = th + w * times
     if abs(w) < 1e-6:
-        xs, ys = x + v * times * math.cos(th), y + v * times * math.sin(th)
+        out[:, 0] = x + v * times * math.cos(th)
+        out[:, 1] = y + v * times * math.sin(th)
     else:
-        xs = x + v / w * (np.sin(ths) - math.sin(th))
-        ys = y - v / w * (np.cos(ths) - math.cos(th))
-    return np.column_stack([xs, ys, ths])
+        out[:, 0] = x + v / w * (np.sin(ths) - math.sin(th))
+        out[:, 1] = y - v / w * (np.cos(ths) - math.cos(th))
+    return out
 
 
 def _wrap(a: float) -> float:

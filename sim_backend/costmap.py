@@ -102,8 +102,9 @@ class Costmap:
         return self.static_obstacle | self.dynamic
 
     def world_to_cell(self, x: float, y: float) -> tuple[int, int]:
-        ix, iy = self.map.world_to_cell(x, y)
-        return int(ix), int(iy)
+        """The cell holding a map point (scalar arithmetic: this is called every step)."""
+        res = self.resolution
+        return math.floor((x - self.origin[0]) / res), math.floor((y - self.origin[1]) / res)
 
     def in_bounds(self, ix: int, iy: int) -> bool:
         return 0 <= ix < self.shape[1] and 0 <= iy < self.shape[0]
@@ -137,10 +138,55 @@ class Costmap:
     def footprints_collide(
         self, poses: np.ndarray, padding: float = 0.0, dynamic: bool = True
     ) -> np.ndarray:
-        """Vectorised :meth:`footprint_collides` for an ``(N, 3)`` array of poses."""
+        """Vectorised :meth:`footprint_collides` for an ``(N, 3)`` array of poses.
+
+        Poses whose cell is clear of every obstacle by more than the footprint's reach
+        (read off ``distance``) are answered without the exact test, with the same result.
+        """
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         hl = self.robot.length / 2.0 + padding
         hw = self.robot.width / 2.0 + padding
+        near = self._maybe_touching(poses, math.hypot(hl, hw), dynamic)
+        if near is None:
+            return self._exact_collide(poses, hl, hw, dynamic)
+        hits = np.zeros(len(poses), dtype=bool)
+        if near.any():
+            hits[near] = self._exact_collide(poses[near], hl, hw, dynamic)
+        return hits
+
+    def _maybe_touching(self, poses: np.ndarray, reach: float, dynamic: bool) -> np.ndarray | None:
+        """Per pose: may a footprint of radius ``reach`` overlap an obstacle? None: unknown.
+
+        ``distance`` holds, per cell, the centre-to-centre distance to the nearest obstacle
+        cell minus half a cell (exact Euclidean transform; off the map counts). A pose is
+        within ``res / sqrt 2`` of its cell centre and an obstacle square's points within
+        ``res / sqrt 2`` of its centre, so a footprint that reaches an obstacle square has
+        ``distance < reach + sqrt(2) * res - res / 2``. The distance field is only trusted
+        out to ``inflation_radius`` (farther dynamic obstacles may be left out of it).
+        """
+        res = self.resolution
+        threshold = reach + (math.sqrt(2.0) - 0.5) * res + 1e-6
+        if threshold >= self.inflation_radius:
+            return None
+        field = self.distance if dynamic else self.static_distance
+        # First all poses at once: within `spread` of the middle one, so its clearance
+        # minus `spread` bounds theirs (one lookup for a whole clear arc).
+        mid = poses[len(poses) // 2]
+        spread = float(np.hypot(poses[:, 0] - mid[0], poses[:, 1] - mid[1]).max())
+        if threshold + spread < self.inflation_radius:
+            cx, cy = self.world_to_cell(float(mid[0]), float(mid[1]))
+            if self.in_bounds(cx, cy) and field[cy, cx] > threshold + spread:
+                return np.zeros(len(poses), dtype=bool)
+        ix = np.floor((poses[:, 0] - self.origin[0]) / res).astype(np.intp)
+        iy = np.floor((poses[:, 1] - self.origin[1]) / res).astype(np.intp)
+        ny, nx = self.shape
+        inside = (ix >= 0) & (iy >= 0) & (ix < nx) & (iy < ny)
+        clear = np.zeros(len(poses), dtype=bool)
+        clear[inside] = field[iy[inside], ix[inside]] > threshold
+        return ~clear
+
+    def _exact_collide(self, poses: np.ndarray, hl: float, hw: float, dynamic: bool) -> np.ndarray:
+        """The exact separating-axis test of :meth:`footprints_collide`."""
         reach = math.hypot(hl, hw) + self.resolution
         ox, oy, res = self.origin[0], self.origin[1], self.resolution
         ny, nx = self.shape

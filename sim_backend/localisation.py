@@ -113,11 +113,16 @@ def wrap_angle(a):
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _wrap(a: float) -> float:
+    """A scalar angle wrapped to ``[-pi, pi)`` (``wrap_angle`` without numpy's overhead)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def relative_pose(a: Pose, b: Pose) -> Pose:
     """Pose of ``b`` in the frame of ``a`` (``a^-1 * b``)."""
     dx, dy = b[0] - a[0], b[1] - a[1]
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(b[2] - a[2])))
+    return (c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2]))
 
 
 def odometry_deltas(a: Pose, b: Pose) -> tuple[float, float, float]:
@@ -127,14 +132,14 @@ def odometry_deltas(a: Pose, b: Pose) -> tuple[float, float, float]:
     if trans < _MIN_TRANS_FOR_HEADING:  # turning on the spot: all rotation in rot2
         rot1 = 0.0
     else:
-        rot1 = float(wrap_angle(math.atan2(dy, dx) - a[2]))
-    return rot1, trans, float(wrap_angle(b[2] - a[2] - rot1))
+        rot1 = _wrap(math.atan2(dy, dx) - a[2])
+    return rot1, trans, _wrap(b[2] - a[2] - rot1)
 
 
 def compose_pose(a: Pose, d: Pose) -> Pose:
     """Pose ``a * d``: the relative motion ``d`` applied in the frame of ``a``."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], float(wrap_angle(a[2] + d[2])))
+    return (a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], _wrap(a[2] + d[2]))
 
 
 class ParticleFilter:
@@ -232,6 +237,7 @@ class ParticleFilter:
         n = self.params.n_particles
         self._particles = particles
         self._weights = np.full(n, 1.0 / n)
+        self._stats: tuple[Pose, np.ndarray] | None = None  # cache of _weighted_stats
         self._odom_ref: Pose | None = None  # odometry at the last filter step
         self._odom_last: Pose | None = None  # odometry at the last update() call
         self._resample_pending = False
@@ -299,8 +305,8 @@ class ParticleFilter:
         a1, a2, a3, a4 = self.params.alphas
         rot1, trans, rot2 = odometry_deltas(odom_from, odom_to)
         # Driving backwards is a rot1 of ~pi, not a large turn: size noise by the smaller one.
-        r1 = min(abs(rot1), abs(float(wrap_angle(rot1 - np.pi))))
-        r2 = min(abs(rot2), abs(float(wrap_angle(rot2 - np.pi))))
+        r1 = min(abs(rot1), abs(_wrap(rot1 - math.pi)))
+        r2 = min(abs(rot2), abs(_wrap(rot2 - math.pi)))
         std_rot1 = math.sqrt(a1 * r1**2 + a2 * trans**2)
         std_trans = math.sqrt(a3 * trans**2 + a4 * (r1**2 + r2**2))
         std_rot2 = math.sqrt(a1 * r2**2 + a2 * trans**2)
@@ -311,6 +317,7 @@ class ParticleFilter:
         p[:, 0] += trans_hat * np.cos(heading)
         p[:, 1] += trans_hat * np.sin(heading)
         p[:, 2] = wrap_angle(heading + rot2 - self.rng.normal(0.0, std_rot2, n))
+        self._stats = None
 
     def _select_beams(
         self, ranges: np.ndarray, angle_min: float, angle_increment: float, range_max: float
@@ -345,6 +352,7 @@ class ParticleFilter:
         log_w = np.log(np.maximum(self._weights, 1e-300)) + p.beam_gain * log_lik + log_outside
         w = np.exp(log_w - log_w.max())
         self._weights = w / w.sum()
+        self._stats = None
         self._sensor_updates += 1
         if self._sensor_updates % p.resample_interval == 0:
             self._n_inject = int(self.rng.binomial(p.n_particles, self.injection_probability))
@@ -406,6 +414,7 @@ class ParticleFilter:
             [self._particles[index], self._random_poses(self._n_inject)]
         )
         self._weights = np.full(n, 1.0 / n)
+        self._stats = None
         self._resample_pending = False
         self._n_inject = 0
 
@@ -427,6 +436,14 @@ class ParticleFilter:
         return float(math.sqrt(max(np.linalg.eigvalsh(cov[:2, :2])[-1], 0.0)))
 
     def _weighted_stats(self) -> tuple[Pose, np.ndarray]:
+        """Weighted mean and covariance, cached until the particles or weights change
+        (the simulator asks every 50 ms step, the filter only moves every few)."""
+        if self._stats is None:
+            self._stats = self._compute_stats()
+        mean, cov = self._stats
+        return mean, cov.copy()
+
+    def _compute_stats(self) -> tuple[Pose, np.ndarray]:
         w, p = self._weights, self._particles
         mx, my = float(w @ p[:, 0]), float(w @ p[:, 1])
         myaw = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))

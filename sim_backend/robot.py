@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from eva_missions.gridmap import GridMap
@@ -48,6 +49,11 @@ class Body:
         self._grid = grid
         self._obstacles = obstacles
         self._samples = _footprint_samples(spec)
+        # Fast path of `collides`: a pose whose cell is farther than this from every solid
+        # cell cannot have a footprint sample in one (see _solid_clearance).
+        reach = float(np.hypot(self._samples[:, 0], self._samples[:, 1]).max())
+        self._clear_beyond = reach + grid.resolution * math.sqrt(2.0) + 1e-6
+        self._clearance = _solid_clearance(solid, grid.resolution)
         self.collisions = 0
         self.in_contact = False
         self.distance = 0.0
@@ -60,7 +66,12 @@ class Body:
         self.state = BodyState(*pose)
 
     def collides(self, pose: tuple[float, float, float]) -> bool:
+        """True when a footprint sample at ``pose`` is off the map, in a solid cell or
+        inside an obstacle's exact shape."""
         x, y, yaw = pose
+        near = [o for o in self._obstacles if _near(o, x, y)]
+        if not near and not self._near_solid(x, y):
+            return False  # same answer as the sample test below, without it
         c, s = math.cos(yaw), math.sin(yaw)
         px = x + c * self._samples[:, 0] - s * self._samples[:, 1]
         py = y + s * self._samples[:, 0] + c * self._samples[:, 1]
@@ -68,12 +79,24 @@ class Body:
         inside = self._grid.in_bounds(ix, iy)
         if not inside.all() or self._solid[iy, ix].any():
             return True
-        return any(bool(o.contains(px, py).any()) for o in self._obstacles if _near(o, x, y))
+        return any(bool(o.contains(px, py).any()) for o in near)
+
+    def _near_solid(self, x: float, y: float) -> bool:
+        """False only when no footprint sample at ``(x, y)``, any yaw, can be in a solid
+        cell or off the map: a sample is within ``reach`` of the centre, so its cell
+        centre is within ``reach + sqrt(2) * resolution`` of the centre's cell centre."""
+        g = self._grid
+        ix = math.floor((x - g.origin[0]) / g.resolution) + 1  # +1: the clearance's padding
+        iy = math.floor((y - g.origin[1]) / g.resolution) + 1
+        rows, cols = self._clearance.shape
+        if not (0 <= ix < cols and 0 <= iy < rows):
+            return True
+        return bool(self._clearance[iy, ix] <= self._clear_beyond)
 
     def step(self, v: float, w: float, dt: float) -> None:
         """Apply a command for ``dt`` seconds, clipped to the robot's limits."""
-        v = float(np.clip(v, -self.spec.max_linear, self.spec.max_linear))
-        w = float(np.clip(w, -self.spec.max_angular, self.spec.max_angular))
+        v = min(max(float(v), -self.spec.max_linear), self.spec.max_linear)
+        w = min(max(float(w), -self.spec.max_angular), self.spec.max_angular)
         st = self.state
         yaw_mid = st.yaw + 0.5 * w * dt
         new = (
@@ -95,6 +118,16 @@ class Body:
 def _near(obstacle: Obstacle, x: float, y: float) -> bool:
     reach = obstacle.bounding_radius() + WAFFLE_PI.circumscribed_radius + 0.05
     return math.hypot(obstacle.center[0] - x, obstacle.center[1] - y) < reach
+
+
+def _solid_clearance(solid: np.ndarray, resolution: float) -> np.ndarray:
+    """Distance (m) from each cell centre to the nearest solid cell centre, on the grid
+    padded by one solid cell (off the map is solid). Exact Euclidean transform."""
+    free = np.pad(~np.asarray(solid, dtype=bool), 1, constant_values=False).astype(np.uint8)
+    if not free.any():
+        return np.zeros(free.shape, dtype=np.float32)
+    d = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return d * np.float32(resolution)
 
 
 def _footprint_samples(spec: RobotSpec, step: float = 0.025) -> np.ndarray:

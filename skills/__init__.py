@@ -2,6 +2,7 @@
 
 from skills import (  # noqa: F401
     approach,
+    ask_operator,
     circle_obstacle,
     detect_obstacles,
     dock,

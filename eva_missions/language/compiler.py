@@ -44,7 +44,7 @@ MISSION_KEYS = (
 SUBTREE_KEYS = ("params", "root", "description")
 MODIFIERS = ("name", "on_failure", "with")
 BUILTIN_NAMES = frozenset(
-    {"battery", "robot", "time", "last_failure", "outcome", "comms_age", "goto_goals"}
+    {"battery", "robot", "time", "last_failure", "outcome", "comms_age", "goto_goals", "answer"}
 )
 """Names every mission may read: robot state from the backend, and failure bookkeeping."""
 MAX_NODE_DEPTH = 120

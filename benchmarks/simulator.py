@@ -1,0 +1,205 @@
+"""Real-time factor and localisation accuracy of the simulator on the mode-4 inspection route.
+
+In process (no zenoh): the vg12 world with LiDAR, localisation and costmap on, the
+route's checkpoints driven as ``navigate`` goals one after another (each facing the next
+checkpoint), and the RGB camera rendered and PNG-encoded once per second of sim time, as
+a mission that photographs would make it. Reported per seed: real-time factor (sim s per
+wall s, and per process-CPU s), localisation RMSE and worst error of ``estimated_pose``
+against ``body.pose`` sampled at 10 Hz, collisions, sim time to complete, goals reached.
+
+``--eva`` also runs ``eva run missions/route.yaml --report DIR`` (the real protocol and
+process, CLI start-up included) and reports its report's ``sim_time_s / wall_time_s``.
+
+    python benchmarks/simulator.py [--seeds 0 1 2] [--eva] [--profile N] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import math
+import platform
+import pstats
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # run as a plain script from anywhere
+
+from eva_missions import protocol  # noqa: E402
+from sim_backend import camera  # noqa: E402
+from sim_backend.simulator import Simulation  # noqa: E402
+from sim_backend.world import load_world  # noqa: E402
+
+CHECKPOINTS: list[tuple[float, float]] = [
+    (1.0, -2.3), (2.75, -0.8), (0.0, 0.0), (3.5, 0.25), (4.0, -2.35), (4.8, -1.0),
+    (-0.5, 2.4), (0.0, 0.0),
+]
+SAMPLE_S = 0.1  # truth/estimate comparison at 10 Hz
+CAMERA_PERIOD_S = 1.0
+GOAL_TIMEOUT_S = 180.0  # sim seconds per checkpoint before the run gives up on it
+
+
+def route_goals(start: tuple[float, float]) -> list[tuple[float, float, float]]:
+    """Checkpoints with the heading toward the next one (the last keeps the last leg's)."""
+    poses: list[tuple[float, float, float]] = []
+    for i, (x, y) in enumerate(CHECKPOINTS):
+        nxt = CHECKPOINTS[i + 1] if i + 1 < len(CHECKPOINTS) else None
+        if nxt is not None:
+            yaw = math.atan2(nxt[1] - y, nxt[0] - x)
+        else:
+            px, py = CHECKPOINTS[i - 1] if i else start
+            yaw = math.atan2(y - py, x - px)
+        poses.append((x, y, yaw))
+    return poses
+
+
+def run_route(seed: int, world_path: Path | None = None) -> dict[str, Any]:
+    """Drive the whole route once in process; the figures of the module docstring."""
+    world = load_world(world_path or ROOT / "worlds" / "vg12" / "world.yaml")
+    sim = Simulation(world, seed=seed)
+    sq_err: list[float] = []
+    worst, reached, next_photo, photos = 0.0, 0, CAMERA_PERIOD_S, 0
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    for i, goal in enumerate(route_goals(world.start[:2])):
+        gid = f"cp{i}"
+        reason = sim.send_goal(gid, "navigate", {"pose": list(goal)})
+        if reason is not None:
+            continue
+        t_end = sim.t + GOAL_TIMEOUT_S
+        while sim.goals[gid].status not in protocol.TERMINAL_STATES and sim.t < t_end:
+            sim.step(SAMPLE_S)
+            sim.outbox.clear()  # nobody subscribes here; the server would drain it
+            (ex, ey, _), (tx, ty, _) = sim.estimated_pose, sim.body.pose
+            err = math.hypot(ex - tx, ey - ty)
+            sq_err.append(err * err)
+            worst = max(worst, err)
+            if sim.t + 1e-9 >= next_photo:
+                camera.encode_png(camera.render_rgb(world.grid, world.obstacles, sim.body.pose))
+                photos += 1
+                next_photo += CAMERA_PERIOD_S
+        reached += sim.goals[gid].status == protocol.SUCCEEDED
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return {
+        "seed": seed,
+        "goals": len(CHECKPOINTS),
+        "reached": reached,
+        "sim_time_s": round(sim.t, 2),
+        "wall_time_s": round(wall, 3),
+        "cpu_time_s": round(cpu, 3),
+        "real_time_factor": round(sim.t / wall, 1),
+        "real_time_factor_cpu": round(sim.t / cpu, 1),
+        "loc_rmse_m": round(math.sqrt(sum(sq_err) / max(len(sq_err), 1)), 4),
+        "loc_max_error_m": round(worst, 4),
+        "collisions": sim.body.collisions,
+        "distance_m": round(sim.body.distance, 2),
+        "photos": photos,
+    }
+
+
+def run_eva(seed: int) -> dict[str, Any]:
+    """``eva run missions/route.yaml`` through the real protocol; its report's figures."""
+    with tempfile.TemporaryDirectory() as tmp:
+        wall0 = time.perf_counter()
+        proc = subprocess.run(
+            [sys.executable, "-m", "eva_missions.cli", "run", "missions/route.yaml",
+             "--report", tmp, "--seed", str(seed)],
+            cwd=ROOT, capture_output=True, text=True,
+        )
+        process_wall = time.perf_counter() - wall0
+        path = Path(tmp) / "report.json"
+        if not path.exists():
+            return {"seed": seed, "error": proc.stderr.strip()[-500:], "rc": proc.returncode}
+        report = json.loads(path.read_text())
+    sim_t, wall = float(report["sim_time_s"]), float(report["wall_time_s"])
+    return {
+        "seed": seed,
+        "rc": proc.returncode,
+        "status": report.get("status"),
+        "sim_time_s": sim_t,
+        "wall_time_s": wall,
+        "real_time_factor": round(sim_t / wall, 1) if wall > 0 else None,
+        "process_wall_s": round(process_wall, 2),
+        "real_time_factor_process": round(sim_t / process_wall, 1),
+    }
+
+
+def profile(seed: int, top: int) -> str:
+    """cProfile of one in-process route, the ``top`` functions by own time."""
+    prof = cProfile.Profile()
+    prof.runcall(run_route, seed)
+    out = tempfile.SpooledTemporaryFile(mode="w+")
+    stats = pstats.Stats(prof, stream=out)  # type: ignore[arg-type]
+    stats.sort_stats("tottime").print_stats(top)
+    out.seek(0)
+    return out.read()
+
+
+def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    def mean(key: str) -> float:
+        return round(sum(r[key] for r in runs) / len(runs), 4)
+
+    return {
+        "mean_real_time_factor": round(sum(r["sim_time_s"] for r in runs)
+                                       / sum(r["wall_time_s"] for r in runs), 1),
+        "mean_real_time_factor_cpu": round(sum(r["sim_time_s"] for r in runs)
+                                           / sum(r["cpu_time_s"] for r in runs), 1),
+        "mean_loc_rmse_m": mean("loc_rmse_m"),
+        "max_loc_error_m": max(r["loc_max_error_m"] for r in runs),
+        "mean_sim_time_s": mean("sim_time_s"),
+        "collisions": sum(r["collisions"] for r in runs),
+        "all_reached": all(r["reached"] == r["goals"] for r in runs),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--eva", action="store_true", help="also run the route via `eva run`")
+    parser.add_argument("--profile", type=int, metavar="N", default=0,
+                        help="print the N hottest functions of one route (first seed)")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = parser.parse_args(argv)
+    if args.profile:
+        print(profile(args.seeds[0], args.profile))
+        return 0
+    runs = [run_route(s) for s in args.seeds]
+    result: dict[str, Any] = {
+        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, "
+                   f"Python {platform.python_version()}",
+        "world": "worlds/vg12/world.yaml",
+        "in_process": {"runs": runs, **_summary(runs)},
+    }
+    if args.eva:
+        result["eva_run"] = [run_eva(s) for s in args.seeds]
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print("in process (LiDAR, MCL, costmap, camera 1 Hz):")
+    for r in runs:
+        print(f"  seed {r['seed']}: {r['reached']}/{r['goals']} goals, {r['sim_time_s']} s sim "
+              f"in {r['wall_time_s']} s wall ({r['cpu_time_s']} s CPU): RTF "
+              f"{r['real_time_factor']} (CPU {r['real_time_factor_cpu']}), loc RMSE "
+              f"{r['loc_rmse_m']} m, worst {r['loc_max_error_m']} m, "
+              f"{r['collisions']} collisions")
+    s = result["in_process"]
+    print(f"  mean RTF {s['mean_real_time_factor']} (CPU {s['mean_real_time_factor_cpu']}), "
+          f"mean RMSE {s['mean_loc_rmse_m']} m, worst {s['max_loc_error_m']} m")
+    for r in result.get("eva_run", []):
+        if "error" in r:
+            print(f"  eva run seed {r['seed']}: failed (rc {r['rc']}): {r['error']}")
+            continue
+        print(f"  eva run seed {r['seed']}: {r['status']}, {r['sim_time_s']} s sim in "
+              f"{r['wall_time_s']} s wall: RTF {r['real_time_factor']} "
+              f"(whole process {r['process_wall_s']} s: {r['real_time_factor_process']})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,81 @@
+"""``ask_operator``: ask the onshore operator a question and wait for the answer.
+
+The question goes to ``ctx.operator`` (published on ``eva/<robot>/mission/question``);
+the operator answers with ``eva answer TEXT`` (or over Zenoh). Past ``timeout`` sim
+seconds the ``default`` answer is taken. The answer is written to the blackboard
+variable ``output`` (default ``answer``) so that a mission can branch on it.
+"""
+
+from __future__ import annotations
+
+from py_trees.common import Status
+
+from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.nodes.base import ensure_operator
+from skills.base import Skill
+
+
+def _word(value: object) -> str:
+    """An answer as text; YAML 1.1 reads unquoted yes/no as booleans."""
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return str(value).strip().lower()
+
+
+class AskOperator(Skill):
+    def on_start(self) -> None:
+        options = [_word(o) for o in self.args["options"]]
+        default = _word(self.args["default"])
+        if not options or default not in options:
+            self.fail("invalid_argument", f"default '{default}' is not one of the options")
+            return
+        self.qid = ensure_operator(self.ctx).ask(
+            str(self.args["question"]),
+            tuple(options),
+            float(self.args["timeout"]),
+            default,
+            self.name,
+        )
+        self.ctx.record(
+            "operator_question",
+            self.name,
+            qid=self.qid,
+            question=self.args["question"],
+            options=options,
+            default=default,
+        )
+
+    def on_tick(self) -> Status:
+        channel = ensure_operator(self.ctx)
+        answer = channel.poll(self.qid)
+        how = "operator"
+        if answer is None and self.elapsed() >= float(self.args["timeout"]):
+            answer, how = _word(self.args["default"]), "timeout"
+            channel.close(self.qid, answer, how)
+        if answer is None:
+            self.feedback(waiting_s=round(self.elapsed(), 1), qid=self.qid)
+            return Status.RUNNING
+        self.ctx.blackboard[str(self.args["output"] or "answer")] = answer
+        self.ctx.record("operator_answer", self.name, qid=self.qid, answer=answer, how=how)
+        return Status.SUCCESS
+
+    def on_halted(self) -> None:
+        ensure_operator(self.ctx).close(self.qid, None, "cancelled")
+
+
+AskOperator.manifest = register(
+    Manifest(
+        name="ask_operator",
+        doc="Ask the operator a question (eva answer); take the default after a timeout.",
+        args=(
+            Arg("question", "str", doc="what to ask"),
+            Arg("options", "list", ["yes", "no"], "the answers allowed"),
+            Arg("timeout", "float", 120.0, "take the default after this long", "s", 0.0, 86400.0),
+            Arg("default", "any", "no", "the answer taken on timeout (one of the options)"),
+            Arg("output", "str", "answer", "blackboard variable for the answer"),
+        ),
+        outputs=("answer",),
+        failure_reasons=("invalid_argument",),
+        factory=AskOperator,
+    )
+)
