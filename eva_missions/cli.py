@@ -47,7 +47,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="run a mission (on the embedded simulator unless --connect)")
-    run.add_argument("mission", help="mission YAML file")
+    run.add_argument("mission", nargs="?", help="mission YAML file (optional with --resume)")
+    run.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="restart the mission of DIR's journal where it was (report goes to DIR)",
+    )
     run.add_argument("--world", default=None, help="world file for the embedded simulator")
     run.add_argument("--report", default="report", help="report directory (default: ./report)")
     run.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")

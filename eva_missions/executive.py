@@ -107,7 +107,8 @@ class Executive:
         if self.ctx.operator_seen is None:
             self.ctx.operator_seen = self.started_t  # comms_age counts from the start
         self.ctx.record(
-            "mission_start", self.compiled.mission.name, params=self.compiled.mission.params
+            "mission_start", self.compiled.mission.name, params=self.compiled.mission.params,
+            file=str(self.compiled.mission.path),
         )
         self._sample_path(force=True)
 

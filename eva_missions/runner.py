@@ -14,6 +14,7 @@ from eva_missions.backend import Backend
 from eva_missions.context import MissionContext
 from eva_missions.control import ControlServer
 from eva_missions.executive import CANCELLED, SUCCESS, Executive
+from eva_missions.journal import JournalError, load_journal, mission_of, route_progress
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.operator import OperatorChannel
@@ -53,6 +54,7 @@ class EmbeddedSimulator:
             str(seed),
             "--truth",
             str(truth),
+            "--exit-with-parent",
         ]
         if world is not None:
             command += ["--world", world]
@@ -166,27 +168,56 @@ def restore_signals(previous: dict) -> None:
 
 def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     try:
+        resume = _resume_state(args, params)
+        if args.mission is None:
+            raise InputError("eva run: a mission file is needed (or --resume DIR)")
         compiled = compile_mission(args.mission, params)
-    except MissionError as exc:
-        print(str(exc), file=sys.stderr)
-        return EXIT_BAD_INPUT
-    report_dir = Path(args.report)
-    try:
+        report_dir = Path(args.resume or args.report)
         check_backend_arguments(args, "run")
         with ExitStack() as stack:
             session, backend = connect_backend(args, report_dir, stack, "run")
-            return _execute(compiled, args, session, backend, report_dir, stack)
-    except InputError as exc:
+            return _execute(compiled, args, session, backend, report_dir, stack, resume)
+    except MissionError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (InputError, JournalError) as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
 
 
+def _resume_state(args: argparse.Namespace, params: dict[str, Any]) -> list[dict[str, Any]] | None:
+    """With --resume: the journal's events; its mission file and parameters fill in
+    what the command line does not give (``params`` is updated in place)."""
+    if args.resume is None:
+        return None
+    events = load_journal(Path(args.resume) / "events.jsonl")
+    _, journal_params = mission_of(events)
+    start = next(e for e in events if e["type"] == "mission_start")
+    if args.mission is None:
+        args.mission = start.get("detail", {}).get("file")
+    for key, value in journal_params.items():
+        params.setdefault(key, value)
+    return events
+
+
 def new_context(
-    backend: Backend, report_dir: Path, compiled: CompiledMission, stack: ExitStack
+    backend: Backend,
+    report_dir: Path,
+    compiled: CompiledMission,
+    stack: ExitStack,
+    resume: list[dict[str, Any]] | None = None,
 ) -> MissionContext:
+    """A mission's context with its journal; a resumed one starts from the journal's
+    events and route progress, and appends to the journal."""
     context = MissionContext(backend, report_dir, compiled.mission.params)
     context.operator = OperatorChannel()
-    context.open_journal(report_dir / "events.jsonl")
+    if resume is not None:
+        context.events = list(resume)
+        for node, progress in route_progress(resume).items():
+            context.blackboard[f"{node}.progress"] = progress
+    context.open_journal(report_dir / "events.jsonl", append=resume is not None)
+    if resume is not None:
+        context.record("resumed_from_journal", compiled.mission.name, events=len(resume))
     stack.callback(context.close_journal)
     return context
 
@@ -207,8 +238,9 @@ def _execute(
     backend: Backend,
     report_dir: Path,
     stack: ExitStack,
+    resume: list[dict[str, Any]] | None = None,
 ) -> int:
-    context = new_context(backend, report_dir, compiled, stack)
+    context = new_context(backend, report_dir, compiled, stack, resume)
     control = ControlServer(session, args.robot)
     stack.callback(control.close)
     context.operator.listeners.append(lambda q: control.publish_question(q.to_record()))

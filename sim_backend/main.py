@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from eva_missions import protocol
 from eva_missions.transport.session import DEFAULT_ENDPOINT, open_session, validate_endpoint
 from sim_backend.world import WorldError, load_world
 
+PARENT_POLL_S = 0.5
 DEFAULT_WORLD = Path(__file__).resolve().parent.parent / "worlds" / "vg12" / "world.yaml"
 
 
@@ -40,6 +43,11 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--truth", type=Path, default=None, help="write ground truth JSON here at exit"
     )
+    parser.add_argument(
+        "--exit-with-parent",
+        action="store_true",
+        help="stop when the process that started this one dies (embedded use)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,8 +72,23 @@ def run(args: argparse.Namespace) -> int:
         server = SimServer(sim, session, args.robot, args.speed, args.truth)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: server.stop_event.set())
+        if args.exit_with_parent:
+            _watch_parent(server.stop_event)
         server.run()
     return 0
+
+
+def _watch_parent(stop: threading.Event) -> None:
+    """An embedded simulator must not outlive a killed executive (it runs in its own
+    process group, so no terminal signal reaches it): stop when the parent is gone."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        while not stop.wait(PARENT_POLL_S):
+            if os.getppid() != parent:
+                stop.set()
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def main(argv: list[str] | None = None) -> int:

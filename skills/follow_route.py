@@ -49,10 +49,11 @@ class FollowRoute(ActionSkill):
             route_headings(points) if self.args["headings"] == "auto" else [None] * len(points)
         )
         progress = self.ctx.blackboard.get(self.progress_key)
-        if not progress or progress.get("done") or progress.get("n") != len(points):
+        if not progress or progress.get("done") or progress.get("n", len(points)) != len(points):
             progress = {"index": 0, "n": len(points), "visited": [], "skipped": [], "done": False}
             self.ctx.blackboard[self.progress_key] = progress
         elif progress["index"] > 0:
+            progress["n"] = len(points)
             self.ctx.record("route_resumed", self.name, checkpoint=progress["index"])
         self.progress = progress
 
