@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from conftest import ROOT, eva, read_json, wait_until
+
 from eva_missions.journal import JournalError, load_journal, route_progress
 from eva_missions.transport.session import free_loopback_endpoint
 
@@ -64,7 +65,8 @@ def test_journal_cut_short_by_a_crash_is_read(tmp_path: Path) -> None:
     path = tmp_path / "events.jsonl"
     path.write_text(
         '{"t": 0, "type": "mission_start", "node": "m", "detail": {"params": {}}}\n'
-        '{"t": 1, "type": "checkpoint_start", "node": "r", "detail": {"index": 0, "point": [1, 2]}}\n'
+        '{"t": 1, "type": "checkpoint_start", "node": "r",'
+        ' "detail": {"index": 0, "point": [1, 2]}}\n'
         '{"t": 2, "type": "checkpoint_reached", "node": "r", "detail": {"index": 0}}\n'
         '{"t": 3, "type": "checkp'
     )
