@@ -12,7 +12,6 @@ Callbacks only enqueue; the executive applies commands between ticks.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import zenoh
@@ -36,7 +35,6 @@ class ControlServer:
         self._status = session.declare_publisher(self.keys.mission("status"))
         self._question = session.declare_publisher(self.keys.mission("question"))
         self._token = session.liveliness().declare_token(self.keys.executive_alive)
-        self._last_tree: str | None = None
 
     def pending(self) -> list[tuple[str, zenoh.Query, dict[str, Any]]]:
         """Commands received since the last call: ``(name, query, request)``."""
@@ -56,11 +54,8 @@ class ControlServer:
     def refuse(query: zenoh.Query, message: str) -> None:
         reply_error(query, message)
 
-    def publish_tree(self, tree: dict[str, Any], force: bool = False) -> None:
-        text = json.dumps(tree, sort_keys=True)
-        if force or text != self._last_tree:
-            self._last_tree = text
-            self._tree.put(protocol.encode({"tree": tree}))
+    def publish_tree(self, tree: dict[str, Any]) -> None:
+        self._tree.put(protocol.encode({"tree": tree}))
 
     def publish_status(self, status: dict[str, Any]) -> None:
         self._status.put(protocol.encode(status))

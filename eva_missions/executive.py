@@ -61,7 +61,9 @@ class Executive:
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
         self._cancel = threading.Event()
-        self._statuses: dict[int, Status] = {}
+        self._nodes: list[py_trees.behaviour.Behaviour] | None = None
+        self._last: list[Status] = []
+        self._tree_changed = True  # the tree is published when a node's status changes
         self._last_path_t = -1e9
         self.started_t = 0.0
         self._wall_start = time.monotonic()
@@ -251,7 +253,9 @@ class Executive:
             return
         due = self.backend.time - self._last_status_t >= 1.0
         # the tree at each change, and again each second for monitors that join late
-        self.control.publish_tree(self.tree_record(), force=due)
+        if due or self._tree_changed:
+            self._tree_changed = False
+            self.control.publish_tree(self.tree_record())
         if due:
             self._last_status_t = self.backend.time
             self.control.publish_status(self.status_record())
@@ -290,13 +294,21 @@ class Executive:
 
     # -- record ------------------------------------------------------------------------------------
     def _record_changes(self) -> None:
-        for node in self.tree.root.iterate():
-            previous = self._statuses.get(id(node), Status.INVALID)
-            if node.status != previous:
-                self._statuses[id(node)] = node.status
-                self.ctx.record(
-                    "status", node.name, status=node.status.name, previous=previous.name
-                )
+        """An event for every node whose status changed since the last look.
+
+        The trees are fixed once compiled, so the node list is walked once and the
+        statuses compared by position: a plain loop, a fraction of the tree's own tick.
+        """
+        if self._nodes is None:
+            self._nodes = list(self.tree.root.iterate())
+            self._last = [Status.INVALID] * len(self._nodes)
+        last = self._last
+        for index, node in enumerate(self._nodes):
+            status = node.status
+            if status is not last[index]:
+                self._tree_changed = True
+                self.ctx.record("status", node.name, status=status.name, previous=last[index].name)
+                last[index] = status
 
     def _sample_path(self, force: bool = False) -> None:
         t = self.backend.time
