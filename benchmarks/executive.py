@@ -57,8 +57,12 @@ def measure(leaves: int, ticks: int) -> dict[str, float]:
         full.append(time.perf_counter() - start)
     tree_ms = statistics.median(bare) * 1e3
     exec_ms = statistics.median(full) * 1e3
-    return {"leaves": leaves, "tree_tick_ms": round(tree_ms, 4), "executive_tick_ms": round(exec_ms, 4),
-            "overhead_ms": round(exec_ms - tree_ms, 4)}
+    return {
+        "leaves": leaves,
+        "tree_tick_ms": round(tree_ms, 4),
+        "executive_tick_ms": round(exec_ms, 4),
+        "overhead_ms": round(exec_ms - tree_ms, 4),
+    }
 
 
 def main() -> int:
@@ -68,9 +72,12 @@ def main() -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     figures = measure(args.leaves, args.ticks)
-    print(json.dumps(figures) if args.json else
-          f"{figures['leaves']} running leaves: tree tick {figures['tree_tick_ms']} ms, "
-          f"executive tick {figures['executive_tick_ms']} ms, overhead {figures['overhead_ms']} ms")
+    print(
+        json.dumps(figures)
+        if args.json
+        else f"{figures['leaves']} running leaves: tree tick {figures['tree_tick_ms']} ms, "
+        f"executive tick {figures['executive_tick_ms']} ms, overhead {figures['overhead_ms']} ms"
+    )
     return 0
 
 

@@ -346,7 +346,7 @@ class _MissionLoader(yaml.SafeLoader):
 
     def _scalar(self, event: ScalarEvent, is_key: bool) -> ScalarNode:
         mark = event.start_mark
-        plain = event.style is None
+        plain = not event.style  # None from PyYAML's parser, "" from libyaml's
         value: Scalar = event.value
         if is_key:
             if plain and event.value == "<<":
@@ -390,6 +390,46 @@ class _MissionLoader(yaml.SafeLoader):
 # --------------------------------------------------------------------------- entry points
 
 
+if hasattr(yaml, "CSafeLoader"):
+
+    class _FastMissionLoader(yaml.CSafeLoader):  # type: ignore[misc, valid-type]
+        """The same composer on libyaml's C parser, about ten times faster than PyYAML's
+        pure-Python scanner. Used only for documents it composes without any fault: a
+        document with any problem is loaded again by ``_MissionLoader``, so every
+        diagnostic comes from one place and reads the same."""
+
+        def __init__(self, text: str, filename: str) -> None:
+            super().__init__(text)
+            self._file = filename
+            self._anchors = {}
+            self._anchor_lines = {}
+            self._open_anchors = set()
+            self._total = 0
+
+    # The composer's methods, shared (the scanner hooks stay with the Python scanner).
+    for _name, _member in vars(_MissionLoader).items():
+        composer = _name == "compose_mission" or (
+            _name.startswith("_") and not _name.startswith("__")
+        )
+        if composer and callable(_member) and _name != "_check_scan_depth":
+            setattr(_FastMissionLoader, _name, _member)
+else:  # pragma: no cover - PyYAML built without libyaml
+    _FastMissionLoader = None
+
+
+def _fast_compose(text: str, filename: str) -> Node | None:
+    """The document via the C parser, or None when it is unavailable or anything fails."""
+    if _FastMissionLoader is None or "\t" in text:
+        return None  # libyaml accepts tabs where PyYAML (and so our messages) do not
+    loader = _FastMissionLoader(text, filename)
+    try:
+        return loader.compose_mission()
+    except (yaml.YAMLError, MissionError, RecursionError, ValueError):
+        return None
+    finally:
+        loader.dispose()
+
+
 def load_yaml(path: str | Path) -> Node:
     """Read and load the mission file at ``path``; raises MissionError (the file named in it)."""
     name = str(path)
@@ -412,6 +452,9 @@ def load_yaml_text(text: str, filename: str) -> Node:
     if text.startswith("\ufeff"):
         text = text[1:]  # editors do not count a BOM as a column
     _check_text(text, filename)
+    fast = _fast_compose(text, filename)
+    if fast is not None:
+        return fast
     loader = _MissionLoader(text, filename)
     try:
         return loader.compose_mission()
