@@ -104,7 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("schema", help="print the JSON Schema of the mission language (for editors)")
 
-    sub.add_parser("skills", help="list the skills and their arguments")
+    skills = sub.add_parser("skills", help="list the skills and their arguments")
+    skills.add_argument("--markdown", action="store_true", help="as docs/skills.md")
 
     monitor = sub.add_parser("monitor", help="live terminal view of a running mission")
     monitor.add_argument("--robot", default="eva", help="robot name")
@@ -189,6 +190,11 @@ def _dispatch(args: argparse.Namespace) -> int:
             return commands.validate_command(args.files)
         if args.command == "show":
             return commands.show_command(args.file, args.dot)
+        if args.command == "skills" and args.markdown:
+            from eva_missions.skill_docs import skills_markdown
+
+            print(skills_markdown(), end="")
+            return EXIT_OK
         if args.command == "skills":
             return commands.skills_command()
         return commands.schema_command()
