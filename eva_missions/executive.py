@@ -161,6 +161,7 @@ class Executive:
             self.tick()
             done = self.outcome()
             if done is not None:
+                self._wait_until_stopped()  # a mission ends with the robot standing still
                 return done
             if max_sim_s is not None and self.backend.time - self.started_t >= max_sim_s:
                 self._halt()

@@ -1,0 +1,189 @@
+"""Skills against the real simulator over zenoh: normal cases, failure reasons, halts."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import ROOT, eva, read_json, wait_until, write_world
+
+from eva_missions.transport.session import free_loopback_endpoint
+
+
+def _mission(tmp_path: Path, root: str, name: str = "m") -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(f"mission: {name}\nroot:\n{root}")
+    return path
+
+
+def _run(tmp_path: Path, mission: Path, world: Path | None = None, *extra: str):
+    args = ["run", str(mission), "--report", str(tmp_path / "r"), *extra]
+    if world is not None:
+        args += ["--world", str(world)]
+    result = eva(*args, timeout=300)
+    report = read_json(tmp_path / "r" / "report.json")
+    return result, report
+
+
+def _events(report: dict, kind: str) -> list[dict]:
+    return [e for e in report["events"] if e["type"] == kind]
+
+
+def test_follow_route_skips_a_checkpoint_covered_by_a_box(tmp_path: Path) -> None:
+    world = write_world(
+        tmp_path / "w",
+        "map: map.yaml\nobstacles:\n"
+        "  - {shape: box, center: [2.75, -0.8], size: [0.5, 0.5], height: 0.4}\n",
+    )
+    mission = _mission(
+        tmp_path,
+        "  follow_route:\n    waypoints: [[1.0, -2.3], [2.75, -0.8], [3.5, 0.25]]\n"
+        "    waypoint_timeout: 60\n    output: lap\n",
+    )
+    result, report = _run(tmp_path, mission, world)
+    assert result.returncode == 0, result.stderr
+    assert [c["point"] for c in report["checkpoints"]["skipped"]] == [[2.75, -0.8]]
+    assert report["checkpoints"]["visited"] == [[1.0, -2.3], [3.5, 0.25]]
+    skipped = _events(report, "checkpoint_skipped")[0]["detail"]
+    assert skipped["reason"] in ("invalid_goal", "unreachable", "blocked", "timeout")
+    assert read_json(tmp_path / "r" / "sim_truth.json")["collisions"] == 0
+
+
+def test_follow_route_with_on_unreachable_fail_fails_with_the_reason(tmp_path: Path) -> None:
+    mission = _mission(
+        tmp_path,
+        "  follow_route: {waypoints: [[1.0, -2.3], [40.0, 40.0]], on_unreachable: fail}\n",
+    )
+    result, report = _run(tmp_path, mission)
+    assert result.returncode == 1
+    assert report["reason"] == "invalid_goal"
+    assert _events(report, "checkpoint_reached")[0]["detail"]["index"] == 0
+
+
+def test_navigate_timeout_cancels_the_goal_and_names_the_reason(tmp_path: Path) -> None:
+    mission = _mission(tmp_path, "  navigate: {goal: [4.8, -1.0], timeout: 5}\n")
+    result, report = _run(tmp_path, mission)
+    assert result.returncode == 1 and report["reason"] == "timeout"
+    assert _events(report, "robot_stopped")
+    truth = read_json(tmp_path / "r" / "sim_truth.json")
+    assert truth["distance_m"] < 0.26 * 6
+
+
+def test_gas_check_at_a_pose_averages_fresh_readings(tmp_path: Path) -> None:
+    world = write_world(
+        tmp_path / "w",
+        "map: map.yaml\ngas_leaks: [{center: [1.0, -1.0], spread: 2.0, noise: 0.5}]\n",
+    )
+    mission = _mission(
+        tmp_path,
+        "  sequence:\n"
+        "    - gas_check: {at: [1.0, -1.5], samples: 8, threshold: 5.0, output: gas}\n"
+        '    - check: "gas.above and gas.n == 8"\n',
+    )
+    result, report = _run(tmp_path, mission, world)
+    assert result.returncode == 0, result.stderr
+    check = _events(report, "gas_check")[0]["detail"]
+    # the brief's model where the robot stood: 100 (2 - d) / 2, noise 0.5
+    d = math.dist(read_json(tmp_path / "r" / "sim_truth.json")["final_pose"][:2], (1.0, -1.0))
+    assert d < 0.65
+    assert abs(check["mean"] - 100.0 * (2.0 - d) / 2.0) < 1.5 and check["n"] == 8
+    assert 0.0 < check["std"] < 2.0
+
+
+def test_gas_check_without_readings_fails_with_no_data(tmp_path: Path) -> None:
+    mission = _mission(tmp_path, "  gas_check: {samples: 1000, timeout: 3}\n")
+    result, report = _run(tmp_path, mission)
+    assert result.returncode == 1 and report["reason"] == "no_data"
+
+
+def test_recovery_behaviours_run_and_return(tmp_path: Path) -> None:
+    mission = _mission(
+        tmp_path,
+        "  sequence:\n"
+        "    - recovery: {kind: spin}\n"
+        "    - recovery: {kind: back_up}\n"
+        "    - recovery: {kind: auto}\n",
+    )
+    result, report = _run(tmp_path, mission)
+    assert result.returncode == 0, result.stderr
+    done = [e["detail"]["behaviour"] for e in _events(report, "recovery_done")]
+    assert done[:2] == ["spin", "back_up"] and {"clear_costmap", "wait"} <= set(done)
+    truth = read_json(tmp_path / "r" / "sim_truth.json")
+    assert truth["collisions"] == 0 and truth["distance_m"] > 0.05  # back_up moved it
+
+
+def test_return_to_dock_drives_there_and_charges(tmp_path: Path) -> None:
+    world = write_world(
+        tmp_path / "w",
+        "map: map.yaml\nrobot: {start: [0.0, 0.0, 0.0], battery: 0.5}\ndock: [-0.5, 2.4, 0.0]\n",
+    )
+    mission = _mission(tmp_path, "  return_to_dock: {until: 0.52}\n")
+    result, report = _run(tmp_path, mission, world)
+    assert result.returncode == 0, result.stderr
+    assert _events(report, "charged")[0]["detail"]["battery"] >= 0.52
+    assert math.dist(report["final_pose"][:2], (-0.5, 2.4)) < 0.15
+
+
+def test_dock_away_from_the_dock_fails_with_not_at_dock(tmp_path: Path) -> None:
+    result, report = _run(tmp_path, _mission(tmp_path, "  dock: {}\n"))
+    assert result.returncode == 1 and report["reason"] == "not_at_dock"
+
+
+def test_detect_obstacles_baseline_method_runs_end_to_end(tmp_path: Path) -> None:
+    world = write_world(
+        tmp_path / "w",
+        "map: map.yaml\nobstacles:\n  - {shape: cylinder, center: [2.0, -1.5], radius: 0.15}\n",
+    )
+    mission = _mission(
+        tmp_path,
+        "  sequence:\n"
+        "    - detect_obstacles: {action: start, method: baseline}\n"
+        "    - navigate: {goal: [1.0, -2.3]}\n"
+        "    - detect_obstacles: {action: stop, output: found}\n"
+        '    - check: "len(found) == 1"\n',
+    )
+    result, report = _run(tmp_path, mission, world)
+    assert result.returncode == 0, result.stderr
+    (obstacle,) = report["obstacles"]
+    assert math.dist((obstacle["x"], obstacle["y"]), (2.0, -1.5)) < 0.2
+
+
+def test_halted_gas_check_and_recovery_stop_the_robot(tmp_path: Path) -> None:
+    control = free_loopback_endpoint()
+    mission = _mission(
+        tmp_path,
+        "  sequence:\n    - gas_check: {at: [4.8, -1.0], samples: 5}\n",
+    )
+    process = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "run",
+            str(mission),
+            "--report",
+            str(tmp_path / "r"),
+            "--speed",
+            "4",
+            "--control",
+            control,
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        journal = tmp_path / "r" / "events.jsonl"
+        assert wait_until(lambda: journal.exists() and "skill_start" in journal.read_text(), 60)
+        assert eva("pause", "--connect", control).returncode == 0
+        assert eva("cancel", "--connect", control).returncode == 0
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr
+    report = read_json(tmp_path / "r" / "report.json")
+    halted = _events(report, "skill_halted")
+    stopped = _events(report, "robot_stopped")
+    assert halted and stopped and stopped[0]["t"] - halted[0]["t"] <= 0.5
