@@ -58,6 +58,22 @@ def test_all_errors_are_reported_together(tmp_path: Path) -> None:
         ),
         ("map: map.yaml\nlidar: ultra\n", "lidar 'ultra' is not one of"),
         ("map: map.yaml\nrobot: {start: [-1.525, 0.875, 0]}\n", "not in free space"),
+        (
+            "map: map.yaml\nobstacles:\n  - {shape: cylinder, center: [0.05, 0.0], radius: 0.2}\n",
+            "robot.start (0, 0) is inside obstacles[0]",
+        ),
+        (
+            "map: map.yaml\ngas_detectors:\n"
+            "  - {id: gd-1, position: [0.1, 0.8], fault: {type: melt, at: 1.0}}\n",
+            "gas_detectors[0].fault",
+        ),
+        (
+            "map: map.yaml\ngas_detectors:\n"
+            "  - {id: gd-1, position: [0.1, 0.8], fault: {type: spike, at: -3.0}}\n",
+            "gas_detectors[0].fault",
+        ),
+        ("map: map.yaml\nlidar: {noise_std: -1}\n", "lidar:"),
+        ("map: map.yaml\nlidar: {beams: 360, sparkle: 1}\n", "lidar:"),
     ],
 )
 def test_bad_world_files_exit_2_with_one_line(tmp_path: Path, body: str, message: str) -> None:
