@@ -27,6 +27,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # run as a plain script from anywhere
 
 from eva_missions import protocol  # noqa: E402
+from eva_missions.progress import progress_map  # noqa: E402
 from sim_backend.corridors import s_corridor  # noqa: E402
 from sim_backend.lidar import LidarConfig  # noqa: E402
 from sim_backend.simulator import Simulation  # noqa: E402
@@ -87,7 +88,8 @@ def study(widths: tuple[float, ...], seeds: int) -> list[dict[str, Any]]:
     rows = []
     for width in widths:
         for lidar in LIDARS:
-            runs = [run_one(width, lidar, s) for s in range(seeds)]
+            label = f"{width} m, {lidar} LiDAR"
+            runs = progress_map(run_one, [(width, lidar, s) for s in range(seeds)], 1, label)
             ok = [r for r in runs if r["success"]]
             original = ORIGINAL.get((width, lidar))
             rows.append({

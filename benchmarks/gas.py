@@ -27,7 +27,6 @@ import argparse
 import dataclasses
 import json
 import math
-import multiprocessing
 import sys
 import time
 from collections.abc import Sequence
@@ -44,6 +43,7 @@ from benchmarks.perception import ROUTE, drive_route, load_room, run_goal  # noq
 from eva_missions import protocol  # noqa: E402
 from eva_missions.perception.gas_map import GasMapParams, KernelDMV  # noqa: E402
 from eva_missions.perception.ir import detect_cold_region, triangulate  # noqa: E402
+from eva_missions.progress import progress_map  # noqa: E402
 from sim_backend.camera import render_ir  # noqa: E402
 from sim_backend.gas import GasLeak  # noqa: E402
 from sim_backend.simulator import Simulation  # noqa: E402
@@ -207,11 +207,7 @@ def run_benchmark(leaks: int = DEFAULT_LEAKS, jobs: int = 1, base_seed: int = BA
                   ) -> dict[str, Any]:
     """Leaks ``0 .. leaks - 1``; ``jobs > 1`` runs them in spawned processes."""
     args = [(i, base_seed) for i in range(leaks)]
-    if jobs > 1:
-        with multiprocessing.get_context("spawn").Pool(min(jobs, len(args))) as pool:
-            results = pool.starmap(run_leak, args, chunksize=1)
-    else:
-        results = [run_leak(*a) for a in args]
+    results = progress_map(run_leak, args, jobs, "leaks")
     return {"base_seed": base_seed, "summary": summarise(results), "leaks": results}
 
 

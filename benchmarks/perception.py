@@ -30,7 +30,6 @@ import argparse
 import dataclasses
 import json
 import math
-import multiprocessing
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -50,6 +49,7 @@ if str(ROOT) not in sys.path:
 
 from eva_missions import protocol  # noqa: E402
 from eva_missions.gridmap import GridMap  # noqa: E402
+from eva_missions.progress import progress_map  # noqa: E402
 from eva_missions.robot import WAFFLE_PI  # noqa: E402
 from sim_backend.geometry import Obstacle, rasterise  # noqa: E402
 from sim_backend.simulator import Simulation  # noqa: E402
@@ -524,12 +524,7 @@ def run_benchmark(layouts: int = DEFAULT_LAYOUTS, jobs: int = 1, base_seed: int 
     spawned processes. Returns ``{"summary", "layouts"}`` (see :func:`summarise`)."""
     indices = list(range(first, first + layouts))
     args = [(i, base_seed) for i in indices]
-    if jobs > 1:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(min(jobs, len(args))) as pool:
-            results = pool.starmap(run_layout, args, chunksize=1)
-    else:
-        results = [run_layout(*a) for a in args]
+    results = progress_map(run_layout, args, jobs, "layouts")
     return {"base_seed": base_seed, "summary": summarise(results), "layouts": results}
 
 

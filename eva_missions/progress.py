@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import IO, TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -45,3 +46,59 @@ def finish_line(stream: IO[str], message: str) -> None:
 
 def _fmt(value: Any) -> str:
     return f"{value:.2f}" if isinstance(value, float) else str(value)
+
+
+def progress_map(
+    function: Callable[..., Any], argument_tuples: list[tuple], jobs: int = 1, label: str = "runs"
+) -> list:
+    """``[function(*args) for args in argument_tuples]``, on ``jobs`` processes (spawned,
+    never forked), with a rich progress bar on a terminal and nothing in CI logs."""
+    import multiprocessing
+    import sys
+
+    from rich.progress import Progress
+
+    def results():
+        if jobs > 1 and len(argument_tuples) > 1:
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(min(jobs, len(argument_tuples))) as pool:
+                yield from pool.imap(_star, [(function, a) for a in argument_tuples], chunksize=1)
+        else:
+            for args in argument_tuples:
+                yield function(*args)
+
+    if not sys.stderr.isatty():
+        return list(results())
+    out = []
+    with Progress(transient=True) as bar:
+        task = bar.add_task(label, total=len(argument_tuples))
+        for result in results():
+            out.append(result)
+            bar.advance(task)
+    return out
+
+
+def _star(item: tuple) -> Any:
+    function, args = item
+    return function(*args)
+
+
+class WatchProgress:
+    """``eva watch``'s status line: sim time, the background skill, the alarms."""
+
+    def __init__(self, stream: IO[str], period_s: float = 0.5) -> None:
+        self.stream = stream
+        self.period_s = period_s
+        self._last = -math.inf
+
+    @classmethod
+    def for_stream(cls, stream: IO[str]) -> WatchProgress | None:
+        return cls(stream) if stream.isatty() else None
+
+    def __call__(self, t: float, doing: str, alarms: int, queued: int) -> None:
+        if t - self._last < self.period_s:
+            return
+        self._last = t
+        line = f"t={t:7.1f}s  {doing:<40}  alarms={alarms} queued={queued}"
+        self.stream.write("\r" + line[:120].ljust(120))
+        self.stream.flush()

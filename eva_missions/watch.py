@@ -30,7 +30,7 @@ from eva_missions.executive import CANCELLED, FAILURE, Executive, RunResult
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
-from eva_missions.progress import finish_line
+from eva_missions.progress import WatchProgress, finish_line
 from eva_missions.runner import (
     InputError,
     cancel_on_signals,
@@ -92,6 +92,7 @@ class Watcher:
             protocol.SITE_GAS_ALL,
             lambda s: self._samples.put(protocol.decode(s.payload.to_bytes())),
         )
+        self.progress = WatchProgress.for_stream(sys.stderr)
         self.background: ActiveRun | None = None
         self.background_done = False
         self.active: ActiveRun | None = None
@@ -133,8 +134,20 @@ class Watcher:
                 break
             self._read_detectors()
             self._step()
+            if self.progress is not None:
+                self.progress(
+                    self.backend.time, self._doing(), len(self.alarms), len(self.alarm_queue)
+                )
         self._shutdown(status)
         return status
+
+    def _doing(self) -> str:
+        if self.active is not None and self.active.alarm is not None:
+            skill = self.active.executive.ctx.active_skill or "-"
+            return f"alarm {self.active.alarm.detector}: {skill}"
+        if self.background is not None and not self.background_done:
+            return f"background: {self.background.executive.ctx.active_skill or '-'}"
+        return "idle"
 
     def _step(self) -> None:
         oldest = self.alarm_queue.oldest()
