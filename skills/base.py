@@ -38,9 +38,19 @@ class Skill(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         self.raw_args = args
         self.args: dict[str, Any] = {}
-        self.ctx: MissionContext = MissionContext()
+        self._ctx: MissionContext | None = None  # set by setup(context=...)
         self.started_at = 0.0
         self.reason: str | None = None
+
+    @property
+    def ctx(self) -> MissionContext:
+        if self._ctx is None:  # a skill used without setup: a context of its own
+            self._ctx = MissionContext()
+        return self._ctx
+
+    @ctx.setter
+    def ctx(self, value: MissionContext) -> None:
+        self._ctx = value
 
     # py_trees lifecycle --------------------------------------------------------------
     def setup(self, **kwargs: Any) -> None:

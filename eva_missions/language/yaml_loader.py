@@ -75,7 +75,7 @@ _NUMBER_TAGS = {_YAML_TAG_PREFIX + "int", _YAML_TAG_PREFIX + "float"}
 # --------------------------------------------------------------------------- node tree
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class Node:
     """Base of the node tree: where the node starts (``file``, 1-based ``line`` and ``col``)."""
 
@@ -98,7 +98,7 @@ class Node:
         return MissionError([self.diagnostic(message)])
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class ScalarNode(Node):
     """A scalar: ``value`` typed as YAML 1.1 safe loading would, ``text`` as written (after
     unquoting), ``plain`` true when it was unquoted.  Mapping keys always have ``value == text``."""
@@ -113,7 +113,7 @@ class ScalarNode(Node):
         return self.value
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class SeqNode(Node):
     """A sequence of nodes."""
 
@@ -134,7 +134,7 @@ class SeqNode(Node):
         return [item.to_python() for item in self.items]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class MapNode(Node):
     """A mapping: ordered ``(key, value)`` pairs, keys are string scalars, unique."""
 
@@ -178,7 +178,7 @@ class MapNode(Node):
 # --------------------------------------------------------------------------- loader
 
 
-@dataclass
+@dataclass(slots=True)
 class _Frame:
     """A collection being composed."""
 

@@ -53,10 +53,22 @@ def record_failure(ctx: MissionContext, node: str, reason: str, detail: str = ""
 class ContextMixin:
     """Gives a py_trees node ``self.ctx`` (a bare context until ``setup(context=...)``)."""
 
-    ctx: MissionContext
+    _ctx: MissionContext | None = None
+
+    @property
+    def ctx(self) -> MissionContext:
+        # Made on first use: compiling a 1000-node tree should not build 1000 contexts
+        # that setup(context=...) replaces anyway.
+        if self._ctx is None:
+            self._ctx = MissionContext()
+        return self._ctx
+
+    @ctx.setter
+    def ctx(self, value: MissionContext) -> None:
+        self._ctx = value
 
     def _init_context(self) -> None:
-        self.ctx = MissionContext()
+        self._ctx = None
 
     def setup(self, **kwargs: Any) -> None:
         bind_context(self, kwargs)
