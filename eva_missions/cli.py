@@ -37,9 +37,33 @@ def parse_param(text: str) -> tuple[str, Any]:
     return name, value
 
 
+def _add_mission_arguments(parser: argparse.ArgumentParser) -> None:
+    """What `eva run` and `eva watch` share: the backend, the run and the control plane."""
+    from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT
+    from sim_backend.main import parse_speed
+
+    parser.add_argument("--world", default=None, help="world file for the embedded simulator")
+    parser.add_argument("--report", default="report", help="report directory (default: ./report)")
+    parser.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
+    parser.add_argument("--robot", default="eva", help="robot name")
+    parser.add_argument(
+        "--speed", type=parse_speed, default=None, help="real-time factor or 'max' (default)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the embedded simulator")
+    parser.add_argument(
+        "--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable"
+    )
+    parser.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
+    parser.add_argument(
+        "--control",
+        default=DEFAULT_CONTROL_ENDPOINT,
+        help="endpoint on which operator tools (eva pause, monitor, teleop, ...) reach this run",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT, add_remote_arguments
-    from sim_backend.main import add_sim_arguments, parse_speed
+    from sim_backend.main import add_sim_arguments
 
     parser = _Parser(
         prog="eva", description="Eva Missions: mission executive for inspection robots."
@@ -54,23 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="restart the mission of DIR's journal where it was (report goes to DIR)",
     )
-    run.add_argument("--world", default=None, help="world file for the embedded simulator")
-    run.add_argument("--report", default="report", help="report directory (default: ./report)")
-    run.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
-    run.add_argument("--robot", default="eva", help="robot name")
-    run.add_argument(
-        "--speed", type=parse_speed, default=None, help="real-time factor or 'max' (default)"
-    )
-    run.add_argument("--seed", type=int, default=0, help="random seed of the embedded simulator")
-    run.add_argument("--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable")
-    run.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
+    _add_mission_arguments(run)
     run.add_argument(
         "--max-time", type=float, default=None, help="fail after this many sim seconds"
-    )
-    run.add_argument(
-        "--control",
-        default=DEFAULT_CONTROL_ENDPOINT,
-        help="endpoint on which `eva pause|resume|cancel|status|answer|goto` reach this run",
     )
 
     watch = sub.add_parser(
@@ -79,18 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
     watch.add_argument(
         "files", nargs="+", help="mission files: one without triggers (background), others with"
     )
-    watch.add_argument("--world", default=None, help="world file for the embedded simulator")
-    watch.add_argument("--report", default="report", help="report directory (default: ./report)")
-    watch.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
-    watch.add_argument("--robot", default="eva", help="robot name")
-    watch.add_argument("--speed", type=parse_speed, default=None, help="real-time factor or 'max'")
-    watch.add_argument("--seed", type=int, default=0, help="random seed of the embedded simulator")
-    watch.add_argument("--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable")
-    watch.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
+    _add_mission_arguments(watch)
     watch.add_argument(
         "--duration", type=float, default=None, help="stop after this many sim seconds"
     )
-    watch.add_argument("--control", default=DEFAULT_CONTROL_ENDPOINT, help="control endpoint")
 
     sim = sub.add_parser("sim", help="run the simulator backend alone")
     add_sim_arguments(sim)

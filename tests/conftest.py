@@ -152,3 +152,65 @@ def wait_until(predicate, timeout: float, step: float = 0.05) -> bool:
 
 
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
+
+
+class EvaRun:
+    """``eva run`` in a child process on a private control endpoint, free-running."""
+
+    def __init__(self, *args: str, report: Path, speed: str = "4") -> None:
+        from eva_missions.transport.session import free_loopback_endpoint
+
+        self.control = free_loopback_endpoint()
+        self.report = report
+        self.journal = report / "events.jsonl"
+        self.process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "eva_missions.cli",
+                "run",
+                *args,
+                "--report",
+                str(report),
+                "--speed",
+                speed,
+                "--control",
+                self.control,
+            ],
+            cwd=ROOT,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    def journal_text(self) -> str:
+        return self.journal.read_text() if self.journal.exists() else ""
+
+    def wait_for(self, text: str, timeout: float = 60) -> bool:
+        """Until ``text`` (an event type, say) is in the journal."""
+        return wait_until(lambda: text in self.journal_text(), timeout)
+
+    def finish(self, timeout: float = 120) -> tuple[int, str]:
+        _, stderr = self.process.communicate(timeout=timeout)
+        return self.process.returncode, stderr
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        if self.process.stderr:
+            self.process.stderr.close()
+
+
+@pytest.fixture
+def eva_run() -> Iterator:
+    """Start ``eva run`` children; each is killed at the end of the test if still running."""
+    started: list[EvaRun] = []
+
+    def start(*args: str, report: Path, speed: str = "4") -> EvaRun:
+        run = EvaRun(*args, report=report, speed=speed)
+        started.append(run)
+        return run
+
+    yield start
+    for run in started:
+        run.stop()

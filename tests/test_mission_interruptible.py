@@ -8,64 +8,37 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import ROOT, read_json, wait_until
-
-from eva_missions.transport.session import free_loopback_endpoint
+from conftest import ROOT, read_json
 
 ROUTE = "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25]]"
 
 
-def _journal(path: Path) -> str:
-    return path.read_text() if path.exists() else ""
-
-
-def test_takeover_drive_release_resumes_the_route(tmp_path: Path) -> None:
-    control = free_loopback_endpoint()
-    journal = tmp_path / "events.jsonl"
-    mission = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            "missions/interruptible_inspection.yaml",
-            "--report",
-            str(tmp_path),
-            "--speed",
-            "2",
-            "--control",
-            control,
-            "--param",
-            ROUTE,
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
+def test_takeover_drive_release_resumes_the_route(tmp_path: Path, eva_run) -> None:
+    run = eva_run(
+        "missions/interruptible_inspection.yaml", "--param", ROUTE, report=tmp_path, speed="2"
     )
-    teleop = None
+    assert run.wait_for("checkpoint_reached", 90)
+    teleop = subprocess.Popen(
+        [sys.executable, "-m", "eva_missions.cli", "teleop", "--connect", run.control],
+        cwd=ROOT,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
-        assert wait_until(lambda: "checkpoint_reached" in _journal(journal), 90)
-        teleop = subprocess.Popen(
-            [sys.executable, "-m", "eva_missions.cli", "teleop", "--connect", control],
-            cwd=ROOT,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-        )
         teleop.stdin.write(b"t\nd\n")  # take over, turn on the spot
         teleop.stdin.flush()
-        assert wait_until(lambda: "teleop_takeover" in _journal(journal), 20)
+        assert run.wait_for("teleop_takeover", 20)
         time.sleep(1.5)
         teleop.stdin.write(b" \nt\nq\n")  # stop, release, quit
         teleop.stdin.flush()
         teleop.communicate(timeout=10)
-        assert teleop.returncode == 0
-        _, stderr = mission.communicate(timeout=180)
     finally:
-        for process in (mission, teleop):
-            if process is not None and process.poll() is None:
-                process.kill()
-    assert mission.returncode == 0, stderr
+        if teleop.poll() is None:
+            teleop.kill()
+    assert teleop.returncode == 0
+    returncode, stderr = run.finish(180)
+    assert returncode == 0, stderr
     report = read_json(tmp_path / "report.json")
     kinds = [e["type"] for e in report["events"]]
     assert kinds.index("teleop_takeover") < kinds.index("teleop_release")

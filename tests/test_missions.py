@@ -3,20 +3,17 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from conftest import ROOT, eva, read_json, wait_until
+from conftest import ROOT, eva, read_json
 from test_report_browser import _browse
 from test_report_render import parse_html
 
 from eva_missions.report import render
-from eva_missions.transport.session import free_loopback_endpoint
 
 OBSTACLE_WORLD = "worlds/vg12_obstacles/world.yaml"  # a box, a cylinder and a gas leak
 INSPECTION_ROUTE = "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25], [4.8, -1.0]]"
@@ -109,75 +106,32 @@ def test_gas_survey_locates_the_leak(tmp_path: Path) -> None:
     assert (tmp_path / "heatmap.png").is_file()
 
 
-def test_gas_survey_takes_goals_sent_while_it_runs(tmp_path: Path) -> None:
-    control = free_loopback_endpoint()
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            "missions/gas_survey.yaml",
-            "--report",
-            str(tmp_path),
-            "--speed",
-            "4",
-            "--control",
-            control,
-            "--param",
-            "goals=[[-0.3, 0.5]]",
-            "--param",
-            "idle_s=15",
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
+def test_gas_survey_takes_goals_sent_while_it_runs(tmp_path: Path, eva_run) -> None:
+    run = eva_run(
+        "missions/gas_survey.yaml",
+        "--param",
+        "goals=[[-0.3, 0.5]]",
+        "--param",
+        "idle_s=15",
+        report=tmp_path,
     )
-    try:
-        journal = tmp_path / "events.jsonl"
-        assert wait_until(lambda: journal.exists() and "goto_queue" in journal.read_text(), 90)
-        assert eva("goto", "0.5", "-0.9", "--connect", control).returncode == 0
-        _, stderr = process.communicate(timeout=120)
-    finally:
-        process.kill()
-    assert process.returncode == 0, stderr
+    assert run.wait_for("goto_queue", 90)
+    assert eva("goto", "0.5", "-0.9", "--connect", run.control).returncode == 0
+    returncode, stderr = run.finish()
+    assert returncode == 0, stderr
     events = read_json(tmp_path / "report.json")["events"]
     reached = [e for e in events if e["type"] == "goto_reached"]
     assert reached and reached[0]["detail"]["goal"] == [0.5, -0.9]
 
 
-def test_teleop_mission_saves_frames_on_request(tmp_path: Path) -> None:
-    control = free_loopback_endpoint()
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            "missions/teleop.yaml",
-            "--report",
-            str(tmp_path),
-            "--speed",
-            "2",
-            "--control",
-            control,
-            "--param",
-            "duration=20",
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        journal = tmp_path / "events.jsonl"
-        assert wait_until(lambda: journal.exists() and "save_frames" in journal.read_text(), 60)
-        for _ in range(2):
-            assert eva("capture", "--connect", control).returncode == 0
-            time.sleep(0.5)
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        process.kill()
-    assert process.returncode == 0, stderr
+def test_teleop_mission_saves_frames_on_request(tmp_path: Path, eva_run) -> None:
+    run = eva_run("missions/teleop.yaml", "--param", "duration=20", report=tmp_path, speed="2")
+    assert run.wait_for("save_frames")
+    for _ in range(2):
+        assert eva("capture", "--connect", run.control).returncode == 0
+        time.sleep(0.5)
+    returncode, stderr = run.finish(60)
+    assert returncode == 0, stderr
     frames = read_json(tmp_path / "report.json")["frames"]
     assert len(frames) == 2
     assert all(cv2.imread(str(tmp_path / f["file"])) is not None for f in frames)

@@ -2,54 +2,26 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-from conftest import ROOT, eva, read_json, wait_until
+from conftest import eva, read_json
 
 from eva_missions.transport.session import free_loopback_endpoint
 
-
-def _journal(path: Path) -> str:
-    return path.read_text() if path.exists() else ""
+ROUTE = "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25]]"
 
 
-def test_pause_and_resume_continue_the_route_at_its_checkpoint(tmp_path: Path) -> None:
-    control = free_loopback_endpoint()
-    journal = tmp_path / "events.jsonl"
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            "missions/route.yaml",
-            "--report",
-            str(tmp_path),
-            "--speed",
-            "10",
-            "--control",
-            control,
-            "--param",
-            "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25]]",
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        assert wait_until(lambda: "checkpoint_reached" in _journal(journal), 60)
-        assert eva("pause", "--connect", control).returncode == 0
-        time.sleep(1.0)
-        status = eva("status", "--connect", control)
-        assert '"state": "paused"' in status.stdout
-        assert eva("resume", "--connect", control).returncode == 0
-        _, stderr = process.communicate(timeout=120)
-    finally:
-        process.kill()
-    assert process.returncode == 0, stderr
+def test_pause_and_resume_continue_the_route_at_its_checkpoint(tmp_path: Path, eva_run) -> None:
+    run = eva_run("missions/route.yaml", "--param", ROUTE, report=tmp_path, speed="10")
+    assert run.wait_for("checkpoint_reached")
+    assert eva("pause", "--connect", run.control).returncode == 0
+    time.sleep(1.0)
+    status = eva("status", "--connect", run.control)
+    assert '"state": "paused"' in status.stdout
+    assert eva("resume", "--connect", run.control).returncode == 0
+    returncode, stderr = run.finish()
+    assert returncode == 0, stderr
     report = read_json(tmp_path / "report.json")
     events = report["events"]
     kinds = [e["type"] for e in events]

@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
-from conftest import ROOT, eva, read_json, wait_until
-
-from eva_missions.transport.session import free_loopback_endpoint
+from conftest import eva, read_json
 
 MISSION = """
 mission: ask
@@ -20,44 +16,14 @@ root:
 """
 
 
-def _start(tmp_path: Path, control: str, mission: str) -> subprocess.Popen:
-    path = tmp_path / "ask.yaml"
-    path.write_text(mission)
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            str(path),
-            "--report",
-            str(tmp_path / "r"),
-            "--speed",
-            "4",
-            "--control",
-            control,
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def test_the_operator_answers_with_eva_answer(tmp_path: Path) -> None:
-    control = free_loopback_endpoint()
-    process = _start(tmp_path, control, MISSION)
-    try:
-        journal = tmp_path / "r" / "events.jsonl"
-        assert wait_until(
-            lambda: journal.exists() and "operator_question" in journal.read_text(), 60
-        )
-        assert eva("answer", "maybe", "--connect", control).returncode == 1  # not an option
-        answered = eva("answer", "yes", "--connect", control)
-        assert answered.returncode == 0, answered.stderr
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        process.kill()
-    assert process.returncode == 0, stderr
+def test_the_operator_answers_with_eva_answer(tmp_path: Path, eva_run) -> None:
+    run = eva_run(str(_write(tmp_path, MISSION)), report=tmp_path / "r")
+    assert run.wait_for("operator_question")
+    assert eva("answer", "maybe", "--connect", run.control).returncode == 1  # not an option
+    answered = eva("answer", "yes", "--connect", run.control)
+    assert answered.returncode == 0, answered.stderr
+    returncode, stderr = run.finish(60)
+    assert returncode == 0, stderr
     events = read_json(tmp_path / "r" / "report.json")["events"]
     answer = next(
         e for e in events if e["type"] == "operator_answer" and e["node"] == "ask_operator"

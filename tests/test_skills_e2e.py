@@ -3,13 +3,9 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
-from conftest import ROOT, eva, read_json, wait_until, write_world
-
-from eva_missions.transport.session import free_loopback_endpoint
+from conftest import eva, read_json, write_world
 
 
 def _mission(tmp_path: Path, root: str, name: str = "m") -> Path:
@@ -150,39 +146,14 @@ def test_detect_obstacles_baseline_method_runs_end_to_end(tmp_path: Path) -> Non
     assert math.dist((obstacle["x"], obstacle["y"]), (2.0, -1.5)) < 0.2
 
 
-def test_halted_gas_check_and_recovery_stop_the_robot(tmp_path: Path) -> None:
-    control = free_loopback_endpoint()
-    mission = _mission(
-        tmp_path,
-        "  sequence:\n    - gas_check: {at: [4.8, -1.0], samples: 5}\n",
-    )
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            str(mission),
-            "--report",
-            str(tmp_path / "r"),
-            "--speed",
-            "4",
-            "--control",
-            control,
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        journal = tmp_path / "r" / "events.jsonl"
-        assert wait_until(lambda: journal.exists() and "skill_start" in journal.read_text(), 60)
-        assert eva("pause", "--connect", control).returncode == 0
-        assert eva("cancel", "--connect", control).returncode == 0
-        _, stderr = process.communicate(timeout=60)
-    finally:
-        process.kill()
-    assert process.returncode == 130, stderr
+def test_halted_gas_check_stops_the_robot(tmp_path: Path, eva_run) -> None:
+    mission = _mission(tmp_path, "  sequence:\n    - gas_check: {at: [4.8, -1.0], samples: 5}\n")
+    run = eva_run(str(mission), report=tmp_path / "r")
+    assert run.wait_for("skill_start")
+    assert eva("pause", "--connect", run.control).returncode == 0
+    assert eva("cancel", "--connect", run.control).returncode == 0
+    returncode, stderr = run.finish(60)
+    assert returncode == 130, stderr
     report = read_json(tmp_path / "r" / "report.json")
     halted = _events(report, "skill_halted")
     stopped = _events(report, "robot_stopped")
