@@ -13,7 +13,7 @@ from typing import Any, NoReturn
 
 import yaml
 
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
 
 
 class UsageError(Exception):

@@ -14,6 +14,7 @@ from eva_missions.backend import Backend
 from eva_missions.context import MissionContext
 from eva_missions.control import ControlServer
 from eva_missions.executive import CANCELLED, SUCCESS, Executive
+from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.journal import JournalError, load_journal, mission_of, route_progress
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
@@ -23,7 +24,6 @@ from eva_missions.report.json_report import build_report, write_report
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.session import free_loopback_endpoint, open_session, validate_endpoint
 
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 EMBEDDED_CONNECT_TIMEOUT_S = 30.0  # a fresh child process on a slow machine
 CONNECT_TIMEOUT_S = 10.0
 SIM_STOP_TIMEOUT_S = 10.0

@@ -27,6 +27,7 @@ from eva_missions.alarms import Alarm, AlarmQueue, DetectorWatch, TriggerError, 
 from eva_missions.backend import Backend
 from eva_missions.control import ControlServer
 from eva_missions.executive import CANCELLED, FAILURE, Executive, RunResult
+from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
@@ -42,7 +43,6 @@ from eva_missions.runner import (
 )
 from eva_missions.transport.errors import TransportError
 
-EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 OUTCOMES = ("confirmed", "dismissed")
 GATHER_S = 1.5  # backend seconds an alarm waits for others raised with it (a storm)
 
