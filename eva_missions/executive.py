@@ -190,34 +190,41 @@ class Executive:
         if self.control is None:
             return
         for name, query, request in self.control.pending():
-            self.ctx.operator_seen = self.backend.time
-            if name == "heartbeat":
-                continue
-            if name == "pause":
-                self.control.answer(query, {"ok": self.pause(), "state": self.state})
-            elif name == "resume":
-                self.control.answer(query, {"ok": self.resume(), "state": self.state})
-            elif name == "cancel":
-                self.request_cancel()
-                self.control.answer(query, {"ok": True, "state": "cancelling"})
-            elif name == "status":
-                self.control.answer(query, self.status_record())
-            elif name == "answer":
-                self._answer(query, request)
-            elif name == "capture":
-                count = int(self.ctx.blackboard.get("capture_requests", 0)) + 1
-                self.ctx.blackboard["capture_requests"] = count
-                self.control.answer(query, {"ok": True, "requests": count})
-            elif name == "goto":
-                goal = request.get("goal")
-                if not isinstance(goal, list) or len(goal) not in (2, 3):
-                    self.control.refuse(query, "goal must be [x, y] or [x, y, yaw]")
-                    continue
-                self.ctx.blackboard.setdefault("goto_goals", []).append([float(v) for v in goal])
-                self.ctx.record("goto_received", None, goal=goal)
-                self.control.answer(
-                    query, {"ok": True, "queued": len(self.ctx.blackboard["goto_goals"])}
-                )
+            self.handle_command(name, query, request)
+
+    def handle_command(self, name: str, query: Any, request: dict[str, Any]) -> None:
+        """One operator command from the control plane (``eva watch`` forwards them too)."""
+        assert self.control is not None
+        control = self.control
+        self.ctx.operator_seen = self.backend.time
+        if name == "pause":
+            control.answer(query, {"ok": self.pause(), "state": self.state})
+        elif name == "resume":
+            control.answer(query, {"ok": self.resume(), "state": self.state})
+        elif name == "cancel":
+            self.request_cancel()
+            control.answer(query, {"ok": True, "state": "cancelling"})
+        elif name == "status":
+            control.answer(query, self.status_record())
+        elif name == "answer":
+            self._answer(query, request)
+        elif name == "capture":
+            count = int(self.ctx.blackboard.get("capture_requests", 0)) + 1
+            self.ctx.blackboard["capture_requests"] = count
+            control.answer(query, {"ok": True, "requests": count})
+        elif name == "goto":
+            self._goto(query, request.get("goal"))
+        # "heartbeat": the contact itself is all it says
+
+    def _goto(self, query: Any, goal: Any) -> None:
+        assert self.control is not None
+        if not isinstance(goal, list) or len(goal) not in (2, 3):
+            self.control.refuse(query, "goal must be [x, y] or [x, y, yaw]")
+            return
+        queue = self.ctx.blackboard.setdefault("goto_goals", [])
+        queue.append([float(v) for v in goal])
+        self.ctx.record("goto_received", None, goal=goal)
+        self.control.answer(query, {"ok": True, "queued": len(queue)})
 
     def _answer(self, query, request: dict[str, Any]) -> None:
         operator = getattr(self.ctx, "operator", None)

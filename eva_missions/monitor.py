@@ -109,7 +109,9 @@ class KeyReader:
     def __enter__(self) -> KeyReader:
         if self.tty and self.fd is not None:
             self._saved = termios.tcgetattr(self.fd)
-            tty.setcbreak(self.fd)  # keys one at a time, no echo; Ctrl-C still interrupts
+            # Keys one at a time, no echo; Ctrl-C still interrupts. TCSANOW, not the default
+            # TCSAFLUSH: keys typed while the tool was starting are kept, not thrown away.
+            tty.setcbreak(self.fd, termios.TCSANOW)
         return self
 
     def __exit__(self, *exc: object) -> None:

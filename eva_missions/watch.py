@@ -126,6 +126,7 @@ class Watcher:
                 and duration_s is None
             ):
                 break
+            self._apply_commands()
             try:
                 self.backend.advance(self.args.tick)
             except TransportError as exc:
@@ -140,6 +141,33 @@ class Watcher:
                 )
         self._shutdown(status)
         return status
+
+    def _apply_commands(self) -> None:
+        """Operator commands: cancel and status are the watcher's; the rest go to the
+        background mission, while no alarm is being handled."""
+        for name, query, request in self.control.pending():
+            if name == "cancel":
+                self.request_cancel()
+                self.control.answer(query, {"ok": True, "state": "cancelling"})
+            elif name == "status":
+                self.control.answer(query, self.status_record())
+            elif self.background is not None and not self.background_done and self.active is None:
+                self.background.executive.handle_command(name, query, request)
+            elif name != "heartbeat":
+                self.control.refuse(
+                    query, f"eva watch: '{name}' is not possible now ({self._doing()})"
+                )
+
+    def status_record(self) -> dict[str, Any]:
+        background = self.background.executive.status_record() if self.background else None
+        return {
+            "mission": "watch",
+            "state": self._doing(),
+            "t": self.backend.time,
+            "alarms": len(self.alarms),
+            "queued": len(self.alarm_queue),
+            "background": background,
+        }
 
     def _doing(self) -> str:
         if self.active is not None and self.active.alarm is not None:
@@ -162,6 +190,8 @@ class Watcher:
                 self._finish_alarm()
             return
         if self.background is not None and not self.background_done:
+            if self.background.executive.paused:
+                return
             self.background.executive.tick()
             done = self.background.executive.outcome()
             if done is not None:

@@ -155,9 +155,9 @@ os.environ.setdefault("PYTHONUNBUFFERED", "1")
 
 
 class EvaRun:
-    """``eva run`` in a child process on a private control endpoint, free-running."""
+    """``eva run`` (or ``eva watch``) in a child process on a private control endpoint."""
 
-    def __init__(self, *args: str, report: Path, speed: str = "4") -> None:
+    def __init__(self, *args: str, report: Path, speed: str = "4", command: str = "run") -> None:
         from eva_missions.transport.session import free_loopback_endpoint
 
         self.control = free_loopback_endpoint()
@@ -168,7 +168,7 @@ class EvaRun:
                 sys.executable,
                 "-m",
                 "eva_missions.cli",
-                "run",
+                command,
                 *args,
                 "--report",
                 str(report),
@@ -206,8 +206,8 @@ def eva_run() -> Iterator:
     """Start ``eva run`` children; each is killed at the end of the test if still running."""
     started: list[EvaRun] = []
 
-    def start(*args: str, report: Path, speed: str = "4") -> EvaRun:
-        run = EvaRun(*args, report=report, speed=speed)
+    def start(*args: str, report: Path, speed: str = "4", command: str = "run") -> EvaRun:
+        run = EvaRun(*args, report=report, speed=speed, command=command)
         started.append(run)
         return run
 

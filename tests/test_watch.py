@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import eva, read_json, write_world
+from conftest import eva, read_json, wait_until, write_world
 
 MISSIONS = ("missions/patrol.yaml", "missions/gas_alarm_response.yaml")
 SHORT_LAP = ("--param", "laps=1", "--param", "route=[[2.75, -0.8], [3.5, 0.25]]")
@@ -116,3 +116,23 @@ def test_watch_needs_a_triggered_mission(tmp_path: Path) -> None:
     result = eva("watch", "missions/patrol.yaml", "--report", str(tmp_path))
     assert result.returncode == 2
     assert "none of the files has a 'triggers' section" in result.stderr
+
+
+def test_watch_answers_status_pause_and_cancel(tmp_path: Path, eva_run) -> None:
+    world = write_world(
+        tmp_path / "world", "map: map.yaml\ngas_detectors: [{id: gd-1, position: [0.15, 0.84]}]\n"
+    )
+    run = eva_run(
+        *MISSIONS, "--world", str(world), report=tmp_path / "report", speed="4", command="watch"
+    )
+    background = tmp_path / "report" / "background" / "events.jsonl"
+    assert wait_until(lambda: background.exists() and "skill_start" in background.read_text(), 60)
+    status = eva("status", "--connect", run.control)
+    assert status.returncode == 0 and '"mission": "watch"' in status.stdout
+    assert '"background"' in status.stdout
+    assert eva("pause", "--connect", run.control).returncode == 0
+    assert "mission_paused" in background.read_text()
+    assert eva("cancel", "--connect", run.control).returncode == 0
+    returncode, stderr = run.finish(60)
+    assert returncode == 130, stderr
+    assert read_json(tmp_path / "report" / "watch.json")["status"] == "CANCELLED"
