@@ -42,7 +42,8 @@ class Backend:
         self._clock: queue.Queue[float] = queue.Queue()
         self._clock_sub: Any = None
         self._goal_ids = itertools.count(1)
-        self._session_tag = f"{id(self) & 0xFFFF:04x}"
+        # goal ids are unique across executives: this session's zenoh id names them
+        self._session_tag = str(session.info.zid())[:8]
 
     # -- connection -------------------------------------------------------------------
     def connect(self, timeout_s: float = 10.0) -> None:
