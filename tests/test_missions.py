@@ -193,3 +193,13 @@ def test_patrol_returns_to_the_dock_when_the_operator_is_silent(tmp_path: Path) 
     assert preempts and 10.0 <= preempts[0]["t"] <= 12.0
     dock = report["world"]["dock"]
     assert math.dist(report["final_pose"][:2], dock[:2]) < 0.2
+
+
+def test_eva_report_re_renders_a_run(inspection: Path) -> None:
+    page = inspection / "report.html"
+    page.unlink()
+    result = eva("report", str(inspection))
+    assert result.returncode == 0, result.stderr
+    assert page.is_file() and "data:image/png;base64," in page.read_text()
+    missing = eva("report", str(inspection / "nowhere"))
+    assert missing.returncode == 2 and len(missing.stderr.strip().splitlines()) == 1
