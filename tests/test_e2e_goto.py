@@ -4,14 +4,10 @@ from __future__ import annotations
 
 import math
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-from conftest import ROOT, VG12, eva, read_json, wait_until, write_two_room_map, write_world
-
-from eva_missions.transport.session import free_loopback_endpoint
+from conftest import VG12, eva, read_json, write_two_room_map, write_world
 
 
 def test_goto_mission_reaches_the_goal_without_collision(tmp_path: Path) -> None:
@@ -75,36 +71,13 @@ def test_unreachable_goal_fails_with_unreachable(tmp_path: Path) -> None:
     assert read_json(tmp_path / "r" / "report.json")["reason"] == "unreachable"
 
 
-def test_sigint_cancels_the_action_and_writes_a_cancelled_report(tmp_path: Path) -> None:
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            "missions/goto.yaml",
-            "--report",
-            str(tmp_path),
-            "--speed",
-            "4",
-            "--control",
-            free_loopback_endpoint(),
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert wait_until(
-        lambda: (
-            (tmp_path / "events.jsonl").exists()
-            and "skill_start" in (tmp_path / "events.jsonl").read_text()
-        ),
-        30,
-    )
+def test_sigint_cancels_the_action_and_writes_a_cancelled_report(tmp_path: Path, eva_run) -> None:
+    run = eva_run("missions/goto.yaml", report=tmp_path)
+    assert run.wait_for("skill_start", 30)
     time.sleep(1.0)
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 130, stderr
+    run.process.send_signal(signal.SIGINT)
+    returncode, stderr = run.finish(30)
+    assert returncode == 130, stderr
     report = read_json(tmp_path / "report.json")
     assert report["status"] == "CANCELLED"
     truth = read_json(tmp_path / "sim_truth.json")
@@ -120,39 +93,16 @@ def test_sigint_cancels_the_action_and_writes_a_cancelled_report(tmp_path: Path)
 
 
 def test_killed_backend_fails_the_mission_with_backend_lost_within_2_s(
-    tmp_path: Path, sim_process
+    tmp_path: Path, sim_process, eva_run
 ) -> None:
     sim = sim_process(VG12, speed="2")
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "eva_missions.cli",
-            "run",
-            "missions/goto.yaml",
-            "--report",
-            str(tmp_path),
-            "--connect",
-            sim.endpoint,
-            "--control",
-            free_loopback_endpoint(),
-        ],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert wait_until(
-        lambda: (
-            (tmp_path / "events.jsonl").exists()
-            and "skill_start" in (tmp_path / "events.jsonl").read_text()
-        ),
-        30,
-    )
+    run = eva_run("missions/goto.yaml", "--connect", sim.endpoint, report=tmp_path)
+    assert run.wait_for("skill_start", 30)
     sim.process.kill()
     killed_at = time.monotonic()
-    process.communicate(timeout=20)
+    returncode, _ = run.finish(20)
     assert time.monotonic() - killed_at <= 2.5
-    assert process.returncode == 1
+    assert returncode == 1
     report = read_json(tmp_path / "report.json")
     assert report["reason"] == "backend_lost"
     failures = [e for e in report["events"] if e["type"] == "skill_failure"]
