@@ -78,15 +78,12 @@ class Simulation:
         self.teleop_active = False
         self._teleop_cmd = (0.0, 0.0)
         self._teleop_at = -math.inf
-        self.last_scan: dict[str, Any] | None = None
         self.last_gas: float | None = None
         self.last_gas_t: float | None = None
-        self.site_levels: dict[str, float | None] = {}
         self.estimated_pose = tuple(world.start)
         self.pose_cov = np.diag([1e-4, 1e-4, 1e-4])
         self.outbox: list[tuple[str, dict[str, Any]]] = []
         self.truth: list[list[float]] = []
-        self.events: list[dict[str, Any]] = []
         self.scan_listeners: list[Any] = []  # callables(pose, scan_msg, pose_std, angular_speed)
         self._record_truth()
 
@@ -207,7 +204,7 @@ class Simulation:
 
     def _scan(self) -> dict[str, Any]:
         ranges = self.lidar.scan(self.body.pose)
-        self.last_scan = {
+        return {
             "t": self.t,
             "angle_min": float(self.lidar.angle_min),
             "angle_max": float(
@@ -218,7 +215,6 @@ class Simulation:
             "range_max": float(self.lidar.config.range_max),
             "ranges": ranges,
         }
-        return self.last_scan
 
     def _localise(self, odom: tuple[float, float, float], scan: dict[str, Any] | None) -> None:
         if scan is None:
@@ -244,7 +240,6 @@ class Simulation:
     def _site_detectors(self) -> None:
         for detector in self.world.gas_detectors:
             level = detector.read(self.gas, self.t)
-            self.site_levels[detector.id] = level
             if level is not None:
                 self.outbox.append(
                     (
