@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import py_trees
+from py_trees.common import Status
 
 from eva_missions.context import MissionContext
 from eva_missions.language.values import ResolveError, resolve
@@ -45,7 +46,10 @@ def record_failure(ctx: MissionContext, node: str, reason: str, detail: str = ""
     """Write a failure like a skill does (``<node>.reason``, ``last_failure``, an event)."""
     ctx.blackboard[f"{node}.reason"] = reason
     ctx.blackboard["last_failure"] = {
-        "node": node, "skill": None, "reason": reason, "detail": detail,
+        "node": node,
+        "skill": None,
+        "reason": reason,
+        "detail": detail,
     }
     ctx.record("node_failure", node, reason=reason, message=detail)
 
@@ -104,6 +108,24 @@ class LanguageComposite(ContextMixin, py_trees.composites.Composite):
 
 
 __all__ = [
-    "ContextMixin", "LanguageComposite", "LanguageDecorator", "LanguageLeaf", "ResolveError",
-    "bind_context", "ensure_operator", "record_failure", "scope_of",
+    "ContextMixin",
+    "LanguageComposite",
+    "LanguageDecorator",
+    "LanguageLeaf",
+    "ResolveError",
+    "bind_context",
+    "ensure_operator",
+    "record_failure",
+    "scope_of",
 ]
+
+
+def tick_child(node: py_trees.decorators.Decorator):
+    """Tick a decorator's child and take on its status, stopping when it has finished:
+    the tail of every decorator here that overrides ``tick`` to wait or hold first."""
+    yield from node.decorated.tick()
+    status = node.decorated.status
+    if status != Status.RUNNING:
+        node.stop(status)
+    node.status = status
+    yield node

@@ -18,7 +18,7 @@ from __future__ import annotations
 import py_trees
 from py_trees.common import Status
 
-from eva_missions.nodes.base import ContextMixin, LanguageDecorator, record_failure
+from eva_missions.nodes.base import ContextMixin, LanguageDecorator, record_failure, tick_child
 from eva_missions.nodes.suspend import SuspendClock
 
 Behaviour = py_trees.behaviour.Behaviour
@@ -102,12 +102,7 @@ class Delay(_Timed):
             self.status = Status.RUNNING
             yield self
             return
-        yield from self.decorated.tick()
-        status = self.decorated.status
-        if status != Status.RUNNING:
-            self.stop(status)
-        self.status = status
-        yield self
+        yield from tick_child(self)
 
     def update(self) -> Status:  # not used: tick is overridden
         return self.decorated.status
@@ -134,12 +129,7 @@ class Rate(ContextMixin, py_trees.decorators.Decorator):
             yield self
             return
         self.last = now
-        yield from self.decorated.tick()
-        status = self.decorated.status
-        if status != Status.RUNNING:
-            self.stop(status)
-        self.status = status
-        yield self
+        yield from tick_child(self)
 
     def update(self) -> Status:  # not used: tick is overridden
         return self.decorated.status

@@ -12,7 +12,7 @@ from __future__ import annotations
 import py_trees
 from py_trees.common import Status
 
-from eva_missions.nodes.base import LanguageDecorator
+from eva_missions.nodes.base import LanguageDecorator, tick_child
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
 
 
@@ -38,12 +38,7 @@ class TeleopOverride(LanguageDecorator):
             self.overridden = False
             resume_tree(self.decorated)
             self.ctx.record("teleop_release", self.name)
-        yield from self.decorated.tick()
-        status = self.decorated.status
-        if status != Status.RUNNING:
-            self.stop(status)
-        self.status = status
-        yield self
+        yield from tick_child(self)
 
     def update(self) -> Status:  # not used: tick is overridden
         return self.decorated.status
