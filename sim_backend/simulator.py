@@ -36,6 +36,13 @@ TELEOP_DEADMAN_S = 0.5
 RESULT_RETENTION_S = 5.0  # results stay in snapshots this long; `result` serves them after
 
 
+# Each period as a whole number of physics steps, worked out once (not on every step).
+_EVERY = {
+    period: max(1, round(period / STEP_S))
+    for period in (SCAN_PERIOD_S, POSE_PERIOD_S, GAS_PERIOD_S, SITE_PERIOD_S, TRUTH_PERIOD_S)
+}
+
+
 @dataclass
 class Goal:
     goal_id: str
@@ -177,8 +184,7 @@ class Simulation:
             self._record_truth()
 
     def _due(self, period: float) -> bool:
-        every = max(1, round(period / STEP_S))
-        return self._steps % every == 0
+        return self._steps % _EVERY[period] == 0
 
     def _command(self, dt: float) -> tuple[float, float]:
         if self.teleop_active:

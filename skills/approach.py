@@ -15,7 +15,7 @@ from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest, register
 from skills.base import ActionSkill
-from skills.photograph import RETRY_REASONS, target_of
+from skills.photograph import RETRY_REASONS, request_view_poses, target_of
 
 
 class Approach(ActionSkill):
@@ -28,16 +28,7 @@ class Approach(ActionSkill):
 
     def make_goal(self) -> dict[str, Any] | None:
         if self.queue is None:
-            answer = self.backend.call(
-                "view_poses",
-                {
-                    "target": list(self.xy),
-                    "radius": float(self.args["radius"]),
-                    "candidates": int(self.args["candidates"]),
-                    "size": 0.1,
-                },
-            )
-            found = answer.get("candidates", [])
+            found = request_view_poses(self, self.xy, size=0.1)
             self.queue = [
                 c["pose"] for c in found if c.get("fits") and c.get("path_length") is not None
             ]

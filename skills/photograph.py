@@ -41,6 +41,20 @@ def usable(candidate: dict[str, Any]) -> bool:
     )
 
 
+def request_view_poses(skill: ActionSkill, xy: tuple[float, float], size: float) -> list[dict]:
+    """The backend's candidate poses around ``xy`` (``srv/view_poses``), best first."""
+    answer = skill.backend.call(
+        "view_poses",
+        {
+            "target": list(xy),
+            "radius": float(skill.args["radius"]),
+            "candidates": int(skill.args["candidates"]),
+            "size": size,
+        },
+    )
+    return answer.get("candidates", [])
+
+
 def target_name(xy: tuple[float, float], ident: str | None) -> str:
     """File stem of a target's photo: its id, else ``x_y`` in cm-rounded metres."""
     return ident if ident is not None else f"{xy[0]:.2f}_{xy[1]:.2f}"
@@ -57,16 +71,7 @@ class Photograph(ActionSkill):
 
     def make_goal(self) -> dict[str, Any] | None:
         if self.queue is None:
-            answer = self.backend.call(
-                "view_poses",
-                {
-                    "target": list(self.xy),
-                    "radius": float(self.args["radius"]),
-                    "candidates": int(self.args["candidates"]),
-                    "size": self.size,
-                },
-            )
-            found = answer.get("candidates", [])
+            found = request_view_poses(self, self.xy, self.size)
             self.queue = [c["pose"] for c in found if usable(c)]
             self.ctx.record("view_candidates", self.name, total=len(found), usable=len(self.queue))
         if not self.queue:

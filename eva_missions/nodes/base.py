@@ -129,3 +129,11 @@ def tick_child(node: py_trees.decorators.Decorator):
         node.stop(status)
     node.status = status
     yield node
+
+
+def restart(node: py_trees.behaviour.Behaviour) -> None:
+    """A composite ticked afresh: children left over from its last run are stopped first."""
+    for child in node.children:
+        if child.status != Status.INVALID:
+            child.stop(Status.INVALID)
+    node.initialise()

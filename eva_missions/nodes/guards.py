@@ -28,7 +28,7 @@ from py_trees.common import Status
 
 from eva_missions.language.expressions import Expression, ExpressionError
 from eva_missions.language.values import ResolveError
-from eva_missions.nodes.base import LanguageComposite, record_failure, scope_of
+from eva_missions.nodes.base import LanguageComposite, record_failure, restart, scope_of
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
 
 
@@ -74,10 +74,7 @@ class Guarded(LanguageComposite):
 
     def tick(self):  # type: ignore[override]
         if self.status != Status.RUNNING:
-            for child in self.children:
-                if child.status != Status.INVALID:
-                    child.stop(Status.INVALID)
-            self.initialise()
+            restart(self)
         if self.active is None:
             index = self.holding()
             if index is not None:

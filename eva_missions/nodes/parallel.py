@@ -11,7 +11,7 @@ from __future__ import annotations
 import py_trees
 from py_trees.common import Status
 
-from eva_missions.nodes.base import LanguageComposite
+from eva_missions.nodes.base import LanguageComposite, restart
 
 
 class Parallel(LanguageComposite):
@@ -21,10 +21,7 @@ class Parallel(LanguageComposite):
 
     def tick(self):  # type: ignore[override]
         if self.status != Status.RUNNING:
-            for child in self.children:
-                if child.status != Status.INVALID:
-                    child.stop(Status.INVALID)
-            self.initialise()
+            restart(self)
         for child in self.children:
             if child.status in (Status.SUCCESS, Status.FAILURE):
                 continue
