@@ -1,8 +1,9 @@
 """Skill manifests: what a skill takes, what it writes and how it can fail.
 
-Skills register a ``Manifest`` when their module is imported (``skills/__init__.py``
-imports them all); the validator checks missions against manifests, the compiler
-builds nodes through ``Manifest.factory``, and ``eva skills`` / ``eva schema`` print them.
+Every skill class carries a ``Manifest``; skills reach the compiler through entry points
+(:mod:`eva_missions.registry`), not by being imported. The validator checks missions
+against manifests, the compiler builds leaves through ``Manifest.factory``, and
+``eva skills`` / ``eva schema`` / docs/skills.md are generated from them.
 """
 
 from __future__ import annotations
@@ -87,23 +88,6 @@ class Manifest:
             "outputs": list(self.outputs),
             "failure_reasons": list(self.failure_reasons),
         }
-
-
-REGISTRY: dict[str, Manifest] = {}
-
-
-def register(manifest: Manifest) -> Manifest:
-    if manifest.name in REGISTRY and REGISTRY[manifest.name].factory is not manifest.factory:
-        raise ValueError(f"skill '{manifest.name}' is registered twice")
-    REGISTRY[manifest.name] = manifest
-    return manifest
-
-
-def skill_registry() -> dict[str, Manifest]:
-    """All registered skills (imports the ``skills`` package on first use)."""
-    import skills  # noqa: F401  (registers every skill)
-
-    return REGISTRY
 
 
 def _is_number(value: Any) -> bool:

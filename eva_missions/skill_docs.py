@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from eva_missions.manifest import Manifest, skill_registry
+from eva_missions.manifest import Manifest
+from eva_missions.registry import skill_registry
 
 INTRO = """# Skills
 

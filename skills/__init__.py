@@ -1,19 +1,5 @@
-"""Skill leaves, one per module; importing this package registers every manifest."""
+"""Eva's skill leaves, one per module, on one base class (``skills.base``).
 
-from skills import (  # noqa: F401
-    approach,
-    ask_operator,
-    capture,
-    circle_obstacle,
-    detect_obstacles,
-    dock,
-    follow_route,
-    gas_check,
-    gas_survey,
-    goto_queue,
-    ir_scan,
-    navigate,
-    photograph,
-    recovery,
-    save_frames,
-)
+Importing this package registers nothing: each skill is an entry point of the group
+``eva_missions.skills`` in pyproject.toml, the same way a plugin's skills are.
+"""

@@ -13,7 +13,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 from skills.photograph import RETRY_REASONS, request_view_poses, target_of
 
@@ -54,19 +54,17 @@ class Approach(ActionSkill):
         return Status.SUCCESS
 
 
-Approach.manifest = register(
-    Manifest(
-        name="approach",
-        doc="Drive to a free, reachable pose at a stand-off distance from a target, facing it.",
-        args=(
-            Arg("target", "target", doc="obstacle record or point [x, y]", unit="m"),
-            Arg("radius", "float", 0.5, "stand-off distance", "m", 0.2, 3.0),
-            Arg("candidates", "int", 16, "poses tried on the circle", None, 4, 72),
-            Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
-            Arg("output", "str", "", "blackboard variable for {pose}"),
-        ),
-        outputs=("pose",),
-        failure_reasons=("unreachable", "blocked", "timeout", "backend_lost"),
-        factory=Approach,
-    )
+Approach.manifest = Manifest(
+    name="approach",
+    doc="Drive to a free, reachable pose at a stand-off distance from a target, facing it.",
+    args=(
+        Arg("target", "target", doc="obstacle record or point [x, y]", unit="m"),
+        Arg("radius", "float", 0.5, "stand-off distance", "m", 0.2, 3.0),
+        Arg("candidates", "int", 16, "poses tried on the circle", None, 4, 72),
+        Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
+        Arg("output", "str", "", "blackboard variable for {pose}"),
+    ),
+    outputs=("pose",),
+    failure_reasons=("unreachable", "blocked", "timeout", "backend_lost"),
+    factory=Approach,
 )

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.nodes.base import ensure_operator
 from skills.base import Skill
 
@@ -103,19 +103,17 @@ def _open_ids(channel: object) -> set[str]:
     return {q.qid for q in channel.questions()}  # type: ignore[attr-defined]
 
 
-AskOperator.manifest = register(
-    Manifest(
-        name="ask_operator",
-        doc="Ask the operator a question (eva answer); take the default after a timeout.",
-        args=(
-            Arg("question", "str", doc="what to ask"),
-            Arg("options", "list", ["yes", "no"], "the answers allowed"),
-            Arg("timeout", "float", 120.0, "take the default after this long", "s", 0.0, 86400.0),
-            Arg("default", "any", "no", "the answer taken on timeout (one of the options)"),
-            Arg("output", "str", "answer", "blackboard variable for the answer"),
-        ),
-        outputs=("answer",),
-        failure_reasons=("invalid_argument",),
-        factory=AskOperator,
-    )
+AskOperator.manifest = Manifest(
+    name="ask_operator",
+    doc="Ask the operator a question (eva answer); take the default after a timeout.",
+    args=(
+        Arg("question", "str", doc="what to ask"),
+        Arg("options", "list", ["yes", "no"], "the answers allowed"),
+        Arg("timeout", "float", 120.0, "take the default after this long", "s", 0.0, 86400.0),
+        Arg("default", "any", "no", "the answer taken on timeout (one of the options)"),
+        Arg("output", "str", "answer", "blackboard variable for the answer"),
+    ),
+    outputs=("answer",),
+    failure_reasons=("invalid_argument",),
+    factory=AskOperator,
 )

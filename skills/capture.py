@@ -23,7 +23,7 @@ import numpy as np
 from py_trees.common import Status
 
 from eva_missions.gridmap import GridMap, MapError
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.report.paths import UnsafePath, report_path, safe_stem
 from skills.base import ActionSkill, heading_to
 from skills.photograph import target_name, target_of
@@ -140,31 +140,29 @@ def _wrap(angle: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
-Capture.manifest = register(
-    Manifest(
-        name="capture",
-        doc="Turn toward the target where the robot stands and save an RGB or IR photo of it.",
-        args=(
-            Arg(
-                "target",
-                "target",
-                doc="obstacle record {id, x, y, size} or a point [x, y]",
-                unit="m",
-            ),
-            Arg("camera", "enum", "rgb", "which camera", choices=("rgb", "ir")),
-            Arg("tolerance_deg", "float", 5.0, "turn first when off by more", "deg", 0.5, 180.0),
-            Arg("stem", "str", "", "file stem of the photo (default: the target's id or x_y)"),
-            Arg("timeout", "float", 60.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-            Arg("output", "str", "", "blackboard variable for the capture record"),
+Capture.manifest = Manifest(
+    name="capture",
+    doc="Turn toward the target where the robot stands and save an RGB or IR photo of it.",
+    args=(
+        Arg(
+            "target",
+            "target",
+            doc="obstacle record {id, x, y, size} or a point [x, y]",
+            unit="m",
         ),
-        outputs=("photo", "pose", "target", "camera", "t", "width", "height", "hfov_deg"),
-        failure_reasons=(
-            "no_line_of_sight",
-            "timeout",
-            "photo_not_saved",
-            "unsupported",
-            "backend_lost",
-        ),
-        factory=Capture,
-    )
+        Arg("camera", "enum", "rgb", "which camera", choices=("rgb", "ir")),
+        Arg("tolerance_deg", "float", 5.0, "turn first when off by more", "deg", 0.5, 180.0),
+        Arg("stem", "str", "", "file stem of the photo (default: the target's id or x_y)"),
+        Arg("timeout", "float", 60.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+        Arg("output", "str", "", "blackboard variable for the capture record"),
+    ),
+    outputs=("photo", "pose", "target", "camera", "t", "width", "height", "hfov_deg"),
+    failure_reasons=(
+        "no_line_of_sight",
+        "timeout",
+        "photo_not_saved",
+        "unsupported",
+        "backend_lost",
+    ),
+    factory=Capture,
 )

@@ -23,7 +23,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 from skills.photograph import RETRY_REASONS, target_of
 
@@ -120,33 +120,31 @@ class CircleObstacle(ActionSkill):
         return Status.SUCCESS
 
 
-CircleObstacle.manifest = register(
-    Manifest(
-        name="circle_obstacle",
-        doc="Drive around the target closed loop, clear of walls, mapping; output its outline.",
-        args=(
-            Arg(
-                "target",
-                "target",
-                doc="obstacle record {id, x, y, size} or a point [x, y]",
-                unit="m",
-            ),
-            Arg("radius", "float", 0.6, "radius of the circle around the target", "m", 0.3, 2.0),
-            Arg("speed", "float", 0.125, "driving speed along the circle", "m/s", 0.02, 0.26),
-            Arg("timeout", "float", 600.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-            Arg("output", "str", "", "blackboard variable for {outline, arc_deg, blocked_arcs}"),
+CircleObstacle.manifest = Manifest(
+    name="circle_obstacle",
+    doc="Drive around the target closed loop, clear of walls, mapping; output its outline.",
+    args=(
+        Arg(
+            "target",
+            "target",
+            doc="obstacle record {id, x, y, size} or a point [x, y]",
+            unit="m",
         ),
-        outputs=("outline", "arc_deg", "blocked_arcs"),
-        failure_reasons=(
-            "no_start",
-            "unreachable",
-            "blocked",
-            "not_on_circle",
-            "perception_error",
-            "enclosed",
-            "timeout",
-            "backend_lost",
-        ),
-        factory=CircleObstacle,
-    )
+        Arg("radius", "float", 0.6, "radius of the circle around the target", "m", 0.3, 2.0),
+        Arg("speed", "float", 0.125, "driving speed along the circle", "m/s", 0.02, 0.26),
+        Arg("timeout", "float", 600.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+        Arg("output", "str", "", "blackboard variable for {outline, arc_deg, blocked_arcs}"),
+    ),
+    outputs=("outline", "arc_deg", "blocked_arcs"),
+    failure_reasons=(
+        "no_start",
+        "unreachable",
+        "blocked",
+        "not_on_circle",
+        "perception_error",
+        "enclosed",
+        "timeout",
+        "backend_lost",
+    ),
+    factory=CircleObstacle,
 )

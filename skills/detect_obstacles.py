@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import Skill
 
 
@@ -37,32 +37,28 @@ class DetectObstacles(Skill):
         return Status.SUCCESS
 
 
-DetectObstacles.manifest = register(
-    Manifest(
-        name="detect_obstacles",
-        doc="Start or stop the LiDAR obstacle mapping; output the obstacles found so far.",
-        args=(
-            Arg(
-                "action",
-                "enum",
-                "snapshot",
-                "start | stop | snapshot",
-                choices=("start", "stop", "snapshot"),
-            ),
-            Arg(
-                "method",
-                "enum",
-                "expected_range",
-                "detection method",
-                choices=("expected_range", "baseline"),
-            ),
-            Arg("reset", "bool", False, "start: forget what an earlier mapping found"),
-            Arg(
-                "output", "str", "", "blackboard variable for the list of {id, x, y, size, outline}"
-            ),
+DetectObstacles.manifest = Manifest(
+    name="detect_obstacles",
+    doc="Start or stop the LiDAR obstacle mapping; output the obstacles found so far.",
+    args=(
+        Arg(
+            "action",
+            "enum",
+            "snapshot",
+            "start | stop | snapshot",
+            choices=("start", "stop", "snapshot"),
         ),
-        outputs=("obstacles",),
-        failure_reasons=("perception_error", "backend_lost"),
-        factory=DetectObstacles,
-    )
+        Arg(
+            "method",
+            "enum",
+            "expected_range",
+            "detection method",
+            choices=("expected_range", "baseline"),
+        ),
+        Arg("reset", "bool", False, "start: forget what an earlier mapping found"),
+        Arg("output", "str", "", "blackboard variable for the list of {id, x, y, size, outline}"),
+    ),
+    outputs=("obstacles",),
+    failure_reasons=("perception_error", "backend_lost"),
+    factory=DetectObstacles,
 )

@@ -7,7 +7,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 
 DOCK_RADIUS_M = 0.3  # where the dock charges (the backend's own radius)
@@ -62,28 +62,24 @@ _DOCK_ARGS = (
     Arg("until", "float", 1.0, "charge until the battery reaches this level", None, 0.05, 1.0),
     Arg("timeout", "float", 36000.0, "give up after this long", "s", 1.0, 86400.0),
 )
-Dock.manifest = register(
-    Manifest(
-        name="dock",
-        doc="Charge on the dock (the robot must stand on it).",
-        args=_DOCK_ARGS,
-        failure_reasons=("not_at_dock", "no_dock", "timeout", "backend_lost"),
-        factory=Dock,
-    )
+Dock.manifest = Manifest(
+    name="dock",
+    doc="Charge on the dock (the robot must stand on it).",
+    args=_DOCK_ARGS,
+    failure_reasons=("not_at_dock", "no_dock", "timeout", "backend_lost"),
+    factory=Dock,
 )
-ReturnToDock.manifest = register(
-    Manifest(
-        name="return_to_dock",
-        doc="Drive to the dock and charge.",
-        args=(Arg("charge", "bool", True, "charge once there"), *_DOCK_ARGS),
-        failure_reasons=(
-            "no_dock",
-            "unreachable",
-            "blocked",
-            "not_at_dock",
-            "timeout",
-            "backend_lost",
-        ),
-        factory=ReturnToDock,
-    )
+ReturnToDock.manifest = Manifest(
+    name="return_to_dock",
+    doc="Drive to the dock and charge.",
+    args=(Arg("charge", "bool", True, "charge once there"), *_DOCK_ARGS),
+    failure_reasons=(
+        "no_dock",
+        "unreachable",
+        "blocked",
+        "not_at_dock",
+        "timeout",
+        "backend_lost",
+    ),
+    factory=ReturnToDock,
 )

@@ -13,7 +13,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill, heading_to
 
 SKIPPABLE = ("unreachable", "blocked", "invalid_goal", "timeout")
@@ -130,40 +130,38 @@ class FollowRoute(ActionSkill):
         return None  # per checkpoint, see waypoint_timeout
 
 
-FollowRoute.manifest = register(
-    Manifest(
-        name="follow_route",
-        doc="Visit checkpoints in order; skip (and record) one that cannot be reached.",
-        args=(
-            Arg("waypoints", "route", doc="checkpoints [[x, y] or [x, y, yaw], ...]", unit="m"),
-            Arg(
-                "headings",
-                "enum",
-                "auto",
-                "auto: each checkpoint faces the next; none: any heading",
-                choices=("auto", "none"),
-            ),
-            Arg(
-                "on_unreachable",
-                "enum",
-                "skip",
-                "skip the checkpoint and go on, or fail the route",
-                choices=("skip", "fail"),
-            ),
-            Arg(
-                "waypoint_timeout",
-                "float",
-                120.0,
-                "give up a checkpoint after this long",
-                "s",
-                1.0,
-                3600.0,
-            ),
-            Arg("tolerance", "float", 0.1, "distance that counts as reached", "m", 0.02, 1.0),
-            Arg("output", "str", "", "blackboard variable for {visited, skipped}"),
+FollowRoute.manifest = Manifest(
+    name="follow_route",
+    doc="Visit checkpoints in order; skip (and record) one that cannot be reached.",
+    args=(
+        Arg("waypoints", "route", doc="checkpoints [[x, y] or [x, y, yaw], ...]", unit="m"),
+        Arg(
+            "headings",
+            "enum",
+            "auto",
+            "auto: each checkpoint faces the next; none: any heading",
+            choices=("auto", "none"),
         ),
-        outputs=("visited", "skipped"),
-        failure_reasons=("unreachable", "blocked", "invalid_goal", "timeout", "backend_lost"),
-        factory=FollowRoute,
-    )
+        Arg(
+            "on_unreachable",
+            "enum",
+            "skip",
+            "skip the checkpoint and go on, or fail the route",
+            choices=("skip", "fail"),
+        ),
+        Arg(
+            "waypoint_timeout",
+            "float",
+            120.0,
+            "give up a checkpoint after this long",
+            "s",
+            1.0,
+            3600.0,
+        ),
+        Arg("tolerance", "float", 0.1, "distance that counts as reached", "m", 0.02, 1.0),
+        Arg("output", "str", "", "blackboard variable for {visited, skipped}"),
+    ),
+    outputs=("visited", "skipped"),
+    failure_reasons=("unreachable", "blocked", "invalid_goal", "timeout", "backend_lost"),
+    factory=FollowRoute,
 )

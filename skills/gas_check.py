@@ -7,7 +7,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 
 
@@ -79,36 +79,34 @@ class GasCheck(ActionSkill):
         return Status.SUCCESS
 
 
-GasCheck.manifest = register(
-    Manifest(
-        name="gas_check",
-        doc="Average N readings of the robot's gas detector, optionally at a pose.",
-        args=(
-            Arg("samples", "int", 10, "readings to average", None, 1, 1000),
-            Arg("at", "pose", None, "drive here first (optional)", "m"),
-            Arg(
-                "threshold",
-                "float",
-                17.7,
-                "level that counts as gas present, in the detector's unit (%LEL on the "
-                "simulator; report.json gas_readings give it)",
-                None,
-                0.0,
-                1000.0,
-            ),
-            Arg(
-                "timeout",
-                "float",
-                120.0,
-                "fail with no_data when readings take longer",
-                "s",
-                1.0,
-                3600.0,
-            ),
-            Arg("output", "str", "", "blackboard variable for {mean, std, n, above, threshold}"),
+GasCheck.manifest = Manifest(
+    name="gas_check",
+    doc="Average N readings of the robot's gas detector, optionally at a pose.",
+    args=(
+        Arg("samples", "int", 10, "readings to average", None, 1, 1000),
+        Arg("at", "pose", None, "drive here first (optional)", "m"),
+        Arg(
+            "threshold",
+            "float",
+            17.7,
+            "level that counts as gas present, in the detector's unit (%LEL on the "
+            "simulator; report.json gas_readings give it)",
+            None,
+            0.0,
+            1000.0,
         ),
-        outputs=("mean", "std", "n", "above"),
-        failure_reasons=("no_data", "invalid_goal", "unreachable", "backend_lost"),
-        factory=GasCheck,
-    )
+        Arg(
+            "timeout",
+            "float",
+            120.0,
+            "fail with no_data when readings take longer",
+            "s",
+            1.0,
+            3600.0,
+        ),
+        Arg("output", "str", "", "blackboard variable for {mean, std, n, above, threshold}"),
+    ),
+    outputs=("mean", "std", "n", "above"),
+    failure_reasons=("no_data", "invalid_goal", "unreachable", "backend_lost"),
+    factory=GasCheck,
 )

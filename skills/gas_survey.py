@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.perception.gas_map import GasMapParams, KernelDMV
 from eva_missions.perception.ir import triangulate
 from skills.base import Skill
@@ -80,33 +80,29 @@ class GasMapSkill(Skill):
         return result.to_record() if result is not None else None
 
 
-RecordGas.manifest = register(
-    Manifest(
-        name="record_gas",
-        doc="Log every reading of the robot's gas detector with the pose (runs until halted).",
-        factory=RecordGas,
-        failure_reasons=("backend_lost",),
-    )
+RecordGas.manifest = Manifest(
+    name="record_gas",
+    doc="Log every reading of the robot's gas detector with the pose (runs until halted).",
+    factory=RecordGas,
+    failure_reasons=("backend_lost",),
 )
-GasMapSkill.manifest = register(
-    Manifest(
-        name="gas_map",
-        doc="Kernel DM+V gas map, source estimate and IR leak triangulation from the survey.",
-        args=(
-            Arg(
-                "kernel_width",
-                "float",
-                0.0,
-                "kernel width (0: chosen by cross-validation)",
-                "m",
-                0.0,
-                2.0,
-            ),
-            Arg("min_readings", "int", 10, "fewest readings to map", None, 1, 100000),
-            Arg("output", "str", "", "blackboard variable for {source, ir_leak}"),
+GasMapSkill.manifest = Manifest(
+    name="gas_map",
+    doc="Kernel DM+V gas map, source estimate and IR leak triangulation from the survey.",
+    args=(
+        Arg(
+            "kernel_width",
+            "float",
+            0.0,
+            "kernel width (0: chosen by cross-validation)",
+            "m",
+            0.0,
+            2.0,
         ),
-        outputs=("source", "ir_leak"),
-        failure_reasons=("no_data",),
-        factory=GasMapSkill,
-    )
+        Arg("min_readings", "int", 10, "fewest readings to map", None, 1, 100000),
+        Arg("output", "str", "", "blackboard variable for {source, ir_leak}"),
+    ),
+    outputs=("source", "ir_leak"),
+    failure_reasons=("no_data",),
+    factory=GasMapSkill,
 )

@@ -6,7 +6,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 
 QUEUE = "goto_goals"  # the blackboard list the executive appends ``eva goto`` goals to
@@ -54,22 +54,20 @@ class GotoQueue(ActionSkill):
         return None
 
 
-GotoQueue.manifest = register(
-    Manifest(
-        name="goto_queue",
-        doc="Drive to goals sent with `eva goto X Y` while the mission runs; done when idle.",
-        args=(
-            Arg(
-                "idle_s",
-                "float",
-                30.0,
-                "finish after this long without a new goal",
-                "s",
-                0.0,
-                86400.0,
-            ),
+GotoQueue.manifest = Manifest(
+    name="goto_queue",
+    doc="Drive to goals sent with `eva goto X Y` while the mission runs; done when idle.",
+    args=(
+        Arg(
+            "idle_s",
+            "float",
+            30.0,
+            "finish after this long without a new goal",
+            "s",
+            0.0,
+            86400.0,
         ),
-        failure_reasons=("backend_lost",),
-        factory=GotoQueue,
-    )
+    ),
+    failure_reasons=("backend_lost",),
+    factory=GotoQueue,
 )

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.perception.ir import detect_cold_region
 from skills.base import ActionSkill
 
@@ -91,34 +91,32 @@ class IrScan(ActionSkill):
         return Status.SUCCESS
 
 
-IrScan.manifest = register(
-    Manifest(
-        name="ir_scan",
-        doc="Turn in place taking IR images; output the map-frame bearings of cold regions.",
-        args=(
-            Arg("turn", "float", 360.0, "how far to turn", "deg", 0.0, 720.0),
-            Arg(
-                "step",
-                "float",
-                30.0,
-                "turn between images (below the 62 deg field of view)",
-                "deg",
-                5.0,
-                60.0,
-            ),
-            Arg("min_area", "float", 50.0, "smallest cold region, in pixels", "px", 1.0, 1e6),
-            Arg(
-                "keep",
-                "enum",
-                "central",
-                "central: one bearing per scan, the view nearest the image centre; all: every view",
-                choices=("central", "all"),
-            ),
-            Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
-            Arg("output", "str", "", "blackboard variable for the observations"),
+IrScan.manifest = Manifest(
+    name="ir_scan",
+    doc="Turn in place taking IR images; output the map-frame bearings of cold regions.",
+    args=(
+        Arg("turn", "float", 360.0, "how far to turn", "deg", 0.0, 720.0),
+        Arg(
+            "step",
+            "float",
+            30.0,
+            "turn between images (below the 62 deg field of view)",
+            "deg",
+            5.0,
+            60.0,
         ),
-        outputs=("observations",),
-        failure_reasons=("timeout", "backend_lost"),
-        factory=IrScan,
-    )
+        Arg("min_area", "float", 50.0, "smallest cold region, in pixels", "px", 1.0, 1e6),
+        Arg(
+            "keep",
+            "enum",
+            "central",
+            "central: one bearing per scan, the view nearest the image centre; all: every view",
+            choices=("central", "all"),
+        ),
+        Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
+        Arg("output", "str", "", "blackboard variable for the observations"),
+    ),
+    outputs=("observations",),
+    failure_reasons=("timeout", "backend_lost"),
+    factory=IrScan,
 )

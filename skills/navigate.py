@@ -6,7 +6,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 
 
@@ -24,33 +24,31 @@ class Navigate(ActionSkill):
         return Status.SUCCESS
 
 
-Navigate.manifest = register(
-    Manifest(
-        name="navigate",
-        doc="Drive to a goal pose; the backend plans around known and newly seen obstacles.",
-        args=(
-            Arg("goal", "pose", doc="[x, y] or [x, y, yaw] in the map frame", unit="m"),
-            Arg(
-                "tolerance",
-                "float",
-                0.1,
-                "distance to the goal that counts as reached",
-                "m",
-                0.02,
-                2.0,
-            ),
-            Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-            Arg("output", "str", "", "blackboard variable for {pose}"),
+Navigate.manifest = Manifest(
+    name="navigate",
+    doc="Drive to a goal pose; the backend plans around known and newly seen obstacles.",
+    args=(
+        Arg("goal", "pose", doc="[x, y] or [x, y, yaw] in the map frame", unit="m"),
+        Arg(
+            "tolerance",
+            "float",
+            0.1,
+            "distance to the goal that counts as reached",
+            "m",
+            0.02,
+            2.0,
         ),
-        outputs=("pose",),
-        failure_reasons=(
-            "invalid_goal",
-            "unreachable",
-            "blocked",
-            "timeout",
-            "backend_lost",
-            "preempted",
-        ),
-        factory=Navigate,
-    )
+        Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+        Arg("output", "str", "", "blackboard variable for {pose}"),
+    ),
+    outputs=("pose",),
+    failure_reasons=(
+        "invalid_goal",
+        "unreachable",
+        "blocked",
+        "timeout",
+        "backend_lost",
+        "preempted",
+    ),
+    factory=Navigate,
 )

@@ -16,7 +16,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.report.paths import UnsafePath, report_path, safe_stem
 from skills.base import ActionSkill
 
@@ -112,36 +112,37 @@ class Photograph(ActionSkill):
         return Status.SUCCESS
 
 
-Photograph.manifest = register(
-    Manifest(
-        name="photograph",
-        doc="Drive to the nearest (by path) pose that sees the target and save a photo of it.",
-        args=(
-            Arg(
-                "target",
-                "target",
-                doc="obstacle record {id, x, y, size} or a point [x, y]",
-                unit="m",
-            ),
-            Arg(
-                "radius", "float", 1.0, "distance of the camera pose from the target", "m", 0.3, 3.0
-            ),
-            Arg("candidates", "int", 10, "candidate poses on the circle", None, 1, 72),
-            Arg("tolerance", "float", 0.1, "reached within this of the pose", "m", 0.02, 0.5),
-            Arg("camera", "enum", "rgb", "which camera (ir: photos/<stem>_ir.png)",
-                choices=("rgb", "ir")),
-            Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
-            Arg("output", "str", "", "blackboard variable for {photo, pose}"),
+Photograph.manifest = Manifest(
+    name="photograph",
+    doc="Drive to the nearest (by path) pose that sees the target and save a photo of it.",
+    args=(
+        Arg(
+            "target",
+            "target",
+            doc="obstacle record {id, x, y, size} or a point [x, y]",
+            unit="m",
         ),
-        outputs=("photo", "pose"),
-        failure_reasons=(
-            "no_view",
-            "unreachable",
-            "blocked",
-            "timeout",
-            "photo_not_saved",
-            "backend_lost",
+        Arg("radius", "float", 1.0, "distance of the camera pose from the target", "m", 0.3, 3.0),
+        Arg("candidates", "int", 10, "candidate poses on the circle", None, 1, 72),
+        Arg("tolerance", "float", 0.1, "reached within this of the pose", "m", 0.02, 0.5),
+        Arg(
+            "camera",
+            "enum",
+            "rgb",
+            "which camera (ir: photos/<stem>_ir.png)",
+            choices=("rgb", "ir"),
         ),
-        factory=Photograph,
-    )
+        Arg("timeout", "float", 300.0, "give up (and stop) after this long", "s", 1.0, 86400.0),
+        Arg("output", "str", "", "blackboard variable for {photo, pose}"),
+    ),
+    outputs=("photo", "pose"),
+    failure_reasons=(
+        "no_view",
+        "unreachable",
+        "blocked",
+        "timeout",
+        "photo_not_saved",
+        "backend_lost",
+    ),
+    factory=Photograph,
 )

@@ -6,7 +6,7 @@ from typing import Any
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 
 AUTO_ROUND = ("clear_costmap", "spin", "wait", "back_up")
@@ -61,22 +61,20 @@ class Recovery(ActionSkill):
         return self._advance()
 
 
-Recovery.manifest = register(
-    Manifest(
-        name="recovery",
-        doc="Get unstuck: clear the costmap, spin, wait, back up (auto: all, in rounds).",
-        args=(
-            Arg(
-                "kind",
-                "enum",
-                "auto",
-                "which behaviour",
-                choices=("auto", "spin", "back_up", "wait", "clear_costmap"),
-            ),
-            Arg("rounds", "int", 1, "auto: how many rounds at most", None, 1, 10),
-            Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
+Recovery.manifest = Manifest(
+    name="recovery",
+    doc="Get unstuck: clear the costmap, spin, wait, back up (auto: all, in rounds).",
+    args=(
+        Arg(
+            "kind",
+            "enum",
+            "auto",
+            "which behaviour",
+            choices=("auto", "spin", "back_up", "wait", "clear_costmap"),
         ),
-        failure_reasons=("blocked", "timeout", "backend_lost"),
-        factory=Recovery,
-    )
+        Arg("rounds", "int", 1, "auto: how many rounds at most", None, 1, 10),
+        Arg("timeout", "float", 120.0, "give up after this long", "s", 1.0, 3600.0),
+    ),
+    failure_reasons=("blocked", "timeout", "backend_lost"),
+    factory=Recovery,
 )

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from py_trees.common import Status
 
-from eva_missions.manifest import Arg, Manifest, register
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.report.paths import UnsafePath, report_path
 from skills.base import Skill
 
@@ -41,12 +41,10 @@ class SaveFrames(Skill):
         return Status.RUNNING
 
 
-SaveFrames.manifest = register(
-    Manifest(
-        name="save_frames",
-        doc="Save a camera frame on each operator request (runs until halted).",
-        args=(Arg("camera", "enum", "rgb", "which camera", choices=("rgb", "ir")),),
-        failure_reasons=("frame_not_saved", "backend_lost"),
-        factory=SaveFrames,
-    )
+SaveFrames.manifest = Manifest(
+    name="save_frames",
+    doc="Save a camera frame on each operator request (runs until halted).",
+    args=(Arg("camera", "enum", "rgb", "which camera", choices=("rgb", "ir")),),
+    failure_reasons=("frame_not_saved", "backend_lost"),
+    factory=SaveFrames,
 )

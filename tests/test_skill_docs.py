@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from conftest import ROOT
 
-from eva_missions.manifest import skill_registry
+from eva_missions.registry import skill_registry
 from eva_missions.skill_docs import skills_markdown
 
 EXPECTED_SKILLS = {

@@ -2,7 +2,9 @@
 
 Each builder takes ``(compiler, body, kind, name)``: the YAML node under the type key,
 the type, and the node's unique name; it reports problems through ``compiler.error``
-and returns a behaviour or None.
+and returns a behaviour or None. Builders are registered by name as entry points of the
+group ``eva_missions.nodes`` (pyproject.toml), exactly as a plugin's nodes would be;
+this module registers nothing when imported.
 """
 
 from __future__ import annotations
@@ -23,17 +25,15 @@ from eva_missions.language.compiler import (
     Compiler,
     contains_placeholder,
     contains_ref,
-    node_builder,
 )
 from eva_missions.language.errors import MissionError
+from eva_missions.language.fields import literal_fields
 from eva_missions.language.values import Computed
 from eva_missions.language.yaml_loader import MapNode, Node, ScalarNode, SeqNode, load_yaml
 from eva_missions.manifest import REQUIRED, Arg, check_value
 from eva_missions.nodes import decorators, leaves
 from eva_missions.nodes.for_each import ForEach
-from eva_missions.nodes.guards import Guard
 from eva_missions.nodes.parallel import Parallel
-from eva_missions.nodes.policy import OnFailure
 from eva_missions.nodes.state_machine import ABORT, DONE, StateMachine
 
 Behaviour = py_trees.behaviour.Behaviour
@@ -49,50 +49,6 @@ def _children(compiler: Compiler, body: Node, kind: str) -> list[Behaviour] | No
         return None
     built = [compiler.build(child) for child in body]
     return None if any(b is None for b in built) else built  # type: ignore[return-value]
-
-
-def _fields(
-    compiler: Compiler, body: Node, kind: str, spec: tuple[Arg, ...], child_key: str | None = "do"
-) -> tuple[dict[str, Any] | None, Node | None]:
-    """Literal fields of a node body (parameters substituted, no blackboard refs) + child."""
-    if not isinstance(body, MapNode):
-        fields = ", ".join([a.name for a in spec] + ([child_key] if child_key else []))
-        compiler.error(body, f"'{kind}' needs a mapping with {fields}")
-        return None, None
-    allowed = tuple(a.name for a in spec) + ((child_key,) if child_key else ())
-    compiler._check_keys(body, allowed, f"'{kind}'")
-    values: dict[str, Any] = {}
-    ok = True
-    for arg in spec:
-        node = body.get(arg.name)
-        if node is None:
-            if arg.required:
-                compiler.error(body, f"'{kind}' needs '{arg.name}' ({arg.doc})")
-                ok = False
-            else:
-                values[arg.name] = arg.default
-            continue
-        value = compiler.value(node)
-        if compiler.has_placeholder(value):  # a parameter already reported as wrong
-            values[arg.name] = arg.min if arg.min is not None else arg.default
-            continue
-        if compiler.has_ref(value):
-            compiler.error(node, f"'{kind}' {arg.name} must be a literal or a parameter")
-            ok = False
-            continue
-        problem = compiler.check(arg, value)
-        if problem:
-            compiler.error(node, f"'{kind}': {problem}")
-            ok = False
-            continue
-        values[arg.name] = value
-    child = None
-    if child_key is not None:
-        child = body.get(child_key)
-        if child is None:
-            compiler.error(body, f"'{kind}' needs '{child_key}' (the node it decorates)")
-            ok = False
-    return (values if ok else None), child
 
 
 def _decorated(compiler: Compiler, body: Node) -> Behaviour | None:
@@ -114,8 +70,7 @@ def _empty(compiler: Compiler, body: Node, kind: str) -> bool:
 # --------------------------------------------------------------------------- composites
 
 
-@node_builder("sequence", "reactive_sequence")
-def _sequence(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_sequence(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     children = _children(compiler, body, kind)
     if children is None:
         return None
@@ -124,8 +79,7 @@ def _sequence(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
     return node
 
 
-@node_builder("fallback", "reactive_fallback")
-def _fallback(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_fallback(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     children = _children(compiler, body, kind)
     if children is None:
         return None
@@ -134,8 +88,7 @@ def _fallback(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
     return node
 
 
-@node_builder("parallel")
-def _parallel(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_parallel(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     policy: Node | None = None
     children_node: Node = body
     if isinstance(body, MapNode):
@@ -164,8 +117,7 @@ def _parallel(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
     return Parallel(name, children, n)
 
 
-@node_builder("state_machine")
-def _state_machine(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_state_machine(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if not isinstance(body, MapNode):
         compiler.error(body, "'state_machine' needs a mapping with 'initial' and 'states'")
         return None
@@ -265,19 +217,17 @@ def _check_reachable(
 _TIMES = Arg("times", "int", REQUIRED, "how many times", None, 0, 1_000_000)
 
 
-@node_builder("retry")
-def _retry(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
-    values, child_node = _fields(compiler, body, kind, (_TIMES,))
+def build_retry(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    values, child_node = literal_fields(compiler, body, kind, (_TIMES,))
     child = compiler.build(child_node) if child_node is not None else None
     if values is None or child is None:
         return None
     return decorators.retry(name, child, int(values["times"]))
 
 
-@node_builder("repeat")
-def _repeat(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_repeat(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     spec = (Arg("times", "int", REQUIRED, "successes needed (-1: forever)", None, -1, 1_000_000),)
-    values, child_node = _fields(compiler, body, kind, spec)
+    values, child_node = literal_fields(compiler, body, kind, spec)
     child = compiler.build(child_node) if child_node is not None else None
     if values is None or child is None:
         return None
@@ -291,9 +241,8 @@ def _timed(kind: str, field: str, minimum: float) -> Arg:
     return Arg(field, "float", REQUIRED, f"{kind} length in sim seconds", "s", minimum, 1e7)
 
 
-@node_builder("timeout", "delay")
-def _timeout(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
-    values, child_node = _fields(compiler, body, kind, (_timed(kind, "seconds", 0.0),))
+def build_timeout(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    values, child_node = literal_fields(compiler, body, kind, (_timed(kind, "seconds", 0.0),))
     child = compiler.build(child_node) if child_node is not None else None
     if values is None or child is None:
         return None
@@ -301,17 +250,17 @@ def _timeout(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour 
     return cls(name, child, float(values["seconds"]))
 
 
-@node_builder("rate")
-def _rate(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
-    values, child_node = _fields(compiler, body, kind, (_timed(kind, "period", 0.001),))
+def build_rate(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+    values, child_node = literal_fields(compiler, body, kind, (_timed(kind, "period", 0.001),))
     child = compiler.build(child_node) if child_node is not None else None
     if values is None or child is None:
         return None
     return decorators.Rate(name, child, float(values["period"]))
 
 
-@node_builder("invert", "force_success", "force_failure")
-def _simple_decorator(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_simple_decorator(
+    compiler: Compiler, body: Node, kind: str, name: str
+) -> Behaviour | None:
     child = _decorated(compiler, body)
     if child is None:
         return None
@@ -320,12 +269,11 @@ def _simple_decorator(compiler: Compiler, body: Node, kind: str, name: str) -> B
     return make(name, child)
 
 
-@node_builder("once")
-def _once(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_once(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if isinstance(body, MapNode) and "do" in body:
         spec = (Arg("until", "enum", "completion", "completion | success",
                     choices=("completion", "success")),)
-        values, child_node = _fields(compiler, body, kind, spec)
+        values, child_node = literal_fields(compiler, body, kind, spec)
         child = compiler.build(child_node) if child_node is not None else None
         if values is None or child is None:
             return None
@@ -334,8 +282,7 @@ def _once(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | N
     return None if child is None else decorators.once(name, child)
 
 
-@node_builder("for_each")
-def _for_each(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_for_each(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if not isinstance(body, MapNode):
         compiler.error(body, "'for_each' needs {items: $list, as: var, do: NODE}")
         return None
@@ -367,24 +314,22 @@ def _for_each(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
 # --------------------------------------------------------------------------- leaves
 
 
-@node_builder("succeed", "running")
-def _constant(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_constant(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if not _empty(compiler, body, kind):
         return None
     return leaves.Succeed(name) if kind == "succeed" else leaves.Running(name)
 
 
-@node_builder("fail")
-def _fail(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_fail(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if isinstance(body, ScalarNode):
         reason = "failed" if body.value is None else str(body.value)
         return leaves.Fail(name, reason)
-    values, _ = _fields(compiler, body, kind, (Arg("reason", "str", "failed", "why"),), None)
+    spec = (Arg("reason", "str", "failed", "why"),)
+    values, _ = literal_fields(compiler, body, kind, spec, None)
     return None if values is None else leaves.Fail(name, values["reason"])
 
 
-@node_builder("wait")
-def _wait(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_wait(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     arg = _timed(kind, "seconds", 0.0)
     if isinstance(body, ScalarNode):
         value = compiler.value(body)
@@ -396,12 +341,11 @@ def _wait(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | N
             compiler.error(body, f"'wait': {problem}")
             return None
         return leaves.Wait(name, float(value))
-    values, _ = _fields(compiler, body, kind, (arg,), None)
+    values, _ = literal_fields(compiler, body, kind, (arg,), None)
     return None if values is None else leaves.Wait(name, float(values["seconds"]))
 
 
-@node_builder("log")
-def _log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     level = "info"
     message = body
     if isinstance(body, MapNode):
@@ -422,8 +366,7 @@ def _log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | No
     return leaves.Log(name, template, level, bindings)  # type: ignore[arg-type]
 
 
-@node_builder("set")
-def _set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if not isinstance(body, MapNode) or len(body) == 0:
         compiler.error(body, "'set' needs a mapping of variable: value")
         return None
@@ -459,8 +402,7 @@ def _computed(compiler: Compiler, node: Node, key: str) -> Computed | bool | Non
     return Computed(expression, bindings)
 
 
-@node_builder("check")
-def _check(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_check(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     expression, bindings = compiler.expression(body, "check")
     if expression is None:
         return None
@@ -470,8 +412,7 @@ def _check(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | 
 # --------------------------------------------------------------------------- use / include
 
 
-@node_builder("use")
-def _use(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_use(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     with_node = compiler.take_with()
     unit = compiler.unit
     assert unit is not None
@@ -519,8 +460,7 @@ def _build_subtree(
         compiler.subtree_stack.pop()
 
 
-@node_builder("include")
-def _include(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
+def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     with_node = compiler.take_with()
     subtree_name: str | None = None
     file_node: Node | None = body
@@ -667,71 +607,3 @@ def _build_included(
         compiler.error(where, f"included file '{path.name}' has no 'root'")
         return None
     return compiler.build_in(unit, dict(unit.bound), root)
-
-
-# --------------------------------------------------------------------------- policy, guards
-
-_THEN = ("skip", "abort", "ask_operator")
-_POLICY_ARGS = (
-    Arg("retry", "int", 0, "retries before 'then'", None, 0, 1000),
-    Arg("then", "enum", "abort", "skip | abort | ask_operator", choices=_THEN),
-    Arg("question", "str", "", "ask_operator: the question"),
-    Arg("timeout", "float", None, "ask_operator: take 'default' after this long", "s", 0.0, 1e7),
-    Arg("default", "enum", "abort", "ask_operator: answer on timeout",
-        choices=("skip", "abort", "retry")),
-)
-
-
-def wrap_policy(compiler: Compiler, node: Node, child: Behaviour | None) -> Behaviour | None:
-    """``on_failure: skip`` or ``on_failure: {retry, then, question, timeout, default}``."""
-    if isinstance(node, ScalarNode):
-        if node.value not in _THEN:
-            compiler.error(node, f"on_failure must be one of {', '.join(_THEN)} or a mapping "
-                                 "{retry, then, question, timeout, default}")
-            return None
-        values: dict[str, Any] | None = {a.name: a.default for a in _POLICY_ARGS}
-        assert values is not None
-        values["then"] = node.value
-    else:
-        spec = tuple(a if a.name != "timeout" else Arg("timeout", "any", None) for a in
-                     _POLICY_ARGS)
-        values, _ = _fields(compiler, node, "on_failure", spec, None)
-        if values is not None and values["timeout"] is not None:
-            problem = check_value(_POLICY_ARGS[3], values["timeout"])
-            if problem:
-                compiler.error(node, f"'on_failure': {problem}")
-                return None
-    if values is None or child is None:
-        return None
-    timeout = None if values["timeout"] is None else float(values["timeout"])
-    return OnFailure(f"on_failure({child.name})", child, int(values["retry"]), values["then"],
-                     values["question"], timeout, values["default"])
-
-
-def build_guards(
-    compiler: Compiler, node: Node | None
-) -> tuple[list[Guard], list[dict[str, Any]]]:
-    """``guards: [{when: EXPR, do: NODE}, ...]`` -> guards (highest priority first)."""
-    if node is None:
-        return [], []
-    if not isinstance(node, SeqNode):
-        compiler.error(node, "'guards' must be a list of {when: EXPR, do: NODE}")
-        return [], []
-    guards: list[Guard] = []
-    records: list[dict[str, Any]] = []
-    for item in node:
-        if not isinstance(item, MapNode):
-            compiler.error(item, "a guard must be a mapping {when: EXPR, do: NODE}")
-            continue
-        compiler._check_keys(item, ("when", "do"), "guard")
-        when, do = item.get("when"), item.get("do")
-        if when is None or do is None:
-            compiler.error(item, "a guard needs 'when' (a condition) and 'do' (a node)")
-            continue
-        expression, bindings = compiler.expression(when, "guard condition")
-        child = compiler.build(do)
-        if expression is None or child is None:
-            continue
-        guards.append(Guard(expression, child, bindings))  # type: ignore[arg-type]
-        records.append({"when": expression.source, "do": do.to_python()})
-    return guards, records

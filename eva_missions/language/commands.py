@@ -196,7 +196,7 @@ def skills_command() -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from eva_missions.manifest import skill_registry
+    from eva_missions.registry import skill_registry
 
     table = Table(title="Skills", show_lines=True)
     for column in ("skill", "arguments", "outputs", "failure reasons", "doc"):

@@ -2,8 +2,8 @@
 
 The compiler walks the marked YAML tree once; every problem becomes a ``Diagnostic``
 (``FILE:LINE:COL: message``) and all of them are reported together, sorted by position.
-A node is a mapping with exactly one *type* key (a language node from
-``NODE_BUILDERS`` or a registered skill) plus optional modifiers: ``name`` (a readable
+A node is a mapping with exactly one *type* key (a node type or a skill of the
+``Registry`` the compiler is handed, see :mod:`eva_missions.registry`) plus optional modifiers: ``name`` (a readable
 base name), ``on_failure`` (a failure policy) and, for ``use``/``include``, ``with``.
 
 Names: ``$name`` that is a parameter (the subtree's own first, then its file's mission
@@ -37,6 +37,7 @@ from eva_missions.language.expressions import (
     parse_expression,
     parse_template,
 )
+from eva_missions.language.modifiers import build_guards, wrap_policy
 from eva_missions.language.params import ParamSpec, is_typed, typed_spec
 from eva_missions.language.values import Ref, ResolveError, parse_ref
 from eva_missions.language.yaml_loader import (
@@ -48,7 +49,8 @@ from eva_missions.language.yaml_loader import (
     load_yaml,
     load_yaml_text,
 )
-from eva_missions.manifest import Arg, Manifest, check_value, skill_registry
+from eva_missions.manifest import Arg, Manifest, check_value
+from eva_missions.registry import Registry, default_registry
 
 MISSION_KEYS = (
     "mission", "description", "params", "teleop_override", "guards", "triggers", "subtrees",
@@ -130,34 +132,22 @@ class Unit:
         self.resolved = self.path.resolve()
 
 
-Builder = Callable[["Compiler", Node, str, str], "py_trees.behaviour.Behaviour | None"]
-NODE_BUILDERS: dict[str, Builder] = {}
-
-
-def node_builder(*names: str) -> Callable[[Builder], Builder]:
-    """Register a builder ``fn(compiler, body, kind, name)`` for node types ``names``."""
-
-    def register(fn: Builder) -> Builder:
-        for name in names:
-            NODE_BUILDERS[name] = fn
-        return fn
-
-    return register
-
-
 class Compiler:
     def __init__(
         self, path: str | Path, overrides: dict[str, Any] | None = None,
         library: list[Path] | None = None, text: str | None = None,
+        registry: Registry | None = None,
     ) -> None:
         """``text``: the mission's YAML already in memory (``path`` then only names it in
-        diagnostics and anchors relative includes)."""
+        diagnostics and anchors relative includes). ``registry``: the skills and node
+        types the mission may use (default: those installed, ``default_registry()``)."""
         self.path = Path(path)
         self.file = str(path)
         self.text = text
         self.overrides = dict(overrides or {})
         self.goal_check: Callable[[Any], str | None] | None = None  # eva validate --world
-        self.registry: dict[str, Manifest] = skill_registry()
+        self.plugins = registry if registry is not None else default_registry()
+        self.registry: dict[str, Manifest] = self.plugins.skills
         self.diagnostics: list[Diagnostic] = []
         self.params: dict[str, Any] = {}  # the current scope's parameter values
         self.unit: Unit | None = None
@@ -209,8 +199,6 @@ class Compiler:
                             "has 'subtrees' and no root)")
         else:
             root = self.build(root_node)
-        from eva_missions.language.builders import build_guards
-
         guards, guard_records = build_guards(self, doc.get("guards"))
         self._check_unused_subtrees(unit)
         teleop = self._teleop(doc)
@@ -458,7 +446,7 @@ class Compiler:
         if with_key is not None and kind not in ("use", "include"):
             self.error(with_key, "'with' only goes with 'use' or 'include'")
         label = self._label(node)
-        builder = NODE_BUILDERS.get(kind)
+        builder = self.plugins.nodes.get(kind)
         behaviour: py_trees.behaviour.Behaviour | None
         if builder is not None:
             name = "" if kind in ("use", "include") else self.unique_name(label or kind)
@@ -467,7 +455,7 @@ class Compiler:
         else:
             manifest = self.registry.get(kind)
             if manifest is None:
-                names = sorted([*NODE_BUILDERS, *self.registry])
+                names = self.plugins.names()
                 close = difflib.get_close_matches(kind, names, n=1, cutoff=0.6)
                 hint = f"did you mean '{close[0]}'? " if close else ""
                 self.error(node.key_node(kind),
@@ -476,7 +464,6 @@ class Compiler:
             behaviour = self.build_skill(manifest, body, self.unique_name(label or kind))
         policy = node.get("on_failure")
         if policy is not None:
-            from eva_missions.language.builders import wrap_policy
 
             behaviour = wrap_policy(self, policy, behaviour)
         return behaviour
@@ -795,15 +782,17 @@ def _at_name(node: Node, name: str, message: str) -> Diagnostic:
 def compile_mission(
     path: str | Path, params: dict[str, Any] | None = None, library: list[Path] | None = None,
     goal_check: Callable[[Any], str | None] | None = None,
+    registry: Registry | None = None,
 ) -> CompiledMission:
     """Compile a mission file; raises MissionError with every problem found (never others).
 
     ``library``: folders ``include`` may read besides the mission's own folder (default:
     the ``EVA_MISSION_LIBRARY`` environment variable). ``goal_check``: why a literal
     goal point cannot be reached on a known map, or None (``eva validate --world``).
+    ``registry``: the skills and node types allowed (default: those installed).
     """
     try:
-        compiler = Compiler(path, params, library)
+        compiler = Compiler(path, params, library, registry=registry)
         compiler.goal_check = goal_check
         return compiler.compile()
     except RecursionError:
@@ -817,6 +806,7 @@ def compile_document(
     origin_name: str,
     params: dict[str, Any] | None = None,
     library: list[Path] | None = None,
+    registry: Registry | None = None,
 ) -> CompiledMission:
     """Compile a mission built in memory: a mapping (as a mission file would load) or its
     YAML text. It goes through the same loader, validator and budgets as a file; the
@@ -833,11 +823,9 @@ def compile_document(
             origin_name, 1, 1, f"file too large (more than {MAX_FILE_BYTES} bytes)"
         )
     try:
-        return Compiler(origin_name, params, library, text=text).compile()
+        return Compiler(origin_name, params, library, text=text, registry=registry).compile()
     except RecursionError:
         raise MissionError.at(origin_name, 1, 1, "mission nested too deeply") from None
     except MemoryError:
         raise MissionError.at(origin_name, 1, 1, "mission too large to compile") from None
 
-
-from eva_missions.language import builders as _builders  # noqa: E402,F401  (registers nodes)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from eva_missions.manifest import Arg, Manifest, skill_registry
+from eva_missions.manifest import Arg, Manifest
+from eva_missions.registry import skill_registry
 
 REF = {"type": "string", "pattern": r"^\$[A-Za-z][A-Za-z0-9_]*(\.[A-Za-z0-9_]+)*$"}
 NODE = {"$ref": "#/$defs/node"}

@@ -16,7 +16,8 @@ from py_trees.common import Status
 
 from eva_missions.context import MissionContext
 from eva_missions.language.compiler import CompiledMission, compile_mission
-from eva_missions.manifest import REGISTRY, Arg, Manifest, skill_registry
+from eva_missions.manifest import Arg, Manifest
+from eva_missions.registry import default_registry
 from skills.base import Skill
 
 
@@ -102,16 +103,16 @@ FAKE_MANIFESTS = (
 
 @contextmanager
 def fake_skills() -> Iterator[None]:
-    """Register the fake skills while the block runs."""
-    skill_registry()
+    """Add the fake skills to the default registry while the block runs."""
+    skills = default_registry().skills
     for manifest in FAKE_MANIFESTS:
         manifest.factory.manifest = manifest  # type: ignore[union-attr]
-        REGISTRY[manifest.name] = manifest
+        skills[manifest.name] = manifest
     try:
         yield
     finally:
         for manifest in FAKE_MANIFESTS:
-            REGISTRY.pop(manifest.name, None)
+            skills.pop(manifest.name, None)
 
 
 def compile_text(directory: Path, text: str, params: dict[str, Any] | None = None,
