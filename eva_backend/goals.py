@@ -20,14 +20,15 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
 
+from eva_backend.driver import MotionGoal
 from eva_backend.messages import (
     ABORTED,
     CANCELED,
     EXECUTING,
     TERMINAL_STATES,
     GoalRecord,
+    GoalResult,
     Reason,
 )
 
@@ -38,7 +39,7 @@ MAX_KEPT = 1000
 @dataclass
 class _Active:
     record: GoalRecord
-    runner: Any  # a driver's MotionGoal or a velocity goal: poll() and cancel()
+    runner: MotionGoal  # a driver's, or a velocity goal of the server
 
 
 class GoalTable:
@@ -68,7 +69,7 @@ class GoalTable:
         return [r for r in self._records.values() if r.owner == owner and r.ended is None]
 
     # -- changes ------------------------------------------------------------------------
-    def begin(self, record: GoalRecord, runner: Any) -> None:
+    def begin(self, record: GoalRecord, runner: MotionGoal) -> None:
         """Record an accepted goal that is now running (the old one was ended first)."""
         record.status = EXECUTING
         self._records[record.goal_id] = record
@@ -111,7 +112,7 @@ class GoalTable:
         if progress.done:
             self._finish(active.record, now, progress.status, progress.result)
 
-    def _finish(self, record: GoalRecord, now: float, status: str, result: dict[str, Any]) -> None:
+    def _finish(self, record: GoalRecord, now: float, status: str, result: GoalResult) -> None:
         record.status = status
         record.result = result
         record.ended = now

@@ -13,17 +13,33 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 # Goal states, as in ROS 2's action_msgs/GoalStatus (one spelling: ``canceled``); the
-# protocol module defines them for both sides.
-from eva_missions.protocol import (  # noqa: E402, F401 - re-exported for drivers
+# protocol module defines them for both sides, this one re-exports them for drivers.
+from eva_missions.protocol import (
     ABORTED,
     ACCEPTED,
     CANCELED,
     EXECUTING,
     SUCCEEDED,
     TERMINAL_STATES,
+    GoalFeedback,
+    GoalReply,
+    GoalResult,
+    GoalState,
+    LocalisationWire,
+    MapWire,
+    PoseWire,
+    TwistWire,
 )
+
+__all__ = [
+    "ABORTED", "ACCEPTED", "CANCELED", "EXECUTING", "SUCCEEDED", "TERMINAL_STATES",
+    "BatteryState", "Detector", "Frame", "GasReading", "GoalFeedback", "GoalRecord",
+    "GoalReply", "GoalResult", "GoalState", "Localisation", "MapMessage", "Pose",
+    "Progress", "Reason", "RobotInfo", "Scan", "SiteGas", "Twist",
+]
 
 
 class Reason:
@@ -68,7 +84,7 @@ class Pose:
         """Position standard deviation (m): the larger of x and y."""
         return math.sqrt(max(self.cov[0], self.cov[4], 0.0))
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> PoseWire:
         return {
             "t": _r(self.t, 6), "x": _r(self.x), "y": _r(self.y), "yaw": _r(self.yaw),
             "cov": [_r(c, 6) for c in self.cov],
@@ -80,7 +96,7 @@ class Twist:
     linear: float = 0.0
     angular: float = 0.0
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> TwistWire:
         return {"linear": _r(self.linear), "angular": _r(self.angular)}
 
 
@@ -91,7 +107,7 @@ class Localisation:
     spread: float = 0.0
     diverged: bool = False
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> LocalisationWire:
         return {"spread": _r(self.spread), "diverged": bool(self.diverged)}
 
 
@@ -108,7 +124,7 @@ class Scan:
     angle_increment: float
     range_min: float
     range_max: float
-    ranges: np.ndarray
+    ranges: npt.NDArray[np.float64]
     pose: tuple[float, float, float]
     pose_std: float = 0.0
     angular_speed: float = 0.0
@@ -198,7 +214,7 @@ class MapMessage:
     height: int
     png: bytes
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> MapWire:
         return {
             "resolution": self.resolution, "origin": list(self.origin), "width": self.width,
             "height": self.height, "encoding": "png",
@@ -227,8 +243,8 @@ class Progress:
     """A motion goal's state as a driver reports it; ``result`` only once terminal."""
 
     status: str = EXECUTING
-    feedback: dict[str, Any] = field(default_factory=dict)
-    result: dict[str, Any] = field(default_factory=dict)
+    feedback: GoalFeedback = field(default_factory=lambda: GoalFeedback())
+    result: GoalResult = field(default_factory=lambda: GoalResult())
 
     @property
     def done(self) -> bool:
@@ -244,10 +260,10 @@ class GoalRecord:
     owner: str | None
     status: str
     started: float
-    feedback: dict[str, Any] = field(default_factory=dict)
-    result: dict[str, Any] = field(default_factory=dict)
+    feedback: GoalFeedback = field(default_factory=lambda: GoalFeedback())
+    result: GoalResult = field(default_factory=lambda: GoalResult())
     ended: float | None = None
 
-    def to_wire(self) -> dict[str, Any]:
+    def to_wire(self) -> GoalState:
         return {"action": self.action, "status": self.status, "feedback": self.feedback,
                 "result": self.result}

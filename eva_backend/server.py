@@ -23,7 +23,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import zenoh
@@ -40,7 +40,7 @@ from eva_backend.messages import (
     Scan,
 )
 from eva_missions import protocol
-from eva_missions.protocol import Keys
+from eva_missions.protocol import Keys, MapWire, Snapshot, WorldInfo
 from eva_missions.transport.rpc import Inbox, reply, reply_bytes, reply_error, request_of
 
 log = logging.getLogger("eva.backend")
@@ -83,7 +83,7 @@ class BackendServer:
         self._teleop_cmd = (0.0, 0.0)
         self._teleop_moving = False
         self._last_pub: dict[str, float] = {}
-        self._map_wire: dict[str, Any] | None = None
+        self._map_wire: MapWire | None = None
         self._perception: Any = None
         self._own_costmap: Any = None
         self.events: list[dict[str, Any]] = []  # what the server decided on its own, and why
@@ -355,7 +355,7 @@ class BackendServer:
             self._teleop_moving = False
 
     # -- views --------------------------------------------------------------------------
-    def snapshot(self) -> dict[str, Any]:
+    def snapshot(self) -> Snapshot:
         d = self.driver
         now = d.now()
         battery = d.battery()
@@ -373,7 +373,7 @@ class BackendServer:
             "goals": {r.goal_id: r.to_wire() for r in self.goals.recent(now)},
         }
 
-    def world_info(self) -> dict[str, Any]:
+    def world_info(self) -> WorldInfo:
         info = self.driver.info()
         return {
             "world": info.world,
@@ -396,7 +396,7 @@ class BackendServer:
             caps.discard("lockstep")
         return caps
 
-    def map_wire(self) -> dict[str, Any]:
+    def map_wire(self) -> MapWire:
         if self._map_wire is None:
             self._map_wire = encode_map(self.driver.grid_map()).to_wire()
         return self._map_wire
@@ -468,9 +468,13 @@ class BackendServer:
         self._last_pub[name] = now
         return True
 
-    def _put(self, name: str, build: Callable[[], dict[str, Any]]) -> None:
+    def _put(self, name: str, build: Callable[[], Mapping[str, Any]]) -> None:
         publisher = self._publishers.get(name)
-        if publisher is None or not publisher.matching_status.matching:
+        if publisher is None:
+            return
+        # zenoh's stub says matching_status is a bool; it is a MatchingStatus (zenoh 1.x).
+        status = publisher.matching_status
+        if not status.matching:  # type: ignore[attr-defined]
             return  # nobody listens: skip the encoding
         publisher.put(protocol.encode(build()))
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
+from eva_backend.driver import MotionGoal
 from eva_backend.messages import ABORTED, EXECUTING, SUCCEEDED, Progress, Reason
 from eva_missions.robot import WAFFLE_PI
 
@@ -37,7 +38,7 @@ class _Context:
         return self._server.driver.now()
 
 
-class VelocityGoal:
+class VelocityGoal(MotionGoal):
     """Runs one ``sim_backend.activities`` activity on a velocity-commanded driver."""
 
     def __init__(self, server: BackendServer, activity: Any) -> None:
@@ -47,7 +48,8 @@ class VelocityGoal:
         self._last_t = server.driver.now()
 
     def start(self) -> str | None:
-        return self._activity.start(self._ctx)
+        reason: str | None = self._activity.start(self._ctx)
+        return reason
 
     def poll(self) -> Progress:
         now = self._server.driver.now()
@@ -59,13 +61,13 @@ class VelocityGoal:
             self._server.driver.set_velocity(*step.cmd)
         else:
             self._server.driver.stop()
-        return Progress(step.status, dict(step.feedback), dict(step.result))
+        return Progress(step.status, step.feedback.copy(), step.result.copy())
 
     def cancel(self) -> None:
         self._server.driver.stop()
 
 
-class RecoveryGoal:
+class RecoveryGoal(MotionGoal):
     """A recovery behaviour (``sim_backend.navigation.Behaviour``) on velocity commands."""
 
     def __init__(self, server: BackendServer, kind: str) -> None:
@@ -95,7 +97,7 @@ class RecoveryGoal:
         self._server.driver.stop()
 
 
-def velocity_goal(server: BackendServer, action: str, goal: dict[str, Any]) -> Any:
+def velocity_goal(server: BackendServer, action: str, goal: dict[str, Any]) -> MotionGoal | str:
     """A runner for ``action`` on a velocity-only driver, or a rejection reason."""
     from sim_backend.activities import Circle, Rotate
     from sim_backend.navigation import RECOVERY_KINDS

@@ -14,6 +14,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Callable
 from typing import Any
 from urllib.parse import urlsplit
 
@@ -25,11 +26,17 @@ class Alerts:
     """The alert list: each alert has an ``id``, ``kind``, ``message``, ``at`` (watch clock,
     ISO UTC), ``t`` (backend seconds) and ``acknowledged`` (None or who and when)."""
 
-    def __init__(self, items: list[dict[str, Any]] | None = None, on_new=None) -> None:
+    def __init__(
+        self,
+        items: list[dict[str, Any]] | None = None,
+        on_new: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
         self.items: list[dict[str, Any]] = list(items or [])
         self.on_new = on_new
 
-    def raise_alert(self, kind: str, message: str, at: str, t: float, **detail: Any) -> dict:
+    def raise_alert(
+        self, kind: str, message: str, at: str, t: float, **detail: Any
+    ) -> dict[str, Any]:
         alert = {
             "id": len(self.items) + 1,
             "kind": kind,

@@ -13,12 +13,12 @@ import itertools
 import queue
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import zenoh
 
 from eva_missions import protocol
-from eva_missions.protocol import Keys
+from eva_missions.protocol import GoalState, Keys, Snapshot, WorldInfo
 from eva_missions.transport.errors import BackendLost, BackendMissing, CallTimeout
 from eva_missions.transport.liveliness import LivelinessWatch
 from eva_missions.transport.rpc import RpcClient
@@ -65,18 +65,18 @@ class Backend:
         self.reconnect_s = max(0.0, float(reconnect_s))
         self.on_link = on_link
         self.liveliness = LivelinessWatch(session, self.keys.alive)
-        self.snapshot: dict[str, Any] = {}
+        self.snapshot: Snapshot = {}
         self.lockstep = False
-        self.info: dict[str, Any] = {}
+        self.info: WorldInfo = {}
         self._clock: queue.Queue[float] = queue.Queue()
-        self._clock_sub: Any = None
+        self._clock_sub: zenoh.Subscriber[None] | None = None
         self._goal_ids = itertools.count(1)
         # goal ids are unique across executives: this session's zenoh id names them
         self._session_tag = str(session.info.zid())[:8]
         # The backend's executive dead-man: goals and requests name this owner, whose
         # liveliness token goes away when this process dies or hangs.
         self.owner = str(session.info.zid())
-        self._owner_token: Any = None
+        self._owner_token: zenoh.LivelinessToken | None = None
 
     # -- connection -------------------------------------------------------------------
     def connect(self, timeout_s: float = 10.0) -> None:
@@ -89,14 +89,14 @@ class Backend:
             self._owner_token = self.session.liveliness().declare_token(
                 self.keys.executive_token(self.owner)
             )
-        self.info = self.call("world_info")
+        self.info = cast(WorldInfo, self.call("world_info"))
         self.lockstep = bool(self.info.get("lockstep", False))
         if not self.lockstep:
             self._clock_sub = self.session.declare_subscriber(
                 self.keys.clock,
                 lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"]),
             )
-        self.snapshot = self.call("state")
+        self.snapshot = _snapshot(self.call("state"))
 
     def close(self) -> None:
         if self._clock_sub is not None:
@@ -120,7 +120,7 @@ class Backend:
             if watch.wait_alive(self.reconnect_s):
                 self._link("link_restored", {"after_s": round(time.monotonic() - lost_at, 3)})
                 self._drain_clock()
-                self.snapshot = self.call("state", {"owner": self.owner})
+                self.snapshot = _snapshot(self.call("state", {"owner": self.owner}))
                 return
         raise BackendLost(f"backend of robot '{self.keys.robot}' is gone (liveliness lost)")
 
@@ -140,7 +140,7 @@ class Backend:
     def time(self) -> float:
         return float(self.snapshot.get("t", 0.0))
 
-    def advance(self, dt: float) -> dict[str, Any]:
+    def advance(self, dt: float) -> Snapshot:
         """Let ``dt`` seconds of backend time pass and refresh the snapshot."""
         self.check_alive()
         try:
@@ -153,8 +153,8 @@ class Backend:
             self._confirm_lost(exc)
         return self.snapshot
 
-    def _tick_call(self, service: str, request: dict[str, Any]) -> dict[str, Any]:
-        return self.rpc.call(self.keys.service(service), request, TICK_BUDGET_S)
+    def _tick_call(self, service: str, request: dict[str, Any]) -> Snapshot:
+        return _snapshot(self.rpc.call(self.keys.service(service), request, TICK_BUDGET_S))
 
     def _wait_clock(self, target: float) -> None:
         last_tick = time.monotonic()
@@ -225,12 +225,21 @@ class Backend:
     def cancel_goal(self, action: str, goal_id: str) -> None:
         self.rpc.call(self.keys.action(action, "cancel"), {"goal_id": goal_id})
 
-    def goal_status(self, goal_id: str) -> dict[str, Any] | None:
+    def goal_status(self, goal_id: str) -> GoalState | None:
         """``{status, feedback, result}`` of a goal as of the latest snapshot."""
         return self.snapshot.get("goals", {}).get(goal_id)
 
     # -- convenience views of the snapshot ----------------------------------------------------
     @property
     def pose(self) -> tuple[float, float, float]:
-        pose = self.snapshot.get("pose", {})
-        return (float(pose.get("x", 0.0)), float(pose.get("y", 0.0)), float(pose.get("yaw", 0.0)))
+        pose = self.snapshot.get("pose")
+        if pose is None:
+            return (0.0, 0.0, 0.0)
+        return (float(pose.get("x", 0.0)), float(pose.get("y", 0.0)),
+                float(pose.get("yaw", 0.0)))
+
+
+def _snapshot(message: dict[str, Any]) -> Snapshot:
+    """A decoded ``state`` / ``step`` answer: the backend sends a snapshot (the
+    conformance suite pins its shape); readers take each key with a default."""
+    return cast(Snapshot, message)

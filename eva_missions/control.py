@@ -18,7 +18,7 @@ import zenoh
 
 from eva_missions import protocol
 from eva_missions.protocol import Keys
-from eva_missions.transport.rpc import Inbox, reply, reply_error, request_of
+from eva_missions.transport.rpc import Declared, Inbox, reply, reply_error, request_of
 
 COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "capture")
 
@@ -65,5 +65,6 @@ class ControlServer:
 
     def close(self) -> None:
         self.inbox.close()
-        for entity in (self._tree, self._status, self._question, self._token):
+        entities: tuple[Declared, ...] = (self._tree, self._status, self._question, self._token)
+        for entity in entities:
             entity.undeclare()

@@ -49,7 +49,7 @@ def route_progress(events: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     progress: dict[str, dict[str, Any]] = {}
     points: dict[tuple[str, int], list[float]] = {}
     for event in events:
-        node, detail, kind = event.get("node"), event.get("detail", {}), event.get("type")
+        node, detail, kind = str(event.get("node")), event.get("detail", {}), event.get("type")
         if kind == "checkpoint_start":
             points[(node, detail["index"])] = detail["point"]
         elif kind in ("checkpoint_reached", "checkpoint_skipped"):

@@ -10,10 +10,14 @@ release lets them go on. The lockdown is part of the watch state, so a restart k
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from eva_missions.protocol import SITE
+
+if TYPE_CHECKING:
+    from eva_missions.schedule import LockdownRule
 
 SITE_LOCKDOWN = f"{SITE}/lockdown"
 
@@ -57,7 +61,9 @@ def site_message_applies(message: dict[str, Any], robot: str) -> bool:
     return robots == "*" or (isinstance(robots, list) and robot in robots)
 
 
-def rule_fires(rules, outcome: str | None, level: float | None) -> Any:
+def rule_fires(
+    rules: Iterable[LockdownRule], outcome: str | None, level: float | None
+) -> LockdownRule | None:
     """The first lockdown rule an alarm's closing meets, or None."""
     for rule in rules:
         if outcome == rule.outcome and level is not None and level >= rule.level_at_least:

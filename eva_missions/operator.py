@@ -138,10 +138,10 @@ class OperatorChannel:
                 if record.open:
                     return record
             raise KeyError("no open question")
-        record = self._questions.get(qid)
-        if record is None or not record.open:
+        found = self._questions.get(qid)
+        if found is None or not found.open:
             raise KeyError(f"no open question '{qid}'")
-        return record
+        return found
 
     def _notify(self, record: Question) -> None:
         for listener in list(self.listeners):

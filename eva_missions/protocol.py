@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import json
 import re
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, TypedDict
 
 SCHEMA_VERSION = 1
 DEFAULT_ROBOT = "eva"
@@ -34,6 +35,137 @@ ACCEPTED, EXECUTING, SUCCEEDED, ABORTED, CANCELED = (
     "canceled",
 )
 TERMINAL_STATES = (SUCCEEDED, ABORTED, CANCELED)
+
+
+# -- message shapes ---------------------------------------------------------------------
+# The JSON objects of docs/protocol.md as the executive reads them and the backend SDK
+# writes them (eva_backend.messages builds them). They are TypedDicts: on the wire they
+# stay plain JSON objects, byte for byte. ``total=False`` where a key may be missing:
+# the executive reads those with a default (an older backend, a robot without a sensor,
+# a snapshot before the first ``state``).
+
+
+class PoseWire(TypedDict):
+    """``pose`` of the snapshot and the ``pose`` publication: the estimate and its 3x3
+    row-major (x, y, yaw) covariance."""
+
+    t: float
+    x: float
+    y: float
+    yaw: float
+    cov: list[float]
+
+
+class TwistWire(TypedDict):
+    """``velocity`` of the snapshot; ``cmd_vel``."""
+
+    linear: float
+    angular: float
+
+
+class LocalisationWire(TypedDict):
+    spread: float
+    diverged: bool
+
+
+class GoalFeedback(TypedDict, total=False):
+    """A running goal's ``feedback``: each action sends its own keys (docs/protocol.md,
+    Goals); ``phase`` also names what a recovery or a driver's planner is doing."""
+
+    distance_remaining: float  # navigate
+    recoveries: int  # navigate
+    phase: str  # navigate, recovery
+    remaining_rad: float  # rotate
+    battery: float  # dock
+    charging: bool  # dock (a real robot's charger)
+    arc_deg_done: float  # circle
+    radius: float  # circle
+    direction: str  # circle: "ccw" | "cw"
+
+
+class GoalResult(TypedDict, total=False):
+    """A goal's ``result`` once it ended: ``reason`` (and maybe ``message``) when it did
+    not succeed, else what its action reports."""
+
+    reason: str
+    message: str
+    pose: list[float]  # navigate: [x, y, yaw] where it arrived
+    yaw: float  # rotate
+    kind: str  # recovery
+    battery: float  # dock
+    arc_deg_done: float  # circle
+    blocked_arcs: list[list[float]]  # circle: [from_deg, to_deg] arcs it could not drive
+    collisions_avoided: int  # circle
+    max_radius: float  # circle
+    min_radius: float  # circle
+
+
+class GoalState(TypedDict):
+    """One goal as the snapshot's ``goals`` holds it."""
+
+    action: str
+    status: str
+    feedback: GoalFeedback
+    result: GoalResult
+
+
+class GoalReply(TypedDict, total=False):
+    """``action/<name>/result``'s answer and the ``action/status`` publication: a goal's
+    record with its id; an id never seen has only ``status: "unknown"``."""
+
+    goal_id: str
+    action: str
+    status: str
+    feedback: GoalFeedback
+    result: GoalResult
+
+
+class Snapshot(TypedDict, total=False):
+    """``srv/state`` and ``srv/step``'s answer. A backend sends every key (``battery``,
+    ``gas`` and ``gas_t`` are None on a robot without them); the executive's copy is
+    empty before the first answer, so it reads each with a default."""
+
+    v: int
+    t: float
+    pose: PoseWire
+    velocity: TwistWire
+    battery: float | None
+    charging: bool
+    gas: float | None
+    gas_t: float | None
+    teleop: bool
+    localisation: LocalisationWire
+    goals: dict[str, GoalState]
+
+
+class MapWire(TypedDict):
+    """``world_info``'s ``map``: a PNG of the map_server image, base64."""
+
+    resolution: float
+    origin: list[float]
+    width: int
+    height: int
+    encoding: str
+    data: str
+
+
+class DetectorWire(TypedDict):
+    id: str
+    position: list[float]
+
+
+class WorldInfo(TypedDict, total=False):
+    """``srv/world_info``'s answer (empty before the executive connects)."""
+
+    v: int
+    world: str
+    map: MapWire
+    start: list[float] | None
+    dock: list[float] | None
+    gas_detectors: list[DetectorWire]
+    capabilities: list[str]
+    lockstep: bool
+    t: float
 
 
 class ProtocolError(ValueError):
@@ -125,7 +257,7 @@ def site_gas_key(detector_id: str) -> str:
 SITE_GAS_ALL = f"{SITE}/gas/*"
 
 
-def encode(message: dict[str, Any]) -> bytes:
+def encode(message: Mapping[str, Any]) -> bytes:
     """JSON with the schema version stamped in."""
     return json.dumps({"v": SCHEMA_VERSION, **message}, separators=(",", ":")).encode()
 

@@ -29,12 +29,12 @@ import re
 from dataclasses import dataclass, field
 from datetime import datetime, time, timedelta, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from dateutil import rrule
 
-from eva_missions.language.errors import MissionError
+from eva_missions.language.errors import Diagnostic, MissionError
 from eva_missions.language.yaml_loader import MapNode, Node, ScalarNode, SeqNode, load_yaml
 
 WEEKDAYS = ("mon", "tue", "wed", "thu", "fri", "sat", "sun")
@@ -95,7 +95,9 @@ class Round:
     battery_min: float
     where: str  # FILE:LINE:COL of the round, for messages
 
-    def occurrences(self, tz: ZoneInfo, anchor: datetime, after: datetime, until: datetime):
+    def occurrences(
+        self, tz: ZoneInfo, anchor: datetime, after: datetime, until: datetime
+    ) -> list[datetime]:
         """Occurrence times in UTC with ``after < t <= until`` (both UTC)."""
         local_anchor = anchor.astimezone(tz).replace(tzinfo=None)
         byweekday = self.weekdays or None
@@ -162,7 +164,7 @@ class _Errors:
     """Collects diagnostics so one run of the loader reports every mistake."""
 
     def __init__(self) -> None:
-        self.items: list = []
+        self.items: list[Diagnostic] = []
 
     def add(self, node: Node, message: str) -> None:
         self.items.append(node.diagnostic(message))
@@ -356,7 +358,9 @@ def _recurrence(node: MapNode, errors: _Errors) -> tuple[int | None, tuple[time,
     if every_node is not None:
         return _integer(every_node, 60, 1, 7 * 24 * 60, "every_minutes", errors), ()
     if not isinstance(times_node, SeqNode) or not len(times_node):
-        errors.add(times_node, "times must be a list of times of day such as ['08:00', '14:00']")
+        errors.add(
+            times_node or node, "times must be a list of times of day such as ['08:00', '14:00']"
+        )
         return None, ()
     clocks = [_clock(item, errors) for item in times_node]
     return None, tuple(sorted({c for c in clocks if c is not None}))
@@ -409,6 +413,10 @@ def _lockdown_rules(node: Node | None, errors: _Errors) -> tuple[LockdownRule, .
 # -- the scheduler ------------------------------------------------------------------------------
 
 
+@overload
+def iso(value: datetime) -> str: ...
+@overload
+def iso(value: None) -> None: ...
 def iso(value: datetime | None) -> str | None:
     return None if value is None else value.astimezone(timezone.utc).isoformat()
 

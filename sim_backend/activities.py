@@ -25,8 +25,8 @@ if TYPE_CHECKING:
 class Progress:
     cmd: tuple[float, float] = (0.0, 0.0)
     status: str = protocol.EXECUTING
-    feedback: dict[str, Any] = field(default_factory=dict)
-    result: dict[str, Any] = field(default_factory=dict)
+    feedback: protocol.GoalFeedback = field(default_factory=lambda: protocol.GoalFeedback())
+    result: protocol.GoalResult = field(default_factory=lambda: protocol.GoalResult())
 
 
 class Activity:
@@ -80,7 +80,7 @@ class Navigate(Activity):
 
     def step(self, sim: Simulation, dt: float) -> Progress:
         nav = sim.navigator.step(sim.estimated_pose, sim.t, dt)
-        feedback = {
+        feedback: protocol.GoalFeedback = {
             "distance_remaining": round(nav.distance_remaining, 3),
             "recoveries": nav.recoveries,
             "phase": nav.phase,
@@ -143,7 +143,7 @@ class Rotate(Activity):
         yaw = sim.estimated_pose[2]
         self.remaining -= wrap_angle(yaw - self.last_yaw)
         self.last_yaw = yaw
-        feedback = {"remaining_rad": round(self.remaining, 3)}
+        feedback: protocol.GoalFeedback = {"remaining_rad": round(self.remaining, 3)}
         if abs(self.remaining) < 0.02:
             return Progress((0.0, 0.0), protocol.SUCCEEDED, feedback, {"yaw": yaw})
         w = math.copysign(min(self.speed, max(0.2, abs(self.remaining) * 2.0)), self.remaining)
@@ -337,7 +337,7 @@ class Circle(Activity):
             return Progress((0.0, 0.0), protocol.EXECUTING, self._feedback())
         return self._done()
 
-    def _feedback(self) -> dict[str, Any]:
+    def _feedback(self) -> protocol.GoalFeedback:
         return {
             "arc_deg_done": round(math.degrees(self.phi_max - self.phi_min), 1),
             "radius": round(self.r_track, 3),
@@ -351,7 +351,7 @@ class Circle(Activity):
             a = math.degrees(self.start_theta + self.phi_max) % 360.0
             b = math.degrees(self.start_theta + self.phi_min) % 360.0
             blocked.append([round(a, 1), round(b, 1)])
-        result = {
+        result: protocol.GoalResult = {
             "arc_deg_done": round(math.degrees(arc), 1),
             "blocked_arcs": blocked,
             "collisions_avoided": self.avoided,

@@ -40,7 +40,7 @@ class _SimGoal(MotionGoal):
 
     def poll(self) -> Progress:
         goal = self._sim.goals[self._id]
-        return Progress(goal.status, dict(goal.feedback), dict(goal.result))
+        return Progress(goal.status, goal.feedback.copy(), goal.result.copy())
 
     def cancel(self) -> None:
         self._sim.cancel_goal(self._id)

@@ -49,12 +49,12 @@ class Goal:
     action: str
     activity: Activity
     status: str = protocol.ACCEPTED
-    feedback: dict[str, Any] = field(default_factory=dict)
-    result: dict[str, Any] = field(default_factory=dict)
+    feedback: protocol.GoalFeedback = field(default_factory=lambda: protocol.GoalFeedback())
+    result: protocol.GoalResult = field(default_factory=lambda: protocol.GoalResult())
     started: float = 0.0
     ended: float | None = None
 
-    def record(self) -> dict[str, Any]:
+    def record(self) -> protocol.GoalState:
         return {
             "action": self.action,
             "status": self.status,
@@ -203,7 +203,7 @@ class Simulation:
             return (0.0, 0.0)
         return progress.cmd
 
-    def _finish(self, goal: Goal, status: str, result: dict[str, Any]) -> None:
+    def _finish(self, goal: Goal, status: str, result: protocol.GoalResult) -> None:
         goal.status = status
         goal.result = result
         goal.ended = self.t

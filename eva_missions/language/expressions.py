@@ -35,7 +35,7 @@ import re
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 MAX_SOURCE_CHARS = 1000
 """Longest expression source accepted."""
@@ -541,6 +541,7 @@ _EVALUATORS: dict[type[ast.AST], Callable[[_Evaluator, Any], Any]] = {
 }
 
 _Fail = Callable[[str], ExpressionError]
+_Seq = TypeVar("_Seq", list[Any], tuple[Any, ...])
 
 
 def _compare(op: type[ast.cmpop], left: Any, right: Any, fail: _Fail) -> bool:
@@ -618,7 +619,7 @@ def _repeat(sequence: str | list[Any] | tuple[Any, ...], count: int, fail: _Fail
     return sequence * count
 
 
-def _bounded(items: Any, fail: _Fail) -> Any:
+def _bounded(items: _Seq, fail: _Fail) -> _Seq:
     """``items`` (a new list or tuple) unless it holds more than MAX_SEQUENCE_ITEMS items,
     nested ones counted: ``[a, a, a]`` of a large ``a`` is as large as it prints."""
     if _weight(items, MAX_SEQUENCE_ITEMS) > MAX_SEQUENCE_ITEMS:

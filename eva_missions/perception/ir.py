@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -93,7 +94,7 @@ class TriangulationResult:
     rms_residual: float = 0.0
     bearing_std: float = 0.0
 
-    def to_record(self) -> dict:
+    def to_record(self) -> dict[str, Any]:
         """JSON-friendly summary."""
         return {
             "x": float(self.x),

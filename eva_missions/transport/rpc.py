@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import queue
 import time
-from collections.abc import Iterable
-from typing import Any
+from collections.abc import Iterable, Mapping
+from typing import Any, Protocol
 
 import zenoh
 
@@ -19,6 +19,12 @@ from eva_missions import protocol
 from eva_missions.transport.errors import BackendMissing, CallTimeout, RemoteError
 
 DEFAULT_TIMEOUT_S = 2.0
+
+
+class Declared(Protocol):
+    """A zenoh entity a session declared (publisher, subscriber, queryable, token)."""
+
+    def undeclare(self) -> None: ...
 
 
 class RpcClient:
@@ -53,7 +59,7 @@ class RpcClient:
         raise BackendMissing(f"{key}: no backend serves this key (is the backend running?)")
 
     def call(
-        self, key: str, request: dict[str, Any] | None = None, timeout_s: float | None = None
+        self, key: str, request: Mapping[str, Any] | None = None, timeout_s: float | None = None
     ) -> dict[str, Any]:
         payload, _ = self.call_raw(key, protocol.encode(request or {}), timeout_s)
         return protocol.decode(payload)
@@ -69,17 +75,19 @@ class Inbox:
     def __init__(self, session: zenoh.Session) -> None:
         self._session = session
         self._queue: queue.Queue[tuple[str, Any]] = queue.Queue()
-        self._entities: list[Any] = []
+        self._entities: list[Declared] = []
 
     def serve(self, name: str, key: str) -> None:
-        self._entities.append(
-            self._session.declare_queryable(key, lambda q, n=name: self._queue.put((n, q)))
-        )
+        def enqueue(query: zenoh.Query) -> None:
+            self._queue.put((name, query))
+
+        self._entities.append(self._session.declare_queryable(key, enqueue))
 
     def listen(self, name: str, key: str) -> None:
-        self._entities.append(
-            self._session.declare_subscriber(key, lambda s, n=name: self._queue.put((n, s)))
-        )
+        def enqueue(sample: zenoh.Sample) -> None:
+            self._queue.put((name, sample))
+
+        self._entities.append(self._session.declare_subscriber(key, enqueue))
 
     @property
     def pending(self) -> int:
@@ -109,12 +117,12 @@ def request_of(query: zenoh.Query) -> dict[str, Any]:
     return protocol.decode(query.payload.to_bytes() if query.payload is not None else b"")
 
 
-def reply(query: zenoh.Query, message: dict[str, Any]) -> None:
+def reply(query: zenoh.Query, message: Mapping[str, Any]) -> None:
     query.reply(query.key_expr, protocol.encode(message))
     query.drop()
 
 
-def reply_bytes(query: zenoh.Query, payload: bytes, meta: dict[str, Any]) -> None:
+def reply_bytes(query: zenoh.Query, payload: bytes, meta: Mapping[str, Any]) -> None:
     query.reply(query.key_expr, payload, attachment=json.dumps(meta).encode())
     query.drop()
 
