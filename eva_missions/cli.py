@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
+from eva_missions.registry import PluginError
 
 
 class UsageError(Exception):
@@ -278,6 +279,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _dispatch(args)
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except PluginError as exc:  # a broken or clashing plugin installed beside Eva
+        print(f"eva: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("eva: interrupted", file=sys.stderr)

@@ -19,7 +19,6 @@ registered twice, is a ``PluginError`` naming the entry point and its distributi
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -27,6 +26,8 @@ from typing import TYPE_CHECKING, Any
 from eva_missions.manifest import Manifest
 
 if TYPE_CHECKING:
+    import importlib.metadata
+
     import py_trees
 
     from eva_missions.language.compiler import Compiler
@@ -118,6 +119,8 @@ def skill_registry() -> dict[str, Manifest]:
 
 
 def _installed(group: str) -> Iterable[importlib.metadata.EntryPoint]:
+    import importlib.metadata  # about 30 ms: only commands that compile missions pay it
+
     return importlib.metadata.entry_points(group=group)
 
 

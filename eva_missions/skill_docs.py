@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from eva_missions.manifest import Manifest
-from eva_missions.registry import skill_registry
+from eva_missions.registry import default_registry
 
 INTRO = """# Skills
 
@@ -39,6 +39,9 @@ on the base classes of `skills/base.py`, with a manifest (below) that the valida
 """
 
 
+EVA_DISTRIBUTION = "eva-missions"
+
+
 def skill_markdown(manifest: Manifest) -> str:
     lines = [f"### `{manifest.name}`", "", manifest.doc, ""]
     if manifest.args:
@@ -61,9 +64,18 @@ def skill_markdown(manifest: Manifest) -> str:
 
 
 def skills_markdown() -> str:
-    registry = skill_registry()
-    body = "\n".join(skill_markdown(registry[name]) for name in sorted(registry))
-    return INTRO + "\n" + body
+    """Every installed skill; a plugin's skill says which package it comes from."""
+    registry = default_registry()
+    parts = []
+    for name in sorted(registry.skills):
+        text = skill_markdown(registry.skills[name])
+        origin = registry.origins.get(name, "")
+        if origin and not origin.startswith(EVA_DISTRIBUTION + " "):
+            package, _, version = origin.partition(" ")
+            note = f"\n\nFrom the plugin package `{package}` {version}.\n\n"
+            text = text.replace("\n\n", note, 1)
+        parts.append(text)
+    return INTRO + "\n" + "\n".join(parts)
 
 
 def _range(arg) -> str:

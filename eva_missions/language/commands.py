@@ -199,7 +199,8 @@ def skills_command() -> int:
     from eva_missions.registry import skill_registry
 
     table = Table(title="Skills", show_lines=True)
-    for column in ("skill", "arguments", "outputs", "failure reasons", "doc"):
+    table.add_column("skill", no_wrap=True)  # a name cut short cannot be typed
+    for column in ("arguments", "outputs", "failure reasons", "doc"):
         table.add_column(column)
     for name, manifest in sorted(skill_registry().items()):
         args = []
