@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypedDict
 
 from eva_missions.backend import Backend
 from eva_missions.language.budgets import MAX_JOURNAL_BYTES, BudgetExceeded
+from eva_missions.operator import OperatorChannel
+from eva_missions.protocol import Snapshot
 
 CLOSING_EVENTS = frozenset(
     {
@@ -41,6 +44,29 @@ the executive writes from operator commands. ``scope()`` puts the robot's state 
 including mission's ``comms_age`` guard."""
 
 
+class Event(TypedDict):
+    """One line of ``events.jsonl`` and of the report's ``events``."""
+
+    t: float  # backend seconds
+    type: str
+    node: str | None
+    detail: dict[str, Any]
+
+
+LogSink = Callable[[float, str, str, str], None]
+"""Where ``log`` lines go as they happen (``eva run``: the terminal): ``(t, level, node,
+message)``."""
+
+
+class ReportSections(TypedDict, total=False):
+    """Sections skills add to ``report.json`` (``ctx.report_extra``)."""
+
+    removed_objects: list[dict[str, Any]]  # detect_obstacles: mapped obstacles now gone
+    checkpoints: dict[str, list[Any]]  # follow_route: points "visited" and "skipped"
+    gas: dict[str, Any]  # gas_survey, ir_scan: the gas map and its source estimate
+    frames: list[dict[str, Any]]  # save_frames: every camera frame written
+
+
 class JournalWriteError(OSError):
     """The journal could not be written: the executive ends the mission (reason
     ``journal_write_failed``); every line written before stays whole in the file."""
@@ -57,11 +83,13 @@ class MissionContext:
         self.report_dir = report_dir
         self.params: dict[str, Any] = dict(params or {})
         self.blackboard: dict[str, Any] = {}
-        self.events: list[dict[str, Any]] = []
+        self.events: list[Event] = []
         self.feedback: dict[str, dict[str, Any]] = {}  # node name -> latest feedback
         self.active_skill: str | None = None
         self.obstacles: dict[str, dict[str, Any]] = {}  # everything found, for the report
-        self.report_extra: dict[str, Any] = {}  # sections skills add to report.json
+        self.report_extra: ReportSections = {}  # sections skills add to report.json
+        self.operator: OperatorChannel | None = None  # ask_operator's questions
+        self.log_sink: LogSink | None = None
         self.backend_lost = False
         self.operator_seen: float | None = None  # backend time of the last operator contact
         self._journal: IO[bytes] | None = None
@@ -106,7 +134,8 @@ class MissionContext:
             except OSError:
                 pass
             try:
-                os.truncate(self._journal_path, self._journal_good)
+                if self._journal_path is not None:
+                    os.truncate(self._journal_path, self._journal_good)
             except OSError:
                 pass
             self.journal_failed = JournalWriteError(
@@ -115,11 +144,11 @@ class MissionContext:
             raise self.journal_failed from None
         self._journal_good += len(data)
 
-    def record(self, type_: str, node: str | None = None, **detail: Any) -> dict[str, Any]:
+    def record(self, type_: str, node: str | None = None, **detail: Any) -> Event:
         """Keep an event (and journal it). Past MAX_JOURNAL_BYTES the first event refused
         raises BudgetExceeded (the executive ends the mission); after that only the
         CLOSING_EVENTS are kept, the rest counted in ``dropped_events``."""
-        event = {"t": round(self.now(), 3), "type": type_, "node": node, "detail": detail}
+        event: Event = {"t": round(self.now(), 3), "type": type_, "node": node, "detail": detail}
         line = json.dumps(event, default=str) + "\n"
         if self.journal_bytes + len(line) > MAX_JOURNAL_BYTES:
             if not self.journal_spent:
@@ -140,8 +169,8 @@ class MissionContext:
 
     # -- scope for $name references and expressions ------------------------------------------
     def scope(self) -> dict[str, Any]:
-        snapshot = self.backend.snapshot if self.backend is not None else {}
-        robot = {
+        snapshot: Snapshot = self.backend.snapshot if self.backend is not None else {}
+        robot: dict[str, Any] = {
             "battery": snapshot.get("battery", 1.0),
             "pose": snapshot.get("pose", {}),
             "gas": snapshot.get("gas"),

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 import yaml
 
 FREE = 0
@@ -47,31 +48,35 @@ class GridMap:
 
     @property
     def occupied(self) -> np.ndarray:
-        return self.grid == OCCUPIED
+        mask: np.ndarray = self.grid == OCCUPIED
+        return mask
 
     @property
     def free(self) -> np.ndarray:
-        return self.grid == FREE
+        mask: np.ndarray = self.grid == FREE
+        return mask
 
     @property
     def known(self) -> np.ndarray:
-        return self.grid != UNKNOWN
+        mask: np.ndarray = self.grid != UNKNOWN
+        return mask
 
-    def world_to_cell(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+    def world_to_cell(self, x: npt.ArrayLike, y: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Cell indices ``(ix, iy)`` (int arrays, or ints for scalars) holding map points."""
         ix = np.floor((np.asarray(x) - self.origin[0]) / self.resolution).astype(int)
         iy = np.floor((np.asarray(y) - self.origin[1]) / self.resolution).astype(int)
         return ix, iy
 
-    def cell_to_world(self, ix, iy) -> tuple[np.ndarray, np.ndarray]:
+    def cell_to_world(self, ix: npt.ArrayLike, iy: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Map coordinates of cell centres."""
         x = self.origin[0] + (np.asarray(ix) + 0.5) * self.resolution
         y = self.origin[1] + (np.asarray(iy) + 0.5) * self.resolution
         return x, y
 
-    def in_bounds(self, ix, iy) -> np.ndarray:
-        ix, iy = np.asarray(ix), np.asarray(iy)
-        return (ix >= 0) & (iy >= 0) & (ix < self.width) & (iy < self.height)
+    def in_bounds(self, ix: npt.ArrayLike, iy: npt.ArrayLike) -> np.ndarray:
+        cx, cy = np.asarray(ix), np.asarray(iy)
+        inside: np.ndarray = (cx >= 0) & (cy >= 0) & (cx < self.width) & (cy < self.height)
+        return inside
 
     def value_at(self, x: float, y: float) -> int:
         """Cell value at a map point; off the map counts as UNKNOWN."""

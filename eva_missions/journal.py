@@ -11,17 +11,19 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
+
+from eva_missions.context import Event
 
 
 class JournalError(ValueError):
     """A journal that cannot be resumed; the message names the file."""
 
 
-def load_journal(path: Path) -> list[dict[str, Any]]:
+def load_journal(path: Path) -> list[Event]:
     if not path.is_file():
         raise JournalError(f"{path}: no journal to resume (events.jsonl is missing)")
-    events: list[dict[str, Any]] = []
+    events: list[Event] = []
     lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
     for number, line in enumerate(lines, 1):
         try:
@@ -32,19 +34,19 @@ def load_journal(path: Path) -> list[dict[str, Any]]:
             raise JournalError(f"{path}:{number}: not a journal line") from None
         if not isinstance(event, dict) or "type" not in event:
             raise JournalError(f"{path}:{number}: not a journal event")
-        events.append(event)
+        events.append(cast(Event, event))  # a line MissionContext.record wrote
     if not any(e["type"] == "mission_start" for e in events):
         raise JournalError(f"{path}: the journal has no mission_start")
     return events
 
 
-def mission_of(events: list[dict[str, Any]]) -> tuple[str, dict[str, Any]]:
+def mission_of(events: list[Event]) -> tuple[str, dict[str, Any]]:
     """Name and parameters of the journal's (first) mission."""
     start = next(e for e in events if e["type"] == "mission_start")
     return str(start.get("node")), dict(start.get("detail", {}).get("params", {}))
 
 
-def route_progress(events: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+def route_progress(events: list[Event]) -> dict[str, dict[str, Any]]:
     """``<node>.progress`` blackboard entries of every route the journal shows under way."""
     progress: dict[str, dict[str, Any]] = {}
     points: dict[tuple[str, int], list[float]] = {}

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import IO, TYPE_CHECKING, Any
+from collections.abc import Callable, Iterator
+from typing import IO, TYPE_CHECKING, Any, TypeVar
 
 from eva_missions.language.errors import printable
 
 if TYPE_CHECKING:
+    from eva_missions.context import LogSink
     from eva_missions.executive import Executive
+
+_R = TypeVar("_R")
 
 
 class ProgressLine:
@@ -61,7 +64,9 @@ def finish_line(stream: IO[str], message: str, clear: IO[str] | None = None) -> 
     stream.flush()
 
 
-def log_printer(stream: IO[str], clear: IO[str] | None, start_t: Callable[[], float]):
+def log_printer(
+    stream: IO[str], clear: IO[str] | None, start_t: Callable[[], float]
+) -> LogSink:
     """A ``ctx.log_sink`` that prints a mission's ``log`` lines on ``stream`` as
     ``[t=  12.3 s] warn  NODE: message`` (escaped), wiping the progress line on ``clear``.
     ``start_t()``: the sim time the mission started (times are shown from it)."""
@@ -94,8 +99,11 @@ def _fmt(value: Any) -> str:
 
 
 def progress_map(
-    function: Callable[..., Any], argument_tuples: list[tuple], jobs: int = 1, label: str = "runs"
-) -> list:
+    function: Callable[..., _R],
+    argument_tuples: list[tuple[Any, ...]],
+    jobs: int = 1,
+    label: str = "runs",
+) -> list[_R]:
     """``[function(*args) for args in argument_tuples]``, on ``jobs`` processes (spawned,
     never forked), with a rich progress bar on a terminal and nothing in CI logs."""
     import multiprocessing
@@ -103,7 +111,7 @@ def progress_map(
 
     from rich.progress import Progress
 
-    def results():
+    def results() -> Iterator[_R]:
         if jobs > 1 and len(argument_tuples) > 1:
             ctx = multiprocessing.get_context("spawn")
             with ctx.Pool(min(jobs, len(argument_tuples))) as pool:
@@ -123,7 +131,7 @@ def progress_map(
     return out
 
 
-def _star(item: tuple) -> Any:
+def _star(item: tuple[Callable[..., _R], tuple[Any, ...]]) -> _R:
     function, args = item
     return function(*args)
 

@@ -11,11 +11,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING, Any
 
 from eva_missions.protocol import Keys
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.rpc import RpcClient
 from eva_missions.transport.session import open_session, validate_endpoint
+
+if TYPE_CHECKING:
+    import zenoh
 
 DEFAULT_CONTROL_ENDPOINT = "tcp/127.0.0.1:7448"
 REMOTE_COMMANDS = (
@@ -69,9 +73,9 @@ def remote_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict]:
+def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict[str, Any]]:
     """The key and the request of a command; ValueError for a bad argument."""
-    request: dict = {"by": local_user()}
+    request: dict[str, Any] = {"by": local_user()}
     command = args.command
     if command == "answer":
         request.update({"text": args.text, **({"qid": args.qid} if args.qid else {})})
@@ -88,7 +92,7 @@ def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict]:
     return keys.mission(command), request
 
 
-def _publish_site(session, command: str, request: dict) -> int:
+def _publish_site(session: zenoh.Session, command: str, request: dict[str, Any]) -> int:
     """``--all``: the order goes on the site's lockdown key, for every watcher."""
     import time
 
@@ -112,7 +116,7 @@ def local_user() -> str:
         return "local:unknown"
 
 
-def _wait_for_executive(session, keys: Keys, timeout_s: float) -> None:
+def _wait_for_executive(session: zenoh.Session, keys: Keys, timeout_s: float) -> None:
     """Give the fresh session a moment to learn the executive's queryables."""
     from eva_missions.transport.liveliness import LivelinessWatch
 
@@ -123,6 +127,6 @@ def _wait_for_executive(session, keys: Keys, timeout_s: float) -> None:
         watch.close()
 
 
-def _summary(command: str, answer: dict) -> str:
+def _summary(command: str, answer: dict[str, Any]) -> str:
     answer = {k: v for k, v in answer.items() if k != "v"}
     return f"{command}: " + ", ".join(f"{k}={v}" for k, v in answer.items())

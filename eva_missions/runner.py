@@ -8,23 +8,29 @@ import re
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import TYPE_CHECKING, Any
 
 from eva_missions.backend import Backend
-from eva_missions.context import MissionContext
+from eva_missions.context import Event, MissionContext
 from eva_missions.control import ControlServer
-from eva_missions.executive import CANCELLED, SUCCESS, Executive
+from eva_missions.executive import CANCELLED, SUCCESS, Executive, RunResult
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.journal import JournalError, load_journal, mission_of, route_progress
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
+from eva_missions.nodes.base import ensure_operator
 from eva_missions.operator import OperatorChannel
 from eva_missions.progress import ProgressLine, finish_line, log_lines_wanted, log_printer
-from eva_missions.report.json_report import build_report, write_report
+from eva_missions.report.json_report import Report, build_report, write_report
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.session import free_loopback_endpoint, open_session, validate_endpoint
+
+if TYPE_CHECKING:
+    import zenoh
 
 EMBEDDED_CONNECT_TIMEOUT_S = 30.0  # a fresh child process on a slow machine
 CONNECT_TIMEOUT_S = 10.0
@@ -83,7 +89,9 @@ class EmbeddedSimulator:
             self.process.stderr.close()
 
 
-def _open_executive_session(backend_endpoint: str, control_endpoint: str | None, command: str):
+def _open_executive_session(
+    backend_endpoint: str, control_endpoint: str | None, command: str
+) -> zenoh.Session:
     """Connect to the backend; listen on the control endpoint so that ``eva pause`` and
     friends in another terminal reach this executive. A busy control port (another run has
     it) is bad input: the operator's commands would reach that other run, so nothing
@@ -143,7 +151,8 @@ def check_backend_arguments(args: argparse.Namespace, command: str) -> str | Non
                 validate_endpoint(value)
         except ValueError as exc:
             raise InputError(f"eva {command}: --{option}: {exc}") from None
-    return args.connect
+    connect: str | None = args.connect
+    return connect
 
 
 def prepare_report_dir(report_dir: Path, command: str) -> None:
@@ -191,12 +200,15 @@ def connect_backend(
     return session, backend
 
 
-def cancel_on_signals(cancel) -> dict:
+_Handler = Callable[[int, FrameType | None], Any] | int | None
+
+
+def cancel_on_signals(cancel: Callable[[], object]) -> dict[signal.Signals, _Handler]:
     """SIGINT and SIGTERM call ``cancel``; returns the previous handlers for restore_signals."""
     return {sig: signal.signal(sig, lambda *_: cancel()) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
-def restore_signals(previous: dict) -> None:
+def restore_signals(previous: dict[signal.Signals, _Handler]) -> None:
     for sig, handler in previous.items():
         signal.signal(sig, handler)
 
@@ -226,7 +238,7 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         return EXIT_BAD_INPUT
 
 
-def _resume_state(args: argparse.Namespace, params: dict[str, Any]) -> list[dict[str, Any]] | None:
+def _resume_state(args: argparse.Namespace, params: dict[str, Any]) -> list[Event] | None:
     """With --resume: the journal's events; its mission file and parameters fill in
     what the command line does not give (``params`` is updated in place)."""
     if args.resume is None:
@@ -254,7 +266,7 @@ def new_context(
     report_dir: Path,
     compiled: CompiledMission,
     stack: ExitStack,
-    resume: list[dict[str, Any]] | None = None,
+    resume: list[Event] | None = None,
 ) -> MissionContext:
     """A mission's context with its journal; a resumed one starts from the journal's
     events and route progress, and appends to the journal."""
@@ -272,8 +284,12 @@ def new_context(
 
 
 def write_run_report(
-    compiled: CompiledMission, result, context: MissionContext, backend: Backend, report_dir: Path
-) -> dict[str, Any]:
+    compiled: CompiledMission,
+    result: RunResult,
+    context: MissionContext,
+    backend: Backend,
+    report_dir: Path,
+) -> Report:
     report = build_report(compiled.mission.name, result, context, backend.info, backend.pose)
     write_report(report_dir, report)
     _write_html(report_dir, report)
@@ -287,19 +303,22 @@ def _execute(
     backend: Backend,
     report_dir: Path,
     stack: ExitStack,
-    resume: list[dict[str, Any]] | None = None,
+    resume: list[Event] | None = None,
 ) -> int:
     context = new_context(backend, report_dir, compiled, stack, resume)
     control = ControlServer(session, args.robot)
     stack.callback(control.close)
-    context.operator.listeners.append(lambda q: control.publish_question(q.to_record()))
+    ensure_operator(context).listeners.append(lambda q: control.publish_question(q.to_record()))
     executive = Executive(
         compiled, backend, context, args.tick, ProgressLine.for_stream(sys.stderr), control
     )
     executive.setup()
     if log_lines_wanted():
         context.log_sink = log_printer(sys.stdout, sys.stderr, lambda: executive.started_t)
-    backend.on_link = lambda event, detail: context.record(event, None, **detail)
+    def on_link(event: str, detail: dict[str, Any]) -> None:
+        context.record(event, None, **detail)
+
+    backend.on_link = on_link
     previous = cancel_on_signals(executive.request_cancel)
     try:
         result = executive.run(args.max_time)
@@ -323,7 +342,7 @@ def _execute(
     return EXIT_INTERRUPTED if result.status == CANCELLED else EXIT_FAILURE
 
 
-def _write_html(report_dir: Path, report: dict[str, Any]) -> None:
+def _write_html(report_dir: Path, report: Report) -> None:
     """report.html, map.png, heatmap.png beside report.json; a failure here loses no data."""
     from eva_missions.report.html import write_html_report
 

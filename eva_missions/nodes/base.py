@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import py_trees
@@ -23,11 +24,9 @@ def bind_context(node: Any, kwargs: dict[str, Any]) -> None:
 
 
 def ensure_operator(ctx: MissionContext) -> OperatorChannel:
-    channel = getattr(ctx, "operator", None)
-    if channel is None:
-        channel = OperatorChannel()
-        ctx.operator = channel  # type: ignore[attr-defined]
-    return channel
+    if ctx.operator is None:
+        ctx.operator = OperatorChannel()
+    return ctx.operator
 
 
 def scope_of(ctx: MissionContext, bindings: dict[str, Any] | None) -> dict[str, Any]:
@@ -120,7 +119,7 @@ __all__ = [
 ]
 
 
-def tick_child(node: py_trees.decorators.Decorator):
+def tick_child(node: py_trees.decorators.Decorator) -> Iterator[py_trees.behaviour.Behaviour]:
     """Tick a decorator's child and take on its status, stopping when it has finished:
     the tail of every decorator here that overrides ``tick`` to wait or hold first."""
     yield from node.decorated.tick()

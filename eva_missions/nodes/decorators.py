@@ -15,6 +15,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import py_trees
 from py_trees.common import Status
 
@@ -95,7 +97,7 @@ class Timeout(_Timed):
 class Delay(_Timed):
     """The child is not ticked until ``seconds`` have passed since the delay started."""
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             self.initialise()
         if self.elapsed() < self.seconds - 1e-9:
@@ -120,7 +122,7 @@ class Rate(ContextMixin, py_trees.decorators.Decorator):
     def initialise(self) -> None:
         self.last = None
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             self.initialise()
         now = self.ctx.now()

@@ -11,6 +11,7 @@ kept across a suspension.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import py_trees
@@ -45,7 +46,7 @@ class ForEach(LanguageDecorator):
             return
         self.items = items
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             self.initialise()
         if self.problem is not None:

@@ -20,6 +20,7 @@ false and is recorded once as a ``guard_error`` event.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -72,7 +73,7 @@ class Guarded(LanguageComposite):
         self.ctx.record("guard_preempt", self.name, guard=index,
                         when=self.guards[index].when.source)
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             restart(self)
         if self.active is None:

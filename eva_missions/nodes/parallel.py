@@ -8,6 +8,8 @@ When it finishes, children still RUNNING are halted.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import py_trees
 from py_trees.common import Status
 
@@ -19,7 +21,7 @@ class Parallel(LanguageComposite):
         super().__init__(name, children)
         self.n = n
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             restart(self)
         for child in self.children:

@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import py_trees
 from py_trees.common import Status
 
@@ -38,7 +40,7 @@ class OnFailure(LanguageDecorator):
         self.attempts = 0
         self._cancel_question()
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             self.initialise()
         if self.qid is not None:
@@ -73,7 +75,7 @@ class OnFailure(LanguageDecorator):
         yield from self._finish(Status.SUCCESS if self.then == "skip" else Status.FAILURE,
                                 self.then)
 
-    def _finish(self, status: Status, how: str):
+    def _finish(self, status: Status, how: str) -> Iterator[py_trees.behaviour.Behaviour]:
         if how == "skip":
             failure = self.ctx.blackboard.get("last_failure") or {}
             self.ctx.record("skipped", self.name, child=self.decorated.name,

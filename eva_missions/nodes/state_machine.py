@@ -20,6 +20,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import py_trees
 from py_trees.common import Status
 
@@ -46,7 +48,7 @@ class StateMachine(LanguageComposite):
         self.ctx.blackboard[f"{self.name}.state"] = state
         self.ctx.record("state_enter", self.name, state=state)
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING or self.state is None:
             for child in self.children:
                 if child.status != Status.INVALID:

@@ -9,6 +9,8 @@ returns RUNNING without ticking it; on release it resumes the child in place
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import py_trees
 from py_trees.common import Status
 
@@ -25,7 +27,7 @@ class TeleopOverride(LanguageDecorator):
         snapshot = getattr(self.ctx.backend, "snapshot", None) or {}
         return bool(snapshot.get("teleop", False))
 
-    def tick(self):  # type: ignore[override]
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.held():
             if not self.overridden:
                 self.overridden = True

@@ -130,7 +130,7 @@ class SourceEstimate:
         std_major, std_minor, angle = _principal_axes(self.cov)
         return sigmas * std_major, sigmas * std_minor, angle
 
-    def to_record(self) -> dict:
+    def to_record(self) -> dict[str, Any]:
         """JSON-friendly summary: position, covariance and 1-sigma principal axes."""
         std_major, std_minor, angle = _principal_axes(self.cov)
         return {
@@ -310,7 +310,7 @@ class GasMap:
             return None
         return SourceEstimate(float(x0), float(y0), cov, "cone", float(amp), float(spread))
 
-    def to_record(self) -> dict:
+    def to_record(self) -> dict[str, Any]:
         """JSON-friendly summary (no grids): bounds, cell, kernel width, counts, peak and
         the "auto" source estimate (``None`` without readings or without a signal)."""
         source = self.source_estimate()
@@ -337,7 +337,8 @@ class GasMap:
         levels = np.round(scaled * 255.0).astype(np.uint8)
         rgb = cv2.cvtColor(cv2.applyColorMap(levels, colormap), cv2.COLOR_BGR2RGB)
         alpha = np.round(np.clip(self.confidence, 0.0, 1.0) * 255.0).astype(np.uint8)
-        return np.flipud(np.dstack([rgb, alpha])).copy()
+        rgba: np.ndarray = np.flipud(np.dstack([rgb, alpha])).copy()
+        return rgba
 
 
 def _near_bounds(x: float, y: float, bounds: Bounds, margin: float) -> bool:
@@ -349,7 +350,8 @@ def _near_bounds(x: float, y: float, bounds: Bounds, margin: float) -> bool:
 def _cone_residuals(p: np.ndarray, xy: np.ndarray, vals: np.ndarray) -> np.ndarray:
     """Model minus readings for the cone ``A * max(0, s - d) / s``."""
     d = np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1])
-    return p[2] * np.clip(p[3] - d, 0.0, None) / p[3] - vals
+    residual: np.ndarray = p[2] * np.clip(p[3] - d, 0.0, None) / p[3] - vals
+    return residual
 
 
 def _cell_index(
@@ -427,7 +429,7 @@ class KernelDMV:
         if width is None:
             cv_scores = self.cross_validate(xy, vals)
             width = (
-                min(cv_scores, key=cv_scores.get)
+                min(cv_scores, key=cv_scores.__getitem__)
                 if cv_scores
                 else float(np.median(self.params.candidate_widths))
             )
@@ -517,7 +519,8 @@ class KernelDMV:
             # einsum, not @: these products are small, and multithreaded BLAS ran them
             # 10x slower when another process held a core (measured on 2 cores).
             total += np.einsum("ni,nj->ij", gy, weighted.reshape(len(gx), n_cols * nx))
-        return total.reshape(ny, n_cols, nx).transpose(1, 0, 2)
+        grids: np.ndarray = total.reshape(ny, n_cols, nx).transpose(1, 0, 2)
+        return grids
 
 
 def _axis_weights(

@@ -57,7 +57,8 @@ class BeamTrace:
 
     def hit_cells(self) -> np.ndarray:
         """Flat indices of end cells of beams with a return (may repeat)."""
-        return self.flat[self.is_end & self.inside & self.hit[:, None]]
+        cells: np.ndarray = self.flat[self.is_end & self.inside & self.hit[:, None]]
+        return cells
 
     def miss_cells(self, tolerance: float = 0.0) -> np.ndarray:
         """Flat indices of cells passed through (may repeat).
@@ -70,7 +71,8 @@ class BeamTrace:
         if tolerance > 0.0:
             limit = np.where(self.hit, self.ranges - tolerance, np.inf)
             keep &= self.along < limit[:, None]
-        return self.flat[keep]
+        cells: np.ndarray = self.flat[keep]
+        return cells
 
 
 def as_ranges(ranges: Sequence[float | None] | np.ndarray) -> np.ndarray:
@@ -179,12 +181,13 @@ class UniqueCells:
     def unique(self, idx: np.ndarray) -> np.ndarray:
         pos = np.arange(idx.size)
         self._scratch[idx] = pos
-        return idx[self._scratch[idx] == pos]
+        unique: np.ndarray = idx[self._scratch[idx] == pos]
+        return unique
 
     def without(self, idx: np.ndarray, remove: np.ndarray) -> np.ndarray:
         """``idx`` minus the cells in ``remove`` (both flat indices)."""
         self._flag[remove] = True
-        kept = idx[~self._flag[idx]]
+        kept: np.ndarray = idx[~self._flag[idx]]
         self._flag[remove] = False
         return kept
 

@@ -97,7 +97,8 @@ def fit_circle(points: np.ndarray) -> tuple[float, float, float, float] | None:
         return None
 
     def residual(c: np.ndarray) -> np.ndarray:
-        return np.hypot(q[:, 0] - c[0], q[:, 1] - c[1]) - c[2]
+        distance: np.ndarray = np.hypot(q[:, 0] - c[0], q[:, 1] - c[1]) - c[2]
+        return distance
 
     fit = least_squares(
         residual, np.array([sol[0], sol[1], math.sqrt(r2)]), loss="soft_l1", f_scale=0.01
@@ -123,7 +124,8 @@ def _closeness(q: np.ndarray, theta: np.ndarray, d0: float) -> np.ndarray:
     for coord in (q[:, :1] * c + q[:, 1:] * s, -q[:, :1] * s + q[:, 1:] * c):
         lo, hi = np.quantile(coord, [0.01, 0.99], axis=0)
         edge_dist.append(np.clip(np.minimum(coord - lo, hi - coord), 0.0, None))
-    return (1.0 / np.maximum(np.minimum(*edge_dist), d0)).sum(axis=0)
+    weight: np.ndarray = (1.0 / np.maximum(np.minimum(*edge_dist), d0)).sum(axis=0)
+    return weight
 
 
 def _best_orientation(q: np.ndarray, params: ShapeParams) -> float:
@@ -382,7 +384,8 @@ def split_circle(
         return None
     # Every point, thinned or not, goes with its smoothed neighbour's side.
     nearest = cKDTree(p).query(raw)[1]
-    return best[1][nearest]
+    sides: np.ndarray = best[1][nearest]
+    return sides
 
 
 def _try_split(
@@ -474,10 +477,10 @@ def refine_outline(
     if exclude_static:
         occ = occ & ~like.occupied
     half = side / 2.0
-    ix0, iy0 = like.world_to_cell(center_xy[0] - half, center_xy[1] - half)
-    ix1, iy1 = like.world_to_cell(center_xy[0] + half, center_xy[1] + half)
-    ix0, iy0 = max(int(ix0), 0), max(int(iy0), 0)
-    ix1, iy1 = min(int(ix1), like.width - 1), min(int(iy1), like.height - 1)
+    lo_x, lo_y = like.world_to_cell(center_xy[0] - half, center_xy[1] - half)
+    hi_x, hi_y = like.world_to_cell(center_xy[0] + half, center_xy[1] + half)
+    ix0, iy0 = max(int(lo_x), 0), max(int(lo_y), 0)
+    ix1, iy1 = min(int(hi_x), like.width - 1), min(int(hi_y), like.height - 1)
     if ix1 < ix0 or iy1 < iy0:
         return []
     patch = occ[iy0 : iy1 + 1, ix0 : ix1 + 1].astype(np.uint8) * 255

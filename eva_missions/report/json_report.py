@@ -5,22 +5,80 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, cast
 
-from eva_missions.context import MissionContext
+from eva_missions.context import Event, MissionContext, ReportSections
 from eva_missions.executive import RunResult
+from eva_missions.protocol import WorldInfo
 
 REPORT_VERSION = 1
+
+
+class Photo(TypedDict):
+    """A photo the run took: its file in the report directory, what and where."""
+
+    t: float
+    node: str | None
+    photo: str | None
+    target: Any  # the photographed target as the skill names it (an obstacle, a point)
+    pose: list[float] | None
+
+
+class GasCheck(TypedDict, total=False):
+    """A ``gas_check`` result, with where the robot was; the check's own keys (mean,
+    std, n, above, threshold) follow the event's detail."""
+
+    t: float
+    node: str | None
+    at: list[float] | None
+    unit: str
+    mean: float
+    std: float
+    n: int
+    above: bool
+    threshold: float
+
+
+class LogLine(TypedDict, total=False):
+    t: float
+    node: str | None
+    level: str
+    message: str
+
+
+class Report(ReportSections):
+    """``report.json``: what the executive knew of a run (REPORT_VERSION), and the
+    sections its skills added."""
+
+    version: int
+    mission: str
+    status: str
+    reason: str | None
+    cause: dict[str, Any] | None  # the ``last_failure`` that ended it
+    handled: dict[str, int]
+    outcome: Any  # the blackboard's ``outcome``, as the mission set it
+    sim_time_s: float
+    wall_time_s: float
+    final_pose: list[float]
+    distance_m: float
+    path: list[list[float]]  # [t, x, y, yaw] samples of the estimated pose
+    world: WorldInfo
+    params: dict[str, Any]
+    events: list[Event]
+    obstacles: list[dict[str, Any]]
+    photos: list[Photo]
+    gas_readings: list[GasCheck]
+    logs: list[LogLine]
 
 
 def build_report(
     mission: str,
     result: RunResult,
     ctx: MissionContext,
-    backend_info: dict[str, Any],
+    backend_info: WorldInfo,
     final_pose: tuple[float, float, float],
-    extra: dict[str, Any] | None = None,
-) -> dict[str, Any]:
+    extra: ReportSections | None = None,
+) -> Report:
     return {
         "version": REPORT_VERSION,
         "mission": mission,
@@ -46,11 +104,11 @@ def build_report(
     }
 
 
-def photos_of(events: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def photos_of(events: list[Event]) -> list[Photo]:
     """Every photo the run took (``photo`` events): file, target, pose, node, time.
 
     Point targets are here as well as obstacles, which also carry their ``photo``."""
-    photos = []
+    photos: list[Photo] = []
     for event in events:
         if event.get("type") == "photo":
             detail = event.get("detail") or {}
@@ -77,34 +135,34 @@ def gas_unit(ctx: MissionContext) -> str:
 
 
 def gas_readings_of(
-    events: list[dict[str, Any]], path: list[list[float]], unit: str = "%LEL"
-) -> list[dict[str, Any]]:
+    events: list[Event], path: list[list[float]], unit: str = "%LEL"
+) -> list[GasCheck]:
     """Every ``gas_check`` result (mean, std, n, above, threshold, in ``unit``) with where
     the robot was then: the estimated pose of the last path sample at or before it."""
-    readings = []
+    readings: list[GasCheck] = []
     for event in events:
         if event.get("type") != "gas_check":
             continue
         detail = dict(event.get("detail") or {})
-        readings.append(
-            {
-                "t": event.get("t"),
-                "node": event.get("node"),
-                "at": _pose_at(path, event.get("t")),
-                "unit": unit,
-                **detail,
-            }
-        )
+        reading = {
+            "t": event.get("t"),
+            "node": event.get("node"),
+            "at": _pose_at(path, event.get("t")),
+            "unit": unit,
+            **detail,
+        }
+        readings.append(cast(GasCheck, reading))  # the check's keys: the event's detail
     return readings
 
 
-def logs_of(events: list[dict[str, Any]], levels: tuple[str, ...] = ("warn", "error")) -> list:
+def logs_of(events: list[Event], levels: tuple[str, ...] = ("warn", "error")) -> list[LogLine]:
     """The mission's ``log`` lines at ``levels`` (warn and error): t, node, level, message."""
-    return [
+    lines = [
         {"t": e.get("t"), "node": e.get("node"), **(e.get("detail") or {})}
         for e in events
         if e.get("type") == "log" and (e.get("detail") or {}).get("level") in levels
     ]
+    return cast(list[LogLine], lines)  # level and message: the log event's detail
 
 
 def _pose_at(path: list[list[float]], t: Any) -> list[float] | None:
@@ -115,7 +173,7 @@ def _pose_at(path: list[list[float]], t: Any) -> list[float] | None:
     return [round(float(v), 3) for v in sample[1:3]]
 
 
-def write_report(directory: Path, report: dict[str, Any]) -> Path:
+def write_report(directory: Path, report: Report) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / "report.json"
     tmp = path.with_suffix(".tmp")
