@@ -26,7 +26,7 @@ from eva_missions.language.compiler import (
     contains_placeholder,
     contains_ref,
 )
-from eva_missions.language.errors import MissionError
+from eva_missions.language.errors import MissionError, Site
 from eva_missions.language.fields import literal_fields
 from eva_missions.language.values import Computed
 from eva_missions.language.yaml_loader import MapNode, Node, ScalarNode, SeqNode, load_yaml
@@ -489,16 +489,22 @@ def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behav
         compiler.error(file_node, f"includes nested too deeply (more than {MAX_INCLUDE_DEPTH} "
                                   "files; budget MAX_INCLUDE_DEPTH)")
         return None
-    doc = _load_included(compiler, path, file_node)
+    compiler.open_include(Site(file_node.file, file_node.line, file_node.col))
+    try:
+        doc = _load_included(compiler, path, file_node)
+    finally:
+        compiler.close_include()
     if doc is None:
         return None
     if not isinstance(doc, MapNode):
         compiler.error(file_node, f"included file '{file_node.value}' is not a mission mapping")
         return None
     compiler.include_stack.append(path)
+    compiler.open_include(Site(file_node.file, file_node.line, file_node.col))
     try:
         built = _build_included(compiler, doc, Path(path), subtree_name, with_node, body)
     finally:
+        compiler.close_include()
         compiler.include_stack.pop()
     origin = f"include {file_node.value}" + (f" subtree {subtree_name}" if subtree_name else "")
     return _labelled(built, origin)

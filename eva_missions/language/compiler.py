@@ -3,8 +3,10 @@
 The compiler walks the marked YAML tree once; every problem becomes a ``Diagnostic``
 (``FILE:LINE:COL: message``) and all of them are reported together, sorted by position.
 A node is a mapping with exactly one *type* key (a node type or a skill of the
-``Registry`` the compiler is handed, see :mod:`eva_missions.registry`) plus optional modifiers: ``name`` (a readable
-base name), ``on_failure`` (a failure policy) and, for ``use``/``include``, ``with``.
+``Registry`` the compiler is handed, see :mod:`eva_missions.registry`) plus optional
+modifiers: ``name`` (a readable base name), ``on_failure`` (a failure policy) and, for
+``use``/``include``, ``with``. A problem inside an included file is reported with the
+chain of includes that leads to it, starting in the file the user named.
 
 Names: ``$name`` that is a parameter (the subtree's own first, then its file's mission
 parameters) is substituted at compile time; any other ``$name`` is a ``Ref`` read from
@@ -19,7 +21,7 @@ from __future__ import annotations
 import difflib
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +31,7 @@ import yaml
 from eva_missions.context import RESERVED_NAMES
 from eva_missions.language import budgets
 from eva_missions.language.budgets import SizeMemo, reaches
-from eva_missions.language.errors import Diagnostic, MissionError
+from eva_missions.language.errors import Diagnostic, MissionError, Site
 from eva_missions.language.expressions import (
     Expression,
     ExpressionError,
@@ -49,7 +51,7 @@ from eva_missions.language.yaml_loader import (
     load_yaml,
     load_yaml_text,
 )
-from eva_missions.manifest import Arg, Manifest, check_value
+from eva_missions.manifest import REQUIRED, Arg, Manifest, check_value
 from eva_missions.registry import Registry, default_registry
 
 MISSION_KEYS = (
@@ -68,14 +70,6 @@ MAX_NODE_DEPTH = 120
 """Deepest nesting of nodes (through subtrees and includes) the compiler accepts."""
 MAX_INCLUDE_DEPTH = 16
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-
-
-class _Required:
-    def __repr__(self) -> str:
-        return "REQUIRED"
-
-
-REQUIRED: Any = _Required()
 
 
 class Placeholder(Ref):
@@ -152,9 +146,11 @@ class Compiler:
         self.params: dict[str, Any] = {}  # the current scope's parameter values
         self.unit: Unit | None = None
         self.known_vars: set[str] = set(BUILTIN_NAMES)
-        self.names_to_check: list[tuple[Node, str, str]] = []  # (where, name, "ref"|"expr")
+        # (where, name, "ref"|"expr", the include sites open when it was seen)
+        self.names_to_check: list[tuple[Node, str, str, tuple[Site, ...]]] = []
         self.outcome_sets: list[set[str]] = []  # custom outcomes written, per open state
         self.include_stack: list[Path] = []
+        self.include_sites: list[Site] = []  # the open includes' places, outermost first
         self.subtree_stack: list[tuple[Path, str]] = []
         self.used_subtrees: set[tuple[Path, str]] = set()
         self._names: dict[str, int] = {}
@@ -236,17 +232,38 @@ class Compiler:
         else:
             self.add_diagnostic(node.diagnostic(message))
 
-    def add_diagnostic(self, diagnostic: Diagnostic) -> None:
-        """Keep ``diagnostic`` unless MAX_DIAGNOSTICS are kept already (then count it)."""
+    def add_diagnostic(
+        self, diagnostic: Diagnostic, sites: tuple[Site, ...] | None = None
+    ) -> None:
+        """Keep ``diagnostic`` unless MAX_DIAGNOSTICS are kept already (then count it).
+
+        A problem inside an included file gets the include chain that leads to it
+        (``sites``: the includes open when it was found; default: those open now)."""
         if len(self.diagnostics) >= budgets.MAX_DIAGNOSTICS:
             self.dropped_diagnostics += 1
             return
+        chain = _chain_to(diagnostic.file, tuple(self.include_sites) if sites is None else sites)
+        if chain and not diagnostic.included_from:
+            diagnostic = diagnostic.with_chain(chain)
         self.diagnostics.append(diagnostic)
 
+    def open_include(self, site: Site) -> None:
+        """An ``include`` at ``site`` is being read and built (until ``close_include``)."""
+        self.include_sites.append(site)
+
+    def close_include(self) -> None:
+        self.include_sites.pop()
+
     def _sorted_diagnostics(self) -> list[Diagnostic]:
-        unique = [Diagnostic(d.file, d.line, d.col, _one_line(_cut(d.message)))
+        unique = [replace(d, message=_one_line(_cut(d.message)))
                   for d in dict.fromkeys(self.diagnostics)]
-        ordered = sorted(unique, key=lambda d: (d.file != self.file, d.file, d.line, d.col))
+
+        def place(d: Diagnostic) -> tuple[bool, str, int, int, str, int, int]:
+            first = d.origin
+            return (first.file != self.file, first.file, first.line, first.col,
+                    d.file, d.line, d.col)
+
+        ordered = sorted(unique, key=place)
         if self.dropped_diagnostics:
             ordered.append(Diagnostic(
                 self.file, 1, 1, f"{self.dropped_diagnostics} more problems not shown "
@@ -650,7 +667,7 @@ class Compiler:
             self.error(node, f"'{node.value}' is not a valid reference ($name or $name.field)")
             return None
         if ref.name not in self.params:
-            self.names_to_check.append((node, ref.name, "ref"))
+            self.names_to_check.append((node, ref.name, "ref", tuple(self.include_sites)))
             return ref
         value = self.params[ref.name]
         if isinstance(value, Placeholder):
@@ -686,20 +703,21 @@ class Compiler:
             if name in self.params:
                 bindings[name] = self.params[name]
             else:
-                self.names_to_check.append((node, name, "expr"))
+                self.names_to_check.append((node, name, "expr", tuple(self.include_sites)))
         return parsed, bindings
 
     def _check_names(self) -> None:
-        for node, name, how in self.names_to_check:
+        for node, name, how, sites in self.names_to_check:
             if name in self.known_vars:
                 continue
             if how == "ref":
-                self.error(node, f"'${name}' is not defined (not a parameter, subtree parameter, "
-                                 "for_each variable, skill output or set variable)")
+                message = (f"'${name}' is not defined (not a parameter, subtree parameter, "
+                           "for_each variable, skill output or set variable)")
+                self.add_diagnostic(node.diagnostic(message), sites)
             else:
                 message = (f"unknown name '{name}' in expression (not a parameter, "
                            "for_each variable, skill output, set variable or built-in)")
-                self.add_diagnostic(_at_name(node, name, message))
+                self.add_diagnostic(_at_name(node, name, message), sites)
 
     # -- subtrees and includes -------------------------------------------------------------------
     def build_in(
@@ -744,6 +762,17 @@ def _is_dollar(node: Node) -> bool:
 def _cut(message: str) -> str:
     limit = budgets.MAX_MESSAGE_CHARS
     return message if len(message) <= limit else message[: limit - 3] + "..."
+
+
+def _chain_to(file: str, sites: tuple[Site, ...]) -> tuple[Site, ...]:
+    """The includes that lead into ``file``: ``sites[j]`` is in the j-th file of the open
+    chain (the first in the file the user named), so a problem in a file that holds
+    ``sites[j]`` is reached through ``sites[:j]``, and one in none of them (the innermost
+    included file) through all of them."""
+    for j, site in enumerate(sites):
+        if site.file == file:
+            return sites[:j]
+    return sites
 
 
 def _library_env() -> list[Path]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 # C0 controls (tab and newline included: a diagnostic is one line), DEL, C1 controls, and
 # the bidirectional overrides that reorder what a terminal or editor shows ("Trojan source").
@@ -39,16 +39,49 @@ def _escape(match: re.Match[str]) -> str:
 
 
 @dataclass(frozen=True)
+class Site:
+    """A place in a file: where an ``include`` names the file a problem is in."""
+
+    file: str
+    line: int
+    col: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.col}"
+
+
+INCLUDED_HERE = "in the file included here: "
+
+
+@dataclass(frozen=True)
 class Diagnostic:
-    """One problem at one place: ``file`` name, 1-based ``line`` and ``col``, one-line text."""
+    """One problem at one place: ``file`` name, 1-based ``line`` and ``col``, one-line text.
+
+    ``included_from``: for a problem inside an included file, the ``include`` lines that
+    lead to it, starting in the file the user named. It is written first, as compilers
+    write "in file included from", so the line still starts with a place in the user's
+    file: ``a.yaml:4:16: in the file included here: b.yaml:3:5: message``.
+    """
 
     file: str
     line: int
     col: int
     message: str
+    included_from: tuple[Site, ...] = ()
+
+    @property
+    def origin(self) -> Site:
+        """Where the problem shows in the file the user named (its first place)."""
+        if self.included_from:
+            return self.included_from[0]
+        return Site(self.file, self.line, self.col)
+
+    def with_chain(self, sites: tuple[Site, ...]) -> Diagnostic:
+        return replace(self, included_from=sites)
 
     def __str__(self) -> str:
-        return printable(f"{self.file}:{self.line}:{self.col}: {self.message}")
+        chain = "".join(f"{site}: {INCLUDED_HERE}" for site in self.included_from)
+        return printable(f"{chain}{self.file}:{self.line}:{self.col}: {self.message}")
 
 
 class MissionError(Exception):
