@@ -65,6 +65,7 @@ class ReportSections(TypedDict, total=False):
     checkpoints: dict[str, list[Any]]  # follow_route: points "visited" and "skipped"
     gas: dict[str, Any]  # gas_survey, ir_scan: the gas map and its source estimate
     frames: list[dict[str, Any]]  # save_frames: every camera frame written
+    alarm: dict[str, Any]  # eva watch: the alarm a triggered mission answered
 
 
 class JournalWriteError(OSError):

@@ -12,11 +12,12 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import py_trees
+import zenoh
 from py_trees.common import Status
 
 from eva_missions import protocol
@@ -287,7 +288,7 @@ class Executive:
 
     def _watch_localisation(self) -> None:
         """Divergence of the pose estimate (from the particle spread) is an event, not hidden."""
-        localisation = self.backend.snapshot.get("localisation") or {}
+        localisation: Mapping[str, Any] = self.backend.snapshot.get("localisation") or {}
         diverged = bool(localisation.get("diverged"))
         if diverged != self._diverged:
             self._diverged = diverged
@@ -301,7 +302,7 @@ class Executive:
         for name, query, request in self.control.pending():
             self.handle_command(name, query, request)
 
-    def handle_command(self, name: str, query: Any, request: dict[str, Any]) -> None:
+    def handle_command(self, name: str, query: zenoh.Query, request: dict[str, Any]) -> None:
         """One operator command from the control plane (``eva watch`` forwards them too)."""
         assert self.control is not None
         control = self.control
@@ -325,7 +326,7 @@ class Executive:
             self._goto(query, request.get("goal"))
         # "heartbeat": the contact itself is all it says
 
-    def _goto(self, query: Any, goal: Any) -> None:
+    def _goto(self, query: zenoh.Query, goal: Any) -> None:
         assert self.control is not None
         if not isinstance(goal, list) or len(goal) not in (2, 3):
             self.control.refuse(query, "goal must be [x, y] or [x, y, yaw]")
@@ -335,8 +336,9 @@ class Executive:
         self.ctx.record("goto_received", None, goal=goal)
         self._reply(query, {"ok": True, "queued": len(queue)})
 
-    def _answer(self, query, request: dict[str, Any]) -> None:
-        operator = getattr(self.ctx, "operator", None)
+    def _answer(self, query: zenoh.Query, request: dict[str, Any]) -> None:
+        assert self.control is not None
+        operator = self.ctx.operator
         if operator is None:
             self.control.refuse(query, "this mission asks no questions")
             return
@@ -360,7 +362,7 @@ class Executive:
         self.ctx.record("operator_answer", None, qid=question.qid, text=request.get("text"))
         self._reply(query, {"ok": True, "qid": question.qid, "answer": question.answer})
 
-    def _reply(self, query: Any, answer: dict[str, Any]) -> None:
+    def _reply(self, query: zenoh.Query, answer: dict[str, Any]) -> None:
         """Answer an operator command, naming the mission that answered (a tool pointed at
         the wrong control endpoint then sees whose run it reached)."""
         assert self.control is not None

@@ -14,8 +14,11 @@ as it takes; after ``attempts`` failures in a row the robot is ``intervention_ne
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+from eva_missions.protocol import Snapshot
 
 DOCK_RADIUS_M = 0.3  # the simulator's and the dock action's own radius
 BACKOFF_S = 10.0  # first wait after a failure (backend seconds), doubled each time
@@ -24,11 +27,11 @@ BACKOFF_CAP_S = 300.0
 IDLE, DRIVE, CHARGE, HOME, WAIT = "idle", "driving", "charging", "home", "waiting"
 
 
-def at_dock(snapshot: dict[str, Any], dock: list[float] | None) -> bool:
+def at_dock(snapshot: Snapshot, dock: list[float] | None) -> bool:
     """The backend's pose estimate is on the dock."""
     if not dock:
         return False
-    pose = snapshot.get("pose", {})
+    pose: Mapping[str, Any] = snapshot.get("pose") or {}
     return math.hypot(float(pose.get("x", 1e9)) - dock[0], float(pose.get("y", 1e9)) - dock[1]) <= (
         DOCK_RADIUS_M
     )

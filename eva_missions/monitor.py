@@ -40,7 +40,7 @@ from eva_missions.protocol import Keys
 from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT
 from eva_missions.transport.liveliness import LivelinessWatch
 from eva_missions.transport.rpc import Inbox
-from eva_missions.transport.session import session_config, validate_endpoint
+from eva_missions.transport.session import open_config, session_config, validate_endpoint
 
 STATUS_STYLES = {"RUNNING": "bold yellow", "SUCCESS": "green", "FAILURE": "bold red"}
 MAX_ALARMS = 5
@@ -73,7 +73,7 @@ def open_tool_session(connect: str, mode: str = "peer") -> zenoh.Session:
     """
     config = session_config(connect=[connect], mode=mode)
     config.insert_json5("connect/retry", _FAST_RETRY)
-    return zenoh.open(config)
+    return open_config(config, [connect])
 
 
 def open_client_session(connect: str, give_up: Callable[[], bool]) -> zenoh.Session | None:
@@ -329,7 +329,8 @@ def _alarm_table(state: MonitorState) -> Table:
         table.add_column(column)
     for alarm in reversed(state.alarms.values()):  # newest first
         outcome = alarm.get("outcome")
-        style = {"confirmed": "red", "dismissed": "green", "failed": "bold red"}.get(outcome, "")
+        styles = {"confirmed": "red", "dismissed": "green", "failed": "bold red"}
+        style = styles.get(outcome, "") if isinstance(outcome, str) else ""
         table.add_row(
             Text(printable(alarm.get("detector", "?"))),
             _num(alarm.get("level"), ".1f"),
@@ -424,6 +425,9 @@ def monitor_command(
                     _live(feed, console, connect, duration)
             finally:
                 feed.close()
+    except zenoh.ZError as exc:  # a client session (--zenoh-config) that cannot link
+        print(f"eva monitor: {exc}", file=sys.stderr)
+        return 1
     except (KeyboardInterrupt, OSError):
         pass  # Ctrl-C is the other way to quit; OSError: the terminal went away
     return 0

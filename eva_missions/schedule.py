@@ -378,7 +378,9 @@ def _blackouts(node: Node | None, errors: _Errors) -> tuple[Blackout, ...]:
             errors.add(item, "a blackout is {from: 'HH:MM', to: 'HH:MM', weekdays: [...]}")
             continue
         _unknown(item, BLACKOUT_KEYS, "blackout", errors)
-        start, end = _clock(item.get("from"), errors), _clock(item.get("to"), errors)
+        # both are there (checked above)
+        start = _clock(item.get("from") or item, errors)
+        end = _clock(item.get("to") or item, errors)
         if start is not None and end is not None:
             if start == end:
                 errors.add(item, "a blackout's 'from' and 'to' must differ")

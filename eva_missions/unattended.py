@@ -19,7 +19,7 @@ import queue
 from contextlib import ExitStack
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from eva_missions import protocol
 from eva_missions.alarms import Alarm
@@ -30,11 +30,15 @@ from eva_missions.homing import CHARGE, DRIVE, HOME, IDLE, WAIT, Homing, at_dock
 from eva_missions.language.compiler import CompiledMission, compile_document, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.lockdown import SITE_LOCKDOWN, Lockdown, rule_fires, site_message_applies
+from eva_missions.protocol import Snapshot
 from eva_missions.runner import new_context
 from eva_missions.schedule import Schedule, Scheduler, iso, parse_time
 from eva_missions.transport.errors import TransportError
 from eva_missions.watch import ActiveRun, TriggeredMission, Watcher
 from eva_missions.watch_state import save_state
+
+if TYPE_CHECKING:
+    import zenoh
 
 HOME_MISSION = {
     "mission": "return_home",
@@ -219,7 +223,7 @@ class UnattendedWatcher(Watcher):
         busy = self.active or self.background or self.home_run or alarms_due
         if busy or self.homing.state in (DRIVE, CHARGE) or not self._site.empty():
             self._idle_step = False
-            return self.args.tick
+            return float(self.args.tick)
         dt = float(self.args.idle_tick)
         if self.homing.state == WAIT:
             dt = min(dt, self.homing.retry_at - self.backend.time)
@@ -227,7 +231,7 @@ class UnattendedWatcher(Watcher):
         if upcoming is not None:
             # land just past the occurrence: it is due at its time, not a step later
             dt = min(dt, (upcoming - self.now()).total_seconds() + 0.01)
-        dt = max(self.args.tick, dt)
+        dt = max(float(self.args.tick), dt)
         self._idle_step = dt > self.args.tick  # idle steps land on occurrences: plan each
         return dt
 
@@ -328,7 +332,7 @@ class UnattendedWatcher(Watcher):
             blockers["*"] = "busy: a round or the drive home is under way"
         elif self.homing.state == WAIT:
             blockers["*"] = "returning_home: retrying after a failure"
-        battery = float(self.backend.snapshot.get("battery", 1.0))
+        battery = _battery(self.backend.snapshot, 1.0)
         for rnd in self.schedule.rounds:
             if battery < rnd.battery_min:
                 blockers[rnd.name] = f"battery below {rnd.battery_min:.2f}: charging first"
@@ -451,10 +455,10 @@ class UnattendedWatcher(Watcher):
             self._home_verified()
         if self.dock_goal is not None:
             status = self.backend.goal_status(self.dock_goal)
-            state = (status or {}).get("status")
+            state = status["status"] if status is not None else None
             if status is None or state in protocol.TERMINAL_STATES:
                 self.dock_goal = None
-                full = float(snap.get("battery", 0.0)) >= h.charge_to - 0.01
+                full = _battery(snap, 0.0) >= h.charge_to - 0.01
                 if h.state == CHARGE and state == protocol.SUCCEEDED and on_dock:
                     self._home_verified()  # already full: the dock took it and said so
                 elif h.state == CHARGE:
@@ -465,7 +469,7 @@ class UnattendedWatcher(Watcher):
             if not on_dock:
                 self._event("left_dock")
                 h.go("left_dock", 1.0, self.backend.time)
-            elif float(snap.get("battery", 1.0)) < h.charge_to - 0.05:
+            elif _battery(snap, 1.0) < h.charge_to - 0.05:
                 self._send_dock()  # top up: the robot stays charged while it waits
 
     def _home_verified(self) -> None:
@@ -579,7 +583,7 @@ class UnattendedWatcher(Watcher):
                     query, f"eva watch: '{name}' is not possible now ({self._doing()})"
                 )
 
-    def _acknowledge(self, query: Any, request: dict[str, Any], by: str) -> None:
+    def _acknowledge(self, query: zenoh.Query, request: dict[str, Any], by: str) -> None:
         wanted = request.get("id")
         if wanted is not None and (isinstance(wanted, bool) or not isinstance(wanted, int)):
             self.control.refuse(query, "acknowledge: id must be an alert number")
@@ -641,9 +645,15 @@ class UnattendedWatcher(Watcher):
         return record
 
 
+def _battery(snapshot: Snapshot, default: float) -> float:
+    """The snapshot's battery level; ``default`` when it has none (no battery)."""
+    level = snapshot.get("battery")
+    return default if level is None else float(level)
+
+
 def _read_journal(path: Path) -> list[dict[str, Any]]:
     """The events of the earlier runs of this watch (a torn last line is dropped)."""
-    events = []
+    events: list[dict[str, Any]] = []
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
     except FileNotFoundError:

@@ -157,7 +157,7 @@ class Watcher:
 
     def _tick_dt(self) -> float:
         """Backend seconds to advance this tick."""
-        return self.args.tick
+        return float(self.args.tick)
 
     def _apply_commands(self) -> None:
         """Operator commands: cancel and status are the watcher's; the rest go to the
@@ -348,7 +348,9 @@ class Watcher:
         if self.active is not None:
             self.active.executive.halt()
             self._end_run(self.active, CANCELLED, "watch_ended")
-            self.active.alarm.record["outcome"] = self.active.alarm.record["outcome"] or "failed"
+            if self.active.alarm is not None:
+                record = self.active.alarm.record
+                record["outcome"] = record["outcome"] or "failed"
             self.active = None
         if self.background is not None and not self.background_done:
             self.background.executive.halt()
@@ -386,6 +388,7 @@ def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     try:
         with ExitStack() as stack:
             session, backend = connect_backend(args, report_dir, stack, "watch")
+            watcher: Watcher
             if unattended is not None:
                 from eva_missions.unattended import UnattendedWatcher
 

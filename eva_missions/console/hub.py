@@ -343,7 +343,8 @@ class Hub:
     def _on_event(self, view: RobotView, message: dict[str, Any]) -> None:
         """Journal events that the map shows: checkpoints, photos, goto outcomes."""
         kind, node = message.get("type"), str(message.get("node"))
-        detail = message.get("detail") if isinstance(message.get("detail"), dict) else {}
+        raw = message.get("detail")
+        detail: dict[str, Any] = raw if isinstance(raw, dict) else {}
         if kind in ("checkpoint_start", "checkpoint_reached", "checkpoint_skipped"):
             key = f"{node}#{detail.get('index')}"
             point = view.checkpoints.setdefault(key, {"node": node, "index": detail.get("index")})

@@ -168,7 +168,8 @@ def _token_of(scope: Scope, headers: dict[str, str]) -> str:
     if "x-eva-token" in headers:
         return headers["x-eva-token"].strip()
     query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-    return (query.get("token") or [""])[0]
+    tokens: list[str] = query.get("token") or [""]
+    return tokens[0]
 
 
 # -- the application --------------------------------------------------------------------------

@@ -30,7 +30,7 @@ import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, NoReturn
+from typing import TYPE_CHECKING, Any, ClassVar, NoReturn, Protocol
 
 import yaml
 from yaml.constructor import SafeConstructor
@@ -38,6 +38,7 @@ from yaml.events import (
     AliasEvent,
     CollectionEndEvent,
     CollectionStartEvent,
+    Event,
     MappingStartEvent,
     ScalarEvent,
     StreamEndEvent,
@@ -203,45 +204,49 @@ class _Anchored:
     height: int
 
 
-class _MissionLoader(yaml.SafeLoader):
-    """SafeLoader with depth checks in the scanner and a bounded iterative composer.
+class _Mark(Protocol):
+    """Where an event starts: PyYAML's ``yaml.Mark`` or libyaml's."""
 
-    The scanner checks matter because PyYAML looks ahead up to 1024 characters for a possible
-    simple key after every ``[``/``{`` at a cost linear in the open flow levels; cutting off at
-    :data:`MAX_DEPTH` keeps a 10 000-deep ``[[[[...`` at a few milliseconds.
-    """
+    line: int
+    column: int
 
-    def __init__(self, text: str, filename: str) -> None:
-        super().__init__(text)
+
+def _where(mark: _Mark | None) -> tuple[int, int]:
+    """1-based line and column of a mark (the parser marks every event it makes)."""
+    return (mark.line + 1, mark.column + 1) if mark is not None else (1, 1)
+
+
+if TYPE_CHECKING:  # the loaders it is mixed into are SafeConstructors
+    _ConstructorBase = SafeConstructor
+else:
+    _ConstructorBase = object
+
+
+class _Composer(_ConstructorBase):
+    """The bounded iterative composer, shared by the loader on PyYAML's Python parser and
+    the one on libyaml's C parser (the scanner hooks stay with the Python scanner)."""
+
+    _file: str
+    _anchors: dict[str, _Anchored]
+    _anchor_lines: dict[str, int]
+    _open_anchors: set[str]
+    _total: int
+
+    if TYPE_CHECKING:  # the parser and resolver of the loader it is mixed into
+        def get_event(self) -> Event: ...
+        def peek_event(self) -> Event: ...
+        def check_event(self, *choices: Any) -> bool: ...
+        def resolve(self, kind: type[yaml.Node], value: str, implicit: Any) -> str: ...
+
+    def _init_composer(self, filename: str) -> None:
         self._file = filename
-        self._anchors: dict[str, _Anchored] = {}
-        self._anchor_lines: dict[str, int] = {}
-        self._open_anchors: set[str] = set()
+        self._anchors = {}
+        self._anchor_lines = {}
+        self._open_anchors = set()
         self._total = 0
 
-    # -- scanner hooks (block indentation levels + flow levels never exceed node depth)
-
-    def fetch_flow_collection_start(self, token_class: type) -> None:
-        mark = self.get_mark()
-        super().fetch_flow_collection_start(token_class)
-        self._check_scan_depth(mark)
-
-    def add_indent(self, column: int) -> bool:
-        added = super().add_indent(column)
-        if added:
-            # The new block collection starts at ``column`` of the current line (its first
-            # key or '-'), not at the ':' being scanned.
-            self._check_scan_depth(yaml.Mark(self.name, self.index, self.line, column, None, None))
-        return added
-
-    def _check_scan_depth(self, mark: yaml.Mark) -> None:
-        if self.flow_level + len(self.indents) > MAX_DEPTH:
-            self._fail(mark, f"nesting too deep (more than {MAX_DEPTH} levels)")
-
-    # -- composition
-
-    def _fail(self, mark: yaml.Mark, message: str) -> NoReturn:
-        raise MissionError.at(self._file, mark.line + 1, mark.column + 1, message)
+    def _fail(self, mark: _Mark | None, message: str) -> NoReturn:
+        raise MissionError.at(self._file, *_where(mark), message)
 
     def compose_mission(self) -> Node:
         """Compose the stream's single document into our node tree."""
@@ -301,8 +306,7 @@ class _MissionLoader(yaml.SafeLoader):
         stack.append(_Frame(event, is_map))
 
     def _close_collection(self, frame: _Frame) -> tuple[Node, int, int]:
-        mark = frame.start.start_mark
-        line, col = mark.line + 1, mark.column + 1
+        line, col = _where(frame.start.start_mark)
         node: Node
         if frame.is_map:
             node = MapNode(self._file, line, col, tuple(zip(frame.keys, frame.items, strict=True)))
@@ -342,7 +346,7 @@ class _MissionLoader(yaml.SafeLoader):
                 self._fail(
                     event.start_mark, f"duplicate anchor '&{anchor}' (first at line {first})"
                 )
-            self._anchor_lines[anchor] = event.start_mark.line + 1
+            self._anchor_lines[anchor] = _where(event.start_mark)[0]
 
     def _scalar(self, event: ScalarEvent, is_key: bool) -> ScalarNode:
         mark = event.start_mark
@@ -353,7 +357,7 @@ class _MissionLoader(yaml.SafeLoader):
                 self._fail(mark, "merge keys '<<' are not supported")
         else:
             value = self._typed_value(event)
-        return ScalarNode(self._file, mark.line + 1, mark.column + 1, value, event.value, plain)
+        return ScalarNode(self._file, *_where(mark), value, event.value, plain)
 
     def _typed_value(self, event: ScalarEvent) -> Scalar:
         tag = self.resolve(yaml.ScalarNode, event.value, event.implicit)
@@ -364,14 +368,14 @@ class _MissionLoader(yaml.SafeLoader):
             self._fail(
                 event.start_mark, f"number too long (more than {MAX_NUMBER_CHARS} characters)"
             )
-        node = yaml.ScalarNode(tag, event.value, event.start_mark, event.end_mark)
-        return construct(self, node)
+        # (no marks: the constructors of these four tags read none)
+        return construct(self, yaml.ScalarNode(tag, event.value))
 
     def _alias(self, event: AliasEvent, depth: int) -> tuple[Node, int, int]:
         name = event.anchor
         if name in self._open_anchors:
             self._fail(event.start_mark, f"recursive alias '*{name}'")
-        anchored = self._anchors.get(name)
+        anchored = self._anchors.get(name) if name is not None else None
         if anchored is None:
             self._fail(event.start_mark, f"undefined alias '*{name}'")
         if depth + anchored.height - 1 > MAX_DEPTH:
@@ -379,7 +383,7 @@ class _MissionLoader(yaml.SafeLoader):
         self._count(anchored.size, event.start_mark, via_alias=True)
         return anchored.node, anchored.size, anchored.height
 
-    def _count(self, nodes: int, mark: yaml.Mark, via_alias: bool) -> None:
+    def _count(self, nodes: int, mark: _Mark | None, via_alias: bool) -> None:
         self._total += nodes
         if self._total > MAX_NODES:
             if via_alias:
@@ -387,12 +391,46 @@ class _MissionLoader(yaml.SafeLoader):
             self._fail(mark, f"document too large (more than {MAX_NODES} nodes)")
 
 
+
+class _MissionLoader(_Composer, yaml.SafeLoader):
+    """SafeLoader with depth checks in the scanner and a bounded iterative composer.
+
+    The scanner checks matter because PyYAML looks ahead up to 1024 characters for a possible
+    simple key after every ``[``/``{`` at a cost linear in the open flow levels; cutting off at
+    :data:`MAX_DEPTH` keeps a 10 000-deep ``[[[[...`` at a few milliseconds.
+    """
+
+    def __init__(self, text: str, filename: str) -> None:
+        super().__init__(text)
+        self._init_composer(filename)
+
+    # -- scanner hooks (block indentation levels + flow levels never exceed node depth)
+
+    def fetch_flow_collection_start(self, token_class: type) -> None:
+        mark = self.get_mark()
+        super().fetch_flow_collection_start(token_class)
+        self._check_scan_depth(mark)
+
+    def add_indent(self, column: int) -> bool:
+        added = super().add_indent(column)
+        if added:
+            # The new block collection starts at ``column`` of the current line (its first
+            # key or '-'), not at the ':' being scanned.
+            self._check_scan_depth(yaml.Mark(self.name, self.index, self.line, column, None, 0))
+        return added
+
+    def _check_scan_depth(self, mark: yaml.Mark) -> None:
+        if self.flow_level + len(self.indents) > MAX_DEPTH:
+            self._fail(mark, f"nesting too deep (more than {MAX_DEPTH} levels)")
+
+
 # --------------------------------------------------------------------------- entry points
 
 
+_FastMissionLoader: type[_CMissionLoader] | None = None
 if hasattr(yaml, "CSafeLoader"):
 
-    class _FastMissionLoader(yaml.CSafeLoader):  # type: ignore[misc, valid-type]
+    class _CMissionLoader(_Composer, yaml.CSafeLoader):
         """The same composer on libyaml's C parser, about ten times faster than PyYAML's
         pure-Python scanner. Used only for documents it composes without any fault: a
         document with any problem is loaded again by ``_MissionLoader``, so every
@@ -400,21 +438,9 @@ if hasattr(yaml, "CSafeLoader"):
 
         def __init__(self, text: str, filename: str) -> None:
             super().__init__(text)
-            self._file = filename
-            self._anchors = {}
-            self._anchor_lines = {}
-            self._open_anchors = set()
-            self._total = 0
+            self._init_composer(filename)
 
-    # The composer's methods, shared (the scanner hooks stay with the Python scanner).
-    for _name, _member in vars(_MissionLoader).items():
-        composer = _name == "compose_mission" or (
-            _name.startswith("_") and not _name.startswith("__")
-        )
-        if composer and callable(_member) and _name != "_check_scan_depth":
-            setattr(_FastMissionLoader, _name, _member)
-else:  # pragma: no cover - PyYAML built without libyaml
-    _FastMissionLoader = None
+    _FastMissionLoader = _CMissionLoader
 
 
 def _fast_compose(text: str, filename: str) -> Node | None:
