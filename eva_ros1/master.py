@@ -6,6 +6,7 @@ import http.client
 import threading
 import xmlrpc.client
 from collections.abc import Callable
+from typing import Any
 
 CALL_TIMEOUT_S = 0.5
 
@@ -15,7 +16,9 @@ class _TimeoutTransport(xmlrpc.client.Transport):
         super().__init__()
         self._timeout_s = timeout_s
 
-    def make_connection(self, host: str) -> http.client.HTTPConnection:
+    def make_connection(
+        self, host: tuple[str, dict[str, str]] | str
+    ) -> http.client.HTTPConnection:
         connection = super().make_connection(host)
         connection.timeout = self._timeout_s
         return connection
@@ -25,7 +28,8 @@ def master_reachable(uri: str, caller: str = "/eva", timeout_s: float = CALL_TIM
     """Whether the ROS master at ``uri`` answers ``getPid`` within ``timeout_s``."""
     proxy = xmlrpc.client.ServerProxy(uri, transport=_TimeoutTransport(timeout_s))
     try:
-        code, _, _ = proxy.getPid(caller)
+        answer: Any = proxy.getPid(caller)  # [code, status message, pid]; ValueError if not
+        code, _, _ = answer
         return code == 1
     except (OSError, xmlrpc.client.Error, http.client.HTTPException, ValueError):
         return False

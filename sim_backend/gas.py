@@ -35,6 +35,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 FAULT_TYPES = ("stuck", "spike", "dropout")
 GAS_MODELS = ("cone", "filament")
@@ -139,7 +140,7 @@ class GasLeak:
         r2 = self.r0**2 + self.growth * REF_DISTANCE / speed
         return self.strength * 2 * math.pi * r2 * speed / self.release_rate
 
-    def mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def mean(self, x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
         """The cone, noise-free, at map points (vectorised): 100 (s - d) / s, 0 beyond s."""
         d = np.hypot(
             np.asarray(x, dtype=float) - self.center[0], np.asarray(y, dtype=float) - self.center[1]
@@ -198,7 +199,7 @@ class FilamentPlume:
                 self.age[keep],
             )
 
-    def concentration(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def concentration(self, x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
         """Instantaneous concentration at map points (the sum of the Gaussian puffs)."""
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         shape = np.broadcast(x, y).shape
@@ -261,12 +262,12 @@ class GasField:
         for plume in self.plumes.values():
             plume.advance_to(self.t)
 
-    def leak_mean(self, index: int, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def leak_mean(self, index: int, x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
         """Leak ``index``'s noise-free concentration now (the cone, or the puffs)."""
         plume = self.plumes.get(index)
         return plume.concentration(x, y) if plume is not None else self.leaks[index].mean(x, y)
 
-    def mean(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def mean(self, x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
         """Noise-free concentration at map points now (vectorised; the ground truth)."""
         total = np.zeros(np.broadcast(np.asarray(x), np.asarray(y)).shape)
         for i in range(len(self.leaks)):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from eva_missions.gridmap import FREE, GridMap
 
@@ -118,7 +119,7 @@ def _colour(value: Sequence[int]) -> tuple[int, int, int]:
         raise ValueError(f"obstacle color must be three integers 0..255, got {value!r}") from None
     if len(rgb) != 3 or not all(0 <= v <= 255 for v in rgb):
         raise ValueError(f"obstacle color must be three integers 0..255, got {value!r}")
-    return rgb  # type: ignore[return-value]
+    return (rgb[0], rgb[1], rgb[2])
 
 
 # --------------------------------------------------------------------------- rays
@@ -166,15 +167,7 @@ def _slab(origin: Arr, direction: Arr, half: Arr) -> tuple[np.ndarray, np.ndarra
     return np.minimum(t1, t2), np.maximum(t1, t2)
 
 
-def ray_circle(
-    ox: np.ndarray,
-    oy: np.ndarray,
-    dx: np.ndarray,
-    dy: np.ndarray,
-    cx: np.ndarray,
-    cy: np.ndarray,
-    r: np.ndarray,
-) -> np.ndarray:
+def ray_circle(ox: Arr, oy: Arr, dx: Arr, dy: Arr, cx: Arr, cy: Arr, r: Arr) -> np.ndarray:
     """Distance along unit rays ``o + t d`` to circles, all broadcast.
 
     Returns ``t >= 0`` of the first hit, ``0`` for a ray starting inside a circle and
@@ -323,13 +316,15 @@ class ObstacleSet:
         return np.clip(np.abs(nx * dx + ny * dy), 0.0, 1.0)
 
     @staticmethod
-    def _rays(ox: Arr, oy: Arr, dx: np.ndarray, dy: np.ndarray) -> tuple:
+    def _rays(
+        ox: Arr, oy: Arr, dx: np.ndarray, dy: np.ndarray
+    ) -> tuple[Arr, Arr, np.ndarray, np.ndarray]:
         """Rays as ``(1, R)`` rows against ``(M, 1)`` obstacle columns: numpy's inner
         loops then run along the long ray axis, not the short obstacle one."""
         ox, oy = (np.ravel(v)[None, :] if np.ndim(v) else float(v) for v in (ox, oy))
         return ox, oy, np.ravel(dx)[None, :], np.ravel(dy)[None, :]
 
-    def reachable(self, x: np.ndarray, y: np.ndarray, reach: float) -> ObstacleSet:
+    def reachable(self, x: Arr, y: Arr, reach: float) -> ObstacleSet:
         """The obstacles that some point ``(x[i], y[i])`` has within ``reach`` (subsets
         are cached, so asking again from nearby is cheap)."""
         if not self.obstacles:
@@ -372,10 +367,11 @@ def ray_obstacles(
     ``ox, oy, angles`` broadcast to ``R`` rays; returns an ``(R, len(obstacles))`` array
     (``inf`` = miss, ``0`` = origin inside).
     """
-    ox, oy, angles = np.broadcast_arrays(ox, oy, angles)
-    if ox.size and np.all(ox == ox.flat[0]) and np.all(oy == oy.flat[0]):
-        ox, oy = float(ox.flat[0]), float(oy.flat[0])  # one origin: the cheap case
-    return ObstacleSet(obstacles).distances(ox, oy, angles)
+    bx, by, angles = np.broadcast_arrays(ox, oy, angles)
+    if bx.size and np.all(bx == bx.flat[0]) and np.all(by == by.flat[0]):
+        # one origin: the cheap case
+        return ObstacleSet(obstacles).distances(float(bx.flat[0]), float(by.flat[0]), angles)
+    return ObstacleSet(obstacles).distances(bx, by, angles)
 
 
 # --------------------------------------------------------------------------- raster
@@ -407,14 +403,14 @@ def _draw(canvas: np.ndarray, static: GridMap, ob: Obstacle) -> None:
     """Draw one obstacle into ``canvas`` (rows = iy): filled area plus its outline."""
     scale = (1 << _SHIFT) / static.resolution
 
-    def to_px(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def to_px(x: npt.ArrayLike, y: npt.ArrayLike) -> np.ndarray:
         # cv2 pixel (i, j) has its centre at integer coordinates: shift by half a cell.
         px = (np.asarray(x) - static.origin[0]) * scale - (1 << (_SHIFT - 1))
         py = (np.asarray(y) - static.origin[1]) * scale - (1 << (_SHIFT - 1))
         return np.round(np.stack([px, py], axis=-1)).astype(np.int32)
 
     if ob.shape == "box":
-        pts = to_px(*ob.corners().T).reshape(1, -1, 2)
+        pts = [to_px(*ob.corners().T).reshape(-1, 2)]  # one polygon
         cv2.fillPoly(canvas, pts, 1, lineType=cv2.LINE_8, shift=_SHIFT)
         cv2.polylines(canvas, pts, True, 1, thickness=1, lineType=cv2.LINE_4, shift=_SHIFT)
     else:

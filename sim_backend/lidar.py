@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,7 @@ Pose = Sequence[float]  # (x, y, yaw) in map coordinates
 # constant Gaussian noise, nothing else; unit tests pin it. ``high``: the study's
 # high-accuracy setting. ``standard``: the LDS-01 of the datasheet with the error sources
 # of a real triangulation scanner (docs/simulator.md gives each value's source).
-_PRESETS: dict[str, dict[str, float]] = {
+_PRESETS: dict[str, dict[str, Any]] = {
     "ideal": {"grid_cell": 0.05, "range_resolution": 0.015, "noise_std": 0.01},
     "high": {"grid_cell": 0.02, "range_resolution": 0.005, "noise_std": 0.004},
     "standard": {
@@ -158,7 +159,7 @@ class LidarConfig:
                 f"unknown lidar setting(s) {unknown}; known: ['preset'] + {sorted(known)}"
             )
         base = cls.preset(str(data["preset"])) if "preset" in data else cls()
-        overrides = {k: v for k, v in data.items() if k != "preset"}
+        overrides: dict[str, Any] = {k: v for k, v in data.items() if k != "preset"}
         if isinstance(overrides.get("beams"), float) and float(overrides["beams"]).is_integer():
             overrides["beams"] = int(overrides["beams"])  # YAML "360.0" is still 360 beams
         return replace(base, **overrides)
@@ -198,6 +199,11 @@ class LidarConfig:
     @property
     def angle_increment(self) -> float:
         return 2 * math.pi / self.beams
+
+
+def _take(values: np.ndarray | float, index: np.ndarray | slice) -> np.ndarray | float:
+    """``values[index]``; a scalar (one origin shared by every ray) stays as it is."""
+    return values if np.ndim(values) == 0 else np.asarray(values)[index]
 
 
 class GridCaster:
@@ -284,17 +290,17 @@ class GridCaster:
             if self._solid[iy * self._cols + ix]:
                 return np.zeros(dx.size), np.zeros(dx.size, dtype=bool)
             return self._march(gx, gy, dx, dy, max_range)
-        ox, oy, dx, dy = (np.ravel(a) for a in np.broadcast_arrays(ox, oy, dx, dy))
-        gx, gy = (ox - x0) / res + pad, (oy - y0) / res + pad  # padded-grid cell units
-        ix = np.clip(gx, 0, self._cols - 1).astype(np.intp)
-        iy = np.clip(gy, 0, self._rows - 1).astype(np.intp)
-        free = np.flatnonzero(~self._solid[iy * self._cols + ix])
+        rx, ry, dx, dy = (np.ravel(a) for a in np.broadcast_arrays(ox, oy, dx, dy))
+        ax, ay = (rx - x0) / res + pad, (ry - y0) / res + pad  # padded-grid cell units
+        cols = np.clip(ax, 0, self._cols - 1).astype(np.intp)
+        rows = np.clip(ay, 0, self._rows - 1).astype(np.intp)
+        free = np.flatnonzero(~self._solid[rows * self._cols + cols])
         if free.size == dx.size:
-            return self._march(gx, gy, dx, dy, max_range)
+            return self._march(ax, ay, dx, dy, max_range)
         dist, y_face = np.zeros(dx.size), np.zeros(dx.size, dtype=bool)
         if free.size:
             dist[free], y_face[free] = self._march(
-                gx[free], gy[free], dx[free], dy[free], max_range
+                ax[free], ay[free], dx[free], dy[free], max_range
             )
         return dist, y_face
 
@@ -314,8 +320,9 @@ class GridCaster:
             if not todo.size:
                 break
             start, stop = stop, min(stop + self.WINDOW, max_range)
-            g = (gx, gy) if np.ndim(gx) == 0 else (gx[todo], gy[todo])
-            dist[todo], y_face[todo] = self._chunked(*g, dx[todo], dy[todo], start, stop)
+            dist[todo], y_face[todo] = self._chunked(
+                _take(gx, todo), _take(gy, todo), dx[todo], dy[todo], start, stop
+            )
         return dist, y_face
 
     def _chunked(
@@ -334,7 +341,8 @@ class GridCaster:
             return self._window(gx, gy, dx, dy, start, stop, n_steps)
         parts = [
             self._window(
-                *((gx, gy) if np.ndim(gx) == 0 else (gx[i : i + chunk], gy[i : i + chunk])),
+                _take(gx, slice(i, i + chunk)),
+                _take(gy, slice(i, i + chunk)),
                 dx[i : i + chunk],
                 dy[i : i + chunk],
                 start,

@@ -145,6 +145,8 @@ def plan(
             return None
         if found is not None and (whole or not _touches_edge(found, rows, cols, costmap)):
             break
+    if found is None:  # no window at all (the whole search box always decides)
+        return None
     cells = found  # (row, col) in map cells
     xs, ys = costmap.map.cell_to_world(cells[:, 1], cells[:, 0])
     pts = np.column_stack([xs, ys])
@@ -214,7 +216,7 @@ def _coarse_band(
     padded[:h, :w] = np.minimum(sub, LETHAL)
     blocks = padded.reshape(hc, k, wc, k)
     open_cells = blocks < LETHAL
-    passable = open_cells.any(axis=(1, 3))
+    passable = np.asarray(open_cells.any(axis=(1, 3)))
     coarse_cost = np.where(open_cells, blocks, 0).sum(axis=(1, 3)) / np.maximum(
         open_cells.sum(axis=(1, 3)), 1
     )

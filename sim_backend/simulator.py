@@ -90,7 +90,8 @@ class Simulation:
         self._teleop_at = -math.inf
         self.last_gas: float | None = None
         self.last_gas_t: float | None = None
-        self.estimated_pose = tuple(world.start)
+        x, y, yaw = world.start
+        self.estimated_pose = (float(x), float(y), float(yaw))
         self.pose_cov = np.diag([1e-4, 1e-4, 1e-4])
         self.outbox: list[tuple[str, dict[str, Any]]] = []
         self.truth: list[list[float]] = []
@@ -226,7 +227,9 @@ class Simulation:
             "ranges": ranges,
         }
 
-    def _localise(self, odom: tuple[float, float, float], scan: dict[str, Any] | None) -> None:
+    def _localise(
+        self, odom: np.ndarray | tuple[float, float, float], scan: dict[str, Any] | None
+    ) -> None:
         if scan is None:
             self.localisation.update(odom, None, 0.0, 0.0, 0.0)
         else:

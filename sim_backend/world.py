@@ -305,9 +305,10 @@ def _detector(value: Any, index: int, fail) -> GasDetector:
         spec = value["fault"]
         if not isinstance(spec, dict) or set(spec) - {"type", "at", "duration", "value"}:
             raise fail(f"{what}.fault must be a mapping with type, at, duration, value")
+        kind: Any = spec.get("type")  # user input: Fault says what is wrong with it
         try:
             fault = Fault(
-                type=spec.get("type"),
+                type=kind,
                 at=_number(spec.get("at", 0.0), f"{what}.fault.at", fail),
                 duration=_number(spec.get("duration", 1e9), f"{what}.fault.duration", fail),
                 value=None

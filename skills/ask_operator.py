@@ -23,6 +23,9 @@ def _word(value: object) -> str:
 
 
 class AskOperator(Skill):
+    # The open question kept while suspended: (qid, when it was held, its deadline).
+    _held: tuple[str, float, float] | None
+
     @staticmethod
     def check_args(args: dict[str, object]) -> tuple[str, str] | None:
         """At validation: ``(argument, problem)`` when the default is not one of the options.
