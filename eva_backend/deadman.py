@@ -36,7 +36,7 @@ class ExecutiveDeadman:
         self._lease_s = lease_s
         self._lockstep = lockstep
         self._events: queue.Queue[tuple[str, bool]] = queue.Queue()
-        self._subscriber: object | None = None
+        self._subscriber: zenoh.Subscriber[None] | None = None
         self._alive: set[str] = set()
         self._heard: dict[str, float] = {}
         self._reported: set[str] = set()
@@ -52,7 +52,7 @@ class ExecutiveDeadman:
 
     def close(self) -> None:
         if self._subscriber is not None:
-            self._subscriber.undeclare()  # type: ignore[attr-defined]
+            self._subscriber.undeclare()
             self._subscriber = None
 
     def heard(self, owner: object) -> None:

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -115,14 +116,14 @@ class GasLeak:
         if unknown:
             allowed = ["center", "spread", "noise", *PLUME_KEYS]
             raise ValueError(f"unknown key(s) {unknown}; allowed: {allowed}")
-        kwargs = dict(data)
+        kwargs: dict[str, Any] = dict(data)
         if "wind" in kwargs and not isinstance(kwargs["wind"], (list, tuple)):
             raise ValueError(f"wind must be [vx, vy] in m/s, got {kwargs['wind']!r}")
         for key, value in kwargs.items():
             if key not in ("center", "model", "wind") and value is not None:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ValueError(f"{key} must be a number, got {value!r}")
-        return cls(**kwargs)  # type: ignore[arg-type]
+        return cls(**kwargs)
 
     @property
     def time_constants(self) -> tuple[float, float]:
@@ -350,7 +351,8 @@ class Fault:
         for key in ("type", "at"):
             if key not in data:
                 raise ValueError(f"fault needs '{key}'")
-        return cls(**data)  # type: ignore[arg-type]
+        given: dict[str, Any] = dict(data)  # each field is checked by validate_fault
+        return cls(**given)
 
 
 def validate_fault(fault: Fault) -> None:
@@ -412,7 +414,8 @@ class GasDetector:
             if fault.type == "dropout":
                 return None
             if fault.type == "spike":
-                return float(fault.value)  # type: ignore[arg-type]
+                assert fault.value is not None  # validate_fault: a spike has its value
+                return float(fault.value)
             if self._held is None:
                 self._held = fault.value if fault.value is not None else self._last
                 if self._held is None:

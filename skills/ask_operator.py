@@ -12,6 +12,7 @@ from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.nodes.base import ensure_operator
+from eva_missions.operator import OperatorChannel
 from skills.base import Skill
 
 
@@ -102,8 +103,8 @@ class AskOperator(Skill):
             ensure_operator(self.ctx).close(self.qid, None, "cancelled")
 
 
-def _open_ids(channel: object) -> set[str]:
-    return {q.qid for q in channel.questions()}  # type: ignore[attr-defined]
+def _open_ids(channel: OperatorChannel) -> set[str]:
+    return {q.qid for q in channel.questions()}
 
 
 AskOperator.manifest = Manifest(
