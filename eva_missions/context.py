@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, MutableMapping
 from pathlib import Path
 from typing import IO, Any, TypedDict
 
@@ -83,7 +83,7 @@ class MissionContext:
         self.backend = backend
         self.report_dir = report_dir
         self.params: dict[str, Any] = dict(params or {})
-        self.blackboard: dict[str, Any] = {}
+        self.blackboard: MutableMapping[str, Any] = {}
         self.events: list[Event] = []
         self.feedback: dict[str, dict[str, Any]] = {}  # node name -> latest feedback
         self.active_skill: str | None = None
