@@ -28,7 +28,7 @@ not declared is answered with reason ``unsupported`` and never waited for. Names
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any
 
 from eva_backend.messages import (
     BatteryState,
@@ -85,7 +85,8 @@ class Driver(ABC):
     """One robot. Subclasses implement the abstract methods and those of their
     capabilities; the defaults say "not available"."""
 
-    capabilities: ClassVar[frozenset[str]] = frozenset()
+    # (a class attribute; a driver may set its own per instance, as the simulator's does)
+    capabilities: frozenset[str] = frozenset()
     # What the executive dead-man does when the owning executive disappears: ``stop``
     # (cancel its goals, the robot halts) or ``finish_goal`` (let the running goal end).
     deadman_policy: str = "stop"

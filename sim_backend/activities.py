@@ -92,7 +92,7 @@ class Navigate(Activity):
         if nav.status in ("failed", "canceled"):
             reason = nav.reason or "unreachable"
             return Progress((0.0, 0.0), protocol.ABORTED, feedback, {"reason": reason})
-        return Progress(tuple(nav.cmd), protocol.EXECUTING, feedback)
+        return Progress(nav.cmd, protocol.EXECUTING, feedback)
 
     def cancel(self, sim: Simulation) -> None:
         sim.navigator.cancel()
@@ -117,7 +117,7 @@ class Recovery(Activity):
             return Progress((0.0, 0.0), protocol.SUCCEEDED, {}, {"kind": self.goal["kind"]})
         if nav.status in ("failed", "canceled"):
             return Progress((0.0, 0.0), protocol.ABORTED, {}, {"reason": nav.reason or "blocked"})
-        return Progress(tuple(nav.cmd), protocol.EXECUTING, {"phase": nav.phase})
+        return Progress(nav.cmd, protocol.EXECUTING, {"phase": nav.phase})
 
     def cancel(self, sim: Simulation) -> None:
         sim.navigator.cancel()
@@ -215,6 +215,9 @@ class Circle(Activity):
     K_RADIAL = 3.0  # 1/m inside atan: heading bias per radial error
     K_HEADING = 2.0  # 1/s
     STALL_S = 10.0
+    mark_phi: float  # swept angle at the last sign of progress (set by _begin_direction)
+    progress_t: float
+    r_track: float  # the radius being tracked now
 
     def start(self, sim: Simulation) -> str | None:
         center = self.goal.get("center")
@@ -253,7 +256,7 @@ class Circle(Activity):
         radius = self._clear_radius(sim, theta)
         cmd = self._track(pose, theta, radius) if radius is not None else None
         stalled = sim.t - self.progress_t > self.STALL_S
-        if cmd is None or stalled or self._motion_collides(sim, pose, cmd):
+        if radius is None or cmd is None or stalled or self._motion_collides(sim, pose, cmd):
             return self._blocked(sim, theta)
         if abs(radius - self.radius) > 1e-6 and abs(self.r_track - self.radius) <= 1e-6:
             self.avoided += 1  # a detour starts: the nominal circle runs into something

@@ -100,7 +100,8 @@ class Costmap:
     # -- queries -------------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, int]:
-        return self.static_obstacle.shape  # type: ignore[return-value]
+        rows, cols = self.static_obstacle.shape
+        return (int(rows), int(cols))
 
     @property
     def obstacle(self) -> np.ndarray:
@@ -369,7 +370,7 @@ def _edge_distance(obstacle: np.ndarray, resolution: float, pad: bool) -> np.nda
     ``pad`` surrounds the grid with obstacles (off the map is solid). Without padding,
     a grid with no obstacle at all gets +inf everywhere.
     """
-    src = (~obstacle).astype(np.uint8)
+    src: np.ndarray = (~obstacle).astype(np.uint8)
     if pad:
         src = cv2.copyMakeBorder(src, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
     elif not obstacle.any():

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 import json
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class _SimGoal(MotionGoal):
 
 
 class SimDriver(Driver):
-    capabilities: ClassVar[frozenset[str]] = frozenset(CAPABILITIES)
+    capabilities = frozenset(CAPABILITIES)
 
     def __init__(
         self,
@@ -107,9 +107,9 @@ class SimDriver(Driver):
         world = self.sim.world
         return RobotInfo(
             world=world.name,
-            start=tuple(world.start),
-            dock=tuple(world.dock) if world.dock else None,
-            gas_detectors=tuple(Detector(d.id, tuple(d.position)) for d in world.gas_detectors),
+            start=world.start,
+            dock=world.dock or None,
+            gas_detectors=tuple(Detector(d.id, d.position) for d in world.gas_detectors),
         )
 
     def costmap(self) -> Any:
@@ -158,7 +158,7 @@ class SimDriver(Driver):
         else:
             raise Unsupported(f"camera/{kind}: no such camera")
         return Frame(sim.t, camera.encode_png(image), int(image.shape[1]), int(image.shape[0]),
-                     sim.spec.camera_hfov_deg, tuple(sim.estimated_pose))
+                     sim.spec.camera_hfov_deg, sim.estimated_pose)
 
     # -- commands -------------------------------------------------------------------------
     def start_goal(self, action: str, goal: dict[str, Any]) -> MotionGoal | str:

@@ -260,7 +260,7 @@ class ParticleFilter:
     # ---------------------------------------------------------------------- update
     def update(
         self,
-        odom_pose: Pose,
+        odom_pose: Pose | np.ndarray,
         ranges: np.ndarray | None,
         angle_min: float,
         angle_increment: float,
@@ -283,6 +283,7 @@ class ParticleFilter:
         elif not self._moved_enough(odom):
             return False
         else:
+            assert self._odom_ref is not None  # set on the first update
             self._apply_motion(self._odom_ref, odom)
             self._odom_ref = odom
         if ranges is None:
@@ -296,6 +297,7 @@ class ParticleFilter:
         return True
 
     def _moved_enough(self, odom: Pose) -> bool:
+        assert self._odom_ref is not None  # set on the first update
         dx, dy, dyaw = relative_pose(self._odom_ref, odom)
         p = self.params
         return math.hypot(dx, dy) >= p.update_min_d or abs(dyaw) >= p.update_min_a
