@@ -17,6 +17,7 @@ import time
 from datetime import datetime, timezone
 from queue import Queue
 from threading import Thread
+from collections.abc import Mapping
 from typing import Any
 
 from alitra import Frame, Orientation, Pose, Position
@@ -116,9 +117,9 @@ class Robot(RobotInterface):
         self._run: MissionRun | None = None
         self._runs: dict[str, MissionRun] = {}  # task id -> its mission (recent ones)
         self._task_objects: dict[str, TASKS] = {}  # task id -> ISAR's task object
-        self._state: dict[str, Any] = {}
+        self._state: Mapping[str, Any] = {}
         self._state_at = -1e9
-        self._info: dict[str, Any] = {}
+        self._info: Mapping[str, Any] = {}
         self._gas_unit = "unknown"
         self._gas_sub = self.session.declare_subscriber(self.keys.gas, self._on_gas)
         # Get ready for the first mission before ISAR serves its API (ISAR makes the robot
@@ -405,7 +406,7 @@ class Robot(RobotInterface):
             self._alive.close()
             self.session.close()
 
-    def _robot_state(self) -> dict[str, Any]:
+    def _robot_state(self) -> Mapping[str, Any]:
         """The latest state: the mission's own snapshot while one runs, else ``srv/state``
         (asked at most every STATE_MAX_AGE_S)."""
         with self._lock:

@@ -10,6 +10,7 @@ import numpy as np
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.transport.errors import RemoteError
 from eva_missions.perception.ir import detect_cold_region
 from skills.base import ActionSkill
 
@@ -52,9 +53,10 @@ class IrScan(ActionSkill):
 
     def _capture(self) -> None:
         png, meta = self.backend.call_raw("camera/ir")
-        image = cv2.cvtColor(
-            cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
-        )
+        bgr = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise RemoteError("camera/ir: the frame is not an image")
+        image = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         self.taken += 1
         x, y, yaw = (float(v) for v in meta["pose"])
         region = detect_cold_region(
