@@ -74,7 +74,10 @@ class MotionGoal(ABC):
 
     @abstractmethod
     def poll(self) -> Progress:
-        """The goal's state now; called once per server loop. Must not block."""
+        """The goal's state now; called once per server loop. Must not block. A driver
+        that can read its planner's path may put it under ``feedback["plan"]`` (points
+        ``[x, y]``, a list or an array; the same object while the plan is unchanged):
+        the SDK decimates it and serves it (:mod:`eva_backend.plans`)."""
 
     @abstractmethod
     def cancel(self) -> None:

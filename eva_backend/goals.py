@@ -31,6 +31,7 @@ from eva_backend.messages import (
     GoalResult,
     Reason,
 )
+from eva_backend.plans import PlanKeeper
 
 RETENTION_S = 5.0
 MAX_KEPT = 1000
@@ -40,6 +41,7 @@ MAX_KEPT = 1000
 class _Active:
     record: GoalRecord
     runner: MotionGoal  # a driver's, or a velocity goal of the server
+    plan: PlanKeeper
 
 
 class GoalTable:
@@ -75,7 +77,7 @@ class GoalTable:
         self._records[record.goal_id] = record
         while len(self._records) > MAX_KEPT:
             self._records.popitem(last=False)
-        self._active = _Active(record, runner)
+        self._active = _Active(record, runner, PlanKeeper())
 
     def end_active(self, now: float, status: str, reason: str) -> GoalRecord | None:
         """Stop the running goal (cancel its runner) and end it with ``status``."""
@@ -108,7 +110,11 @@ class GoalTable:
             self._finish(active.record, now, ABORTED,
                          {"reason": Reason.DRIVER_ERROR, "message": str(exc)[:200]})
             return
-        active.record.feedback = progress.feedback
+        feedback = progress.feedback
+        if "plan" in feedback:  # kept on the record, decimated (eva_backend.plans)
+            feedback = feedback.copy()
+            active.plan.update(active.record, feedback.pop("plan"), now)
+        active.record.feedback = feedback
         if progress.done:
             self._finish(active.record, now, progress.status, progress.result)
 

@@ -263,7 +263,17 @@ class GoalRecord:
     feedback: GoalFeedback = field(default_factory=lambda: GoalFeedback())
     result: GoalResult = field(default_factory=lambda: GoalResult())
     ended: float | None = None
+    plan: list[list[float]] | None = None  # decimated (eva_backend.plans), if the driver has one
+    plan_rev: int = 0  # counts the plan's changes
 
-    def to_wire(self) -> GoalState:
-        return {"action": self.action, "status": self.status, "feedback": self.feedback,
+    def to_wire(self, plan: bool = True) -> GoalState:
+        """The record on the wire; its feedback has ``plan_rev`` once there is a plan, and
+        the plan itself unless ``plan`` is false (the snapshot: it stays small)."""
+        feedback = self.feedback
+        if self.plan is not None:
+            feedback = feedback.copy()
+            feedback["plan_rev"] = self.plan_rev
+            if plan:
+                feedback["plan"] = self.plan
+        return {"action": self.action, "status": self.status, "feedback": feedback,
                 "result": self.result}

@@ -299,7 +299,8 @@ class BackendServer:
     def _goal_ended(self, record: GoalRecord) -> None:
         publisher = self._publishers.get("result")
         if publisher is not None:
-            publisher.put(protocol.encode({"goal_id": record.goal_id, **record.to_wire()}))
+            wire = record.to_wire(plan=False)
+            publisher.put(protocol.encode({"goal_id": record.goal_id, **wire}))
 
     def _executive_lost(self, owner: str, why: str) -> None:
         """The executive that owns goals is gone: apply the driver's dead-man policy."""
@@ -370,7 +371,7 @@ class BackendServer:
             "gas_t": gas.t if gas else None,
             "teleop": self._teleop,
             "localisation": d.localisation().to_wire(),
-            "goals": {r.goal_id: r.to_wire() for r in self.goals.recent(now)},
+            "goals": {r.goal_id: r.to_wire(plan=False) for r in self.goals.recent(now)},
         }
 
     def world_info(self) -> WorldInfo:

@@ -218,9 +218,17 @@ def build_parser() -> argparse.ArgumentParser:
                 "--qid", default=None, help="question id (default: the oldest open one)"
             )
         if name == "goto":
-            remote.add_argument("x", type=float)
-            remote.add_argument("y", type=float)
+            remote.add_argument("x", type=float, nargs="?", default=None)
+            remote.add_argument("y", type=float, nargs="?", default=None)
             remote.add_argument("yaw", type=float, nargs="?", default=None)
+            remote.add_argument(
+                "--replace", action="store_true",
+                help="withdraw the goals sent before (the one being driven stops) first",
+            )
+            remote.add_argument(
+                "--cancel", action="store_true",
+                help="withdraw every goto goal, the one being driven too (no X Y)",
+            )
         if name in ("lockdown", "release"):
             remote.add_argument(
                 "--all",

@@ -34,7 +34,10 @@ CLOSING_EVENTS = frozenset(
 )
 """Events still recorded once the journal budget is spent: how the run ended."""
 RESERVED_NAMES = frozenset(
-    {"robot", "battery", "time", "comms_age", "goto_goals", "capture_requests", "frames_saved"}
+    {
+        "robot", "battery", "time", "comms_age", "goto_goals", "goto_epoch",
+        "capture_requests", "frames_saved",
+    }
 )
 """Blackboard names a mission may read but never write (``set``, a skill's ``output``,
 ``for_each`` ``as``, parameters; checked when compiling and, for ``output: $ref``, when
@@ -56,6 +59,10 @@ class Event(TypedDict):
 LogSink = Callable[[float, str, str, str], None]
 """Where ``log`` lines go as they happen (``eva run``: the terminal): ``(t, level, node,
 message)``."""
+
+EventSink = Callable[[str], None]
+"""Where each kept event goes as it is recorded, as its journal line (JSON and a newline;
+the executive publishes it on ``mission/event``). A sink must never raise or block."""
 
 
 class ReportSections(TypedDict, total=False):
@@ -91,6 +98,7 @@ class MissionContext:
         self.report_extra: ReportSections = {}  # sections skills add to report.json
         self.operator: OperatorChannel | None = None  # ask_operator's questions
         self.log_sink: LogSink | None = None
+        self.event_sink: EventSink | None = None
         self.backend_lost = False
         self.operator_seen: float | None = None  # backend time of the last operator contact
         self._journal: IO[bytes] | None = None
@@ -146,7 +154,8 @@ class MissionContext:
         self._journal_good += len(data)
 
     def record(self, type_: str, node: str | None = None, **detail: Any) -> Event:
-        """Keep an event (and journal it). Past MAX_JOURNAL_BYTES the first event refused
+        """Keep an event (journal it, hand it to ``event_sink``). Past MAX_JOURNAL_BYTES
+        the first event refused
         raises BudgetExceeded (the executive ends the mission); after that only the
         CLOSING_EVENTS are kept, the rest counted in ``dropped_events``."""
         event: Event = {"t": round(self.now(), 3), "type": type_, "node": node, "detail": detail}
@@ -164,6 +173,8 @@ class MissionContext:
                 return event
         self.journal_bytes += len(line)
         self.events.append(event)
+        if self.event_sink is not None:
+            self.event_sink(line)
         if self._journal is not None:
             self._journal_line(line)
         return event

@@ -1,10 +1,13 @@
 """The executive's side of Zenoh: pause, resume, cancel, status, answers, live tree.
 
 Queryables under ``eva/<robot>/mission/``: ``pause``, ``resume``, ``cancel``,
-``status``, ``answer`` (``{text, qid?}``), ``capture`` (save a camera frame) and
-``goto`` (``{goal: [x, y, yaw?]}``, appended to the blackboard list ``goto_goals``).
-Publications: ``tree`` (the tree with node states, at every change and each second),
-``status`` (1 Hz) and ``question`` (each new operator question). A liveliness token
+``status``, ``answer`` (``{text, qid?}``), ``capture`` (save a camera frame),
+``goto`` (``{goal: [x, y, yaw?], replace?}``, appended to the blackboard list
+``goto_goals``; ``replace`` withdraws the goals sent before) and ``goto_cancel`` (withdraw
+every goto goal, the one being driven too). Publications: ``tree`` (the tree with node
+states, at every change and each second), ``status`` (1 Hz), ``question`` (each new
+operator question) and ``event`` (each journal event as it is recorded, while anyone
+subscribes; never blocking: dropped under congestion). A liveliness token
 ``mission/alive`` says an executive runs; operator tools publish ``heartbeat``, and any
 command or heartbeat counts as contact with the operator side (``comms_age``).
 Callbacks only enqueue; the executive applies commands between ticks.
@@ -20,7 +23,7 @@ from eva_missions import protocol
 from eva_missions.protocol import Keys
 from eva_missions.transport.rpc import Declared, Inbox, reply, reply_error, request_of
 
-COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "capture")
+COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "goto_cancel", "capture")
 
 
 class ControlServer:
@@ -34,6 +37,12 @@ class ControlServer:
         self._tree = session.declare_publisher(self.keys.mission("tree"))
         self._status = session.declare_publisher(self.keys.mission("status"))
         self._question = session.declare_publisher(self.keys.mission("question"))
+        self._event = session.declare_publisher(
+            self.keys.mission("event"), congestion_control=zenoh.CongestionControl.DROP
+        )
+        self.event_listeners = False  # whether anyone subscribes to mission/event
+        self.events_failed = 0  # puts that raised (the session is gone): never the mission's
+        self._event_matching = self._event.declare_matching_listener(self._on_event_matching)
         self._token = session.liveliness().declare_token(self.keys.executive_alive)
 
     def pending(self) -> list[tuple[str, zenoh.Query, dict[str, Any]]]:
@@ -63,8 +72,26 @@ class ControlServer:
     def publish_question(self, question: dict[str, Any]) -> None:
         self._question.put(protocol.encode(question))
 
+    def _on_event_matching(self, status: zenoh.MatchingStatus) -> None:
+        self.event_listeners = bool(status.matching)
+
+    def publish_event(self, line: str) -> None:
+        """Publish one journal event (its journal line, ``{"t": ...}`` and a newline) on
+        ``mission/event`` as ``{v, t, type, node, detail}``. Free while nobody subscribes;
+        never raises and never blocks (zenoh drops it under congestion), so that a
+        mission never waits for, or fails with, an operator's link."""
+        if not self.event_listeners:
+            return
+        try:
+            self._event.put(f'{{"v": {protocol.SCHEMA_VERSION}, {line[1:]}')
+        except Exception:  # noqa: BLE001 - zenoh's ZError once the session is closed
+            self.events_failed += 1
+
     def close(self) -> None:
         self.inbox.close()
-        entities: tuple[Declared, ...] = (self._tree, self._status, self._question, self._token)
+        entities: tuple[Declared, ...] = (
+            self._event_matching, self._tree, self._status, self._question, self._event,
+            self._token,
+        )
         for entity in entities:
             entity.undeclare()

@@ -9,6 +9,7 @@ lost. Nothing here sleeps on the wall clock.
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -92,6 +93,8 @@ class Executive:
         self._last_path_t = -1e9
         self.started_t = 0.0
         self._wall_start = time.monotonic()
+        if control is not None:  # every journal event goes on mission/event too
+            context.event_sink = control.publish_event
 
     # -- control (thread-safe) ----------------------------------------------------------------
     def request_cancel(self) -> None:
@@ -323,18 +326,41 @@ class Executive:
             self.ctx.blackboard["capture_requests"] = count
             self._reply(query, {"ok": True, "requests": count})
         elif name == "goto":
-            self._goto(query, request.get("goal"))
+            self._goto(query, request)
+        elif name == "goto_cancel":
+            dropped = self._withdraw_goto("cancelled")
+            self.ctx.record("goto_cancel_received", None, dropped=dropped)
+            self._reply(query, {"ok": True, "dropped": dropped})
         # "heartbeat": the contact itself is all it says
 
-    def _goto(self, query: zenoh.Query, goal: Any) -> None:
+    def _goto(self, query: zenoh.Query, request: dict[str, Any]) -> None:
+        """``{goal, replace?}``: queue the goal for the ``goto_queue`` skill; with
+        ``replace`` the goals sent before are withdrawn first (the one being driven too)."""
         assert self.control is not None
-        if not isinstance(goal, list) or len(goal) not in (2, 3):
-            self.control.refuse(query, "goal must be [x, y] or [x, y, yaw]")
+        goal, replace = _goto_goal(request.get("goal")), request.get("replace", False)
+        if goal is None:
+            self.control.refuse(query, "goal must be [x, y] or [x, y, yaw] (finite numbers)")
             return
+        if not isinstance(replace, bool):
+            self.control.refuse(query, "replace must be true or false")
+            return
+        dropped = self._withdraw_goto("replaced") if replace else 0
         queue = self.ctx.blackboard.setdefault("goto_goals", [])
-        queue.append([float(v) for v in goal])
-        self.ctx.record("goto_received", None, goal=goal)
-        self._reply(query, {"ok": True, "queued": len(queue)})
+        queue.append(goal)
+        self.ctx.record("goto_received", None, goal=goal, replace=replace)
+        self._reply(query, {"ok": True, "queued": len(queue), "dropped": dropped})
+
+    def _withdraw_goto(self, reason: str) -> int:
+        """Withdraw every goto goal: the queued ones are dropped (a ``goto_dropped`` event
+        each) and ``goto_epoch`` counts up, so that a ``goto_queue`` skill driving a goal
+        taken before cancels it (``goto_replaced`` / ``goto_cancelled``). Returns how many
+        queued goals were dropped."""
+        queue = self.ctx.blackboard.setdefault("goto_goals", [])
+        dropped, queue[:] = list(queue), []
+        for goal in dropped:
+            self.ctx.record("goto_dropped", None, goal=goal, reason=reason)
+        self.ctx.blackboard["goto_epoch"] = int(self.ctx.blackboard.get("goto_epoch", 0)) + 1
+        return len(dropped)
 
     def _answer(self, query: zenoh.Query, request: dict[str, Any]) -> None:
         assert self.control is not None
@@ -487,6 +513,16 @@ class Executive:
     # -- views ---------------------------------------------------------------------------
     def tree_record(self) -> dict[str, Any]:
         return _node_record(self.tree.root)
+
+
+def _goto_goal(goal: Any) -> list[float] | None:
+    """``[x, y]`` or ``[x, y, yaw]`` of finite numbers as floats, else None."""
+    if not isinstance(goal, list) or len(goal) not in (2, 3):
+        return None
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in goal):
+        return None
+    values = [float(v) for v in goal]
+    return values if all(math.isfinite(v) for v in values) else None
 
 
 def _node_record(node: py_trees.behaviour.Behaviour) -> dict[str, Any]:

@@ -75,6 +75,8 @@ class GoalFeedback(TypedDict, total=False):
     distance_remaining: float  # navigate
     recoveries: int  # navigate
     phase: str  # navigate, recovery
+    plan_rev: int  # navigate, where the driver has a planner: counts the plan's changes
+    plan: list[list[float]]  # navigate: the plan, [x, y] (action/<name>/result only)
     remaining_rad: float  # rotate
     battery: float  # dock
     charging: bool  # dock (a real robot's charger)

@@ -80,7 +80,8 @@ def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict[str, Any]]
     if command == "answer":
         request.update({"text": args.text, **({"qid": args.qid} if args.qid else {})})
     elif command == "goto":
-        request["goal"] = [args.x, args.y] + ([args.yaw] if args.yaw is not None else [])
+        command, goto = _goto_request(args)
+        request.update(goto)
     elif command == "lockdown":
         request["reason"] = args.reason
     elif command == "alerts" and args.ack is not None:
@@ -90,6 +91,23 @@ def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict[str, Any]]
                 raise ValueError(f"--ack '{args.ack[:40]}': expected an alert number or 'all'")
             request["id"] = int(args.ack)
     return keys.mission(command), request
+
+
+def _goto_request(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """``eva goto X Y [YAW] [--replace]`` or ``eva goto --cancel``: the command and its
+    request; ValueError for a bad combination or a number that is not finite."""
+    import math
+
+    values = [v for v in (args.x, args.y, args.yaw) if v is not None]
+    if args.cancel:
+        if values or args.replace:
+            raise ValueError("--cancel takes no X Y and no --replace")
+        return "goto_cancel", {}
+    if len(values) < 2:
+        raise ValueError("give the goal X Y [YAW] (or --cancel)")
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError("X, Y and YAW must be finite numbers")
+    return "goto", {"goal": values, **({"replace": True} if args.replace else {})}
 
 
 def _publish_site(session: zenoh.Session, command: str, request: dict[str, Any]) -> int:

@@ -34,13 +34,20 @@ from sim_backend.simulator import Simulation
 
 
 class _SimGoal(MotionGoal):
-    def __init__(self, sim: Simulation, goal_id: str) -> None:
+    def __init__(self, sim: Simulation, goal_id: str, action: str) -> None:
         self._sim = sim
         self._id = goal_id
+        self._action = action
 
     def poll(self) -> Progress:
+        """The simulation's goal; a running navigate goal's feedback carries the
+        navigator's path as ``plan`` (the same array until it replans)."""
         goal = self._sim.goals[self._id]
-        return Progress(goal.status, goal.feedback.copy(), goal.result.copy())
+        feedback = goal.feedback.copy()
+        path = self._sim.navigator.path
+        if self._action == "navigate" and self._sim.motion_goal == self._id and path is not None:
+            feedback["plan"] = path  # type: ignore[typeddict-item]  # an array; the SDK lists it
+        return Progress(goal.status, feedback, goal.result.copy())
 
     def cancel(self) -> None:
         self._sim.cancel_goal(self._id)
@@ -165,7 +172,7 @@ class SimDriver(Driver):
         self.sim.teleop_active = False  # an activity drives now, not velocity commands
         goal_id = f"sdk-{next(self._ids)}"
         reason = self.sim.send_goal(goal_id, action, goal)
-        return reason if reason is not None else _SimGoal(self.sim, goal_id)
+        return reason if reason is not None else _SimGoal(self.sim, goal_id, action)
 
     def set_velocity(self, linear: float, angular: float) -> None:
         # The simulation's velocity path is its teleop input (with its own 0.5 s dead-man):

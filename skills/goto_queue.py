@@ -10,13 +10,17 @@ from eva_missions.manifest import Arg, Manifest
 from skills.base import ActionSkill
 
 QUEUE = "goto_goals"  # the blackboard list the executive appends ``eva goto`` goals to
+EPOCH = "goto_epoch"  # counted up by the executive when it withdraws the goals sent so far
 
 
 class GotoQueue(ActionSkill):
     """Takes goals from the blackboard list ``goto_goals`` in order and drives to each.
 
     Succeeds once the queue has been empty for ``idle_s`` seconds; a goal that cannot
-    be reached is recorded and skipped.
+    be reached is recorded and skipped. A goal withdrawn while it is driven (``goto
+    {replace: true}``, ``goto_cancel``: the executive counts ``goto_epoch`` up) has its
+    navigate goal cancelled, is recorded as ``goto_replaced`` (another goal waits) or
+    ``goto_cancelled``, and the next goal, if any, starts on the same tick.
     """
 
     action = "navigate"
@@ -25,12 +29,30 @@ class GotoQueue(ActionSkill):
         super().on_start()
         self.idle_since = self.ctx.now()
         self.current: list[float] | None = None
+        self.current_epoch = self._epoch()
+
+    def _epoch(self) -> int:
+        return int(self.ctx.blackboard.get(EPOCH, 0))
+
+    def on_tick(self) -> Status:
+        if self.goal_id is not None and self._epoch() != self.current_epoch:
+            self._withdraw()
+        return super().on_tick()
+
+    def _withdraw(self) -> None:
+        """The goal being driven was withdrawn: cancel it (the robot stops) and say why."""
+        self.cancel_goal()
+        replaced = bool(self.ctx.blackboard.get(QUEUE))
+        kind = "goto_replaced" if replaced else "goto_cancelled"
+        self.ctx.record(kind, self.name, goal=self.current)
+        self.current, self.idle_since = None, self.ctx.now()
 
     def make_goal(self) -> dict[str, Any] | None:
         queue = self.ctx.blackboard.setdefault(QUEUE, [])
         if not queue:
             return None
         self.current = queue.pop(0)
+        self.current_epoch = self._epoch()
         self.ctx.record("goto_start", self.name, goal=self.current)
         return {"pose": self.current, "tolerance": 0.1}
 

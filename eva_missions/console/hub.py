@@ -9,7 +9,8 @@ and fans it out to the pages watching that robot. Blocking zenoh queries (world 
 camera frames, mission commands, obstacle snapshots) run in worker threads.
 
 Nothing here polls while no page is open: the periodic work (operator heartbeat,
-obstacle snapshots, the gas map, goal tracking) runs only for robots someone watches.
+obstacle snapshots, the gas map, goal tracking, the planned path) runs only for robots
+someone watches.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ HEARTBEAT_S = 1.0
 OBSTACLES_S = 5.0
 OBSTACLES_STEADY_S = 20.0
 GAS_MAP_S = 3.0
+PLAN_S = 0.5  # the backend's state is read this often for the running goal's plan_rev
 GAS_MAP_MIN_READINGS = 10
 GAS_MAP_MARGIN_M = 0.5
 CAMERA_REUSE_S = 0.1  # a frame fetched this recently is served again to a second page
@@ -63,8 +65,8 @@ ROBOT_STREAMS = {
     "question": "eva/*/mission/question",
     "alarm": "eva/*/mission/alarm",
     "action_status": "eva/*/action/status",
-    # each journal event as it is written, where the executive publishes them (see
-    # docs/console.md): checkpoints, photos and goto outcomes are drawn from these
+    # each journal event as it is written (docs/console.md): checkpoints, photos and the
+    # executive's word on goto goals are drawn from these
     "event": "eva/*/mission/event",
 }
 SITE_DETECTORS = protocol.SITE_GAS_ALL
@@ -78,7 +80,8 @@ class ConsoleError(RuntimeError):
 
 @dataclass
 class ClickGoal:
-    """A goal sent from the map: ``queued`` -> ``driving`` -> ``reached`` | ``failed``."""
+    """A goal sent from the map: ``queued`` -> ``driving`` -> ``reached`` | ``failed``, or
+    ``replaced`` (a later click replaced it) | ``cancelled`` (Esc) on the way."""
 
     gid: int
     goal: list[float]
@@ -115,6 +118,7 @@ class RobotView:
     goals: list[ClickGoal] = field(default_factory=list)
     checkpoints: dict[str, dict[str, Any]] = field(default_factory=dict)
     photos: list[dict[str, Any]] = field(default_factory=list)
+    plan: dict[str, Any] | None = None  # {goal_id, rev, points} of the running navigate goal
     teleop_owner: int | None = None
     teleop_heard: float = 0.0  # wall clock of the owner's last message
     world_pending: bool = False
@@ -141,6 +145,7 @@ class RobotView:
             "goals": [g.record() for g in self.goals],
             "checkpoints": list(self.checkpoints.values()),
             "photos": self.photos,
+            "plan": self.plan,
             "teleop_driving": self.teleop_owner is not None,
         }
 
@@ -149,7 +154,7 @@ class RobotView:
         self.path, self.gas_samples, self.gas_map, self.obstacles = [], [], None, []
         self.obstacles_steady = 0
         self.goals, self.gas_dirty = [], False
-        self.checkpoints, self.photos = {}, []
+        self.checkpoints, self.photos, self.plan = {}, [], None
         self.seen_goal_ids.clear()
 
     def add_pose(self, pose: dict[str, Any]) -> bool:
@@ -317,6 +322,21 @@ class Hub:
     def _on_status(self, view: RobotView, message: dict[str, Any]) -> None:
         view.status = {k: v for k, v in message.items() if k != "v"}
         self.broadcast(view.robot, {"type": "status", "status": view.status})
+        self._questions_of_status(view, message.get("questions"))
+
+    def _questions_of_status(self, view: RobotView, open_questions: Any) -> None:
+        """The status lists the open questions: one asked before the console heard the
+        mission is shown from it, and one no longer listed was closed unheard."""
+        if not isinstance(open_questions, list):
+            return
+        listed = {str(q.get("qid")): q for q in open_questions if isinstance(q, dict)}
+        for qid, question in listed.items():
+            if qid not in view.questions:
+                self._on_question(view, {**question, "answer": None})
+        for qid, record in view.questions.items():
+            if record.get("answer") is None and qid not in listed:
+                record.update(answer="", how="closed")
+                self.broadcast(view.robot, {"type": "question", "question": record})
 
     def _on_question(self, view: RobotView, message: dict[str, Any]) -> None:
         record = {k: v for k, v in message.items() if k != "v"}
@@ -365,18 +385,28 @@ class Hub:
             view.photos.append(photo)
             del view.photos[:-MAX_ALARMS]
             self.broadcast(view.robot, {"type": "photo", "photo": photo})
-        elif kind in ("goto_reached", "goto_skipped"):
-            self._goto_outcome(view, detail, kind == "goto_reached")
+        elif kind in GOTO_OUTCOMES:
+            self._goto_outcome(view, detail, kind)
 
-    def _goto_outcome(self, view: RobotView, detail: dict[str, Any], reached: bool) -> None:
-        """The executive's own word on a click goal (matched by position, oldest first)."""
+    def _goto_outcome(self, view: RobotView, detail: dict[str, Any], kind: str) -> None:
+        """The executive's own word on a click goal (matched by position, oldest first).
+
+        A replaced or cancelled goal may have been marked ``failed`` (its navigate goal
+        ended ``canceled``) before the event that says why arrives: that is corrected."""
         goal = detail.get("goal")
         if not isinstance(goal, list) or len(goal) < 2:
             return
+        state, settles = GOTO_OUTCOMES[kind]
+        if kind == "goto_dropped" and detail.get("reason") == "cancelled":
+            state = "cancelled"
         for click in view.goals:
-            if click.state in ("queued", "driving") and math.dist(click.goal, goal[:2]) < 1e-3:
-                click.state = "reached" if reached else "failed"
-                click.reason = None if reached else str(detail.get("reason", "skipped"))
+            open_ = click.state in settles or (
+                state in ("replaced", "cancelled")
+                and (click.state, click.reason) == ("failed", protocol.CANCELED)
+            )
+            if open_ and math.dist(click.goal, goal[:2]) < 1e-3:
+                click.state = state
+                click.reason = str(detail.get("reason", "skipped")) if state == "failed" else None
                 self.broadcast(view.robot, {"type": "goal", "goal": click.record()})
                 return
 
@@ -462,8 +492,10 @@ class Hub:
         self.heard_operator(robot)
         return {k: v for k, v in answer.items() if k != "v"}
 
-    async def goto(self, robot: str, x: float, y: float) -> dict[str, Any]:
-        answer = await self.command(robot, "goto", {"goal": [x, y]})
+    async def goto(self, robot: str, x: float, y: float, replace: bool = False) -> dict[str, Any]:
+        """Send a click goal; ``replace`` withdraws the goals sent before (executive side:
+        the one being driven is cancelled, the queued ones dropped)."""
+        answer = await self.command(robot, "goto", {"goal": [x, y], "replace": replace})
         view = self.view(robot)
         goal = ClickGoal(next(self._goal_ids), [round(x, 3), round(y, 3)])
         view.goals = [g for g in view.goals if time.monotonic() - g.sent < GOAL_STALE_S][-19:]
@@ -567,8 +599,49 @@ class Hub:
             self._spawn(f"obst:{robot}", self._refresh_obstacles(view))
         if view.gas_dirty and self._due(f"gas:{robot}", GAS_MAP_S, now):
             self._spawn(f"gas:{robot}", self._refresh_gas_map(view))
+        if view.backend_alive and self._due(f"plan:{robot}", PLAN_S, now):
+            self._spawn(f"state:{robot}", self._read_state(view))
+
+    async def _read_state(self, view: RobotView) -> None:
+        """The backend's state: the click goals' navigate goals, and the plan of the
+        running navigate goal (fetched again only when its ``plan_rev`` changes)."""
+        try:
+            state = await asyncio.to_thread(self.rpc.call, Keys(view.robot).service("state"))
+        except TransportError:
+            return
+        goals = state.get("goals") or {}
         if any(g.state in ("queued", "driving") for g in view.goals):
-            self._spawn(f"goal:{robot}", self._track_goals(view))
+            self._track_goals(view, goals)
+        await self._refresh_plan(view, goals)
+
+    async def _refresh_plan(self, view: RobotView, goals: dict[str, Any]) -> None:
+        running = next(
+            (
+                (goal_id, record)
+                for goal_id, record in goals.items()
+                if record.get("action") == "navigate"
+                and record.get("status") in (protocol.ACCEPTED, protocol.EXECUTING)
+            ),
+            None,
+        )
+        rev = (running[1].get("feedback") or {}).get("plan_rev") if running else None
+        if running is None or rev is None:  # no goal, or a driver without a plan
+            if view.plan is not None:
+                view.plan = None
+                self.broadcast(view.robot, {"type": "plan", "plan": None})
+            return
+        goal_id = running[0]
+        if view.plan is not None and (view.plan["goal_id"], view.plan["rev"]) == (goal_id, rev):
+            return
+        key = Keys(view.robot).action("navigate", "result")
+        try:
+            record = await asyncio.to_thread(self.rpc.call, key, {"goal_id": goal_id})
+        except TransportError:
+            return
+        points = (record.get("feedback") or {}).get("plan")
+        if isinstance(points, list):
+            view.plan = {"goal_id": goal_id, "rev": rev, "points": points}
+            self.broadcast(view.robot, {"type": "plan", "plan": view.plan})
 
     def _due(self, name: str, period: float, now: float) -> bool:
         if now - self._last.get(name, -math.inf) < period:
@@ -614,18 +687,13 @@ class Hub:
         view.gas_map = await asyncio.to_thread(gas_map_of, samples)
         self.broadcast(view.robot, {"type": "gas_map", "gas_map": view.gas_map})
 
-    async def _track_goals(self, view: RobotView) -> None:
+    def _track_goals(self, view: RobotView, goals: dict[str, Any]) -> None:
         """Find the navigate goal that drives each click goal, and its outcome.
 
         The executive queues a click for its ``goto_queue`` skill, which sends a navigate
         goal when it gets to it. A navigate goal is taken as the click's own once it
         starts while the active skill is a ``GotoQueue`` node, in the order of the clicks.
         """
-        try:
-            state = await asyncio.to_thread(self.rpc.call, Keys(view.robot).service("state"))
-        except TransportError:
-            return
-        goals = state.get("goals") or {}
         for goal_id, record in goals.items():
             if record.get("action") != "navigate":
                 continue
@@ -651,6 +719,16 @@ class Hub:
         if status != protocol.SUCCEEDED:
             goal.reason = str((record.get("result") or {}).get("reason", status))
         self.broadcast(view.robot, {"type": "goal", "goal": goal.record()})
+
+
+GOTO_OUTCOMES: dict[str, tuple[str, tuple[str, ...]]] = {
+    # journal event: (the click goal's state, the states it settles)
+    "goto_reached": ("reached", ("queued", "driving")),
+    "goto_skipped": ("failed", ("queued", "driving")),
+    "goto_replaced": ("replaced", ("queued", "driving")),
+    "goto_cancelled": ("cancelled", ("queued", "driving")),
+    "goto_dropped": ("replaced", ("queued",)),  # detail.reason says replaced or cancelled
+}
 
 
 def _node_type(tree: dict[str, Any] | None, name: str) -> str | None:

@@ -9,7 +9,8 @@ Routes (``ROBOT`` is a robot name):
   its metadata in the ``X-Eva-Frame`` header. The page asks for the next frame when the
   last one has arrived, so a slow link lowers the frame rate instead of queueing frames.
 * ``POST /api/robots/ROBOT/command/NAME``: a mission command (``pause``, ``resume``,
-  ``cancel``, ``status``, ``answer {text, qid?}``, ``goto {x, y}``, ``capture``).
+  ``cancel``, ``status``, ``answer {text, qid?}``, ``goto {x, y, replace?}``,
+  ``goto_cancel``, ``capture``).
 * ``WS /ws?robot=ROBOT``: live updates to the page (JSON messages with a ``type``) and
   teleop from it (``takeover {active}``, ``cmd {linear, angular}``, ``select {robot}``).
 
@@ -54,7 +55,7 @@ from eva_missions.protocol import ProtocolError, check_robot_name
 
 STATIC = Path(__file__).resolve().parent / "static"
 DEFAULT_HTTP = "127.0.0.1:8765"
-COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "capture")
+COMMANDS = ("pause", "resume", "cancel", "status", "answer", "goto", "goto_cancel", "capture")
 CAMERAS = ("rgb", "ir")
 MIN_TOKEN_CHARS = 16
 WAIT_RETRY_S = 0.25
@@ -250,7 +251,10 @@ def build_app(session: Any, settings: Settings) -> Starlette:
         try:
             if name == "goto":
                 x, y = _finite(body.get("x"), "x"), _finite(body.get("y"), "y")
-                return _JSON(await hub.goto(robot, x, y))
+                replace = body.get("replace", False)
+                if not isinstance(replace, bool):
+                    raise BadArgument("goto: replace must be true or false")
+                return _JSON(await hub.goto(robot, x, y, replace))
             request_body = _command_body(name, body)
             return _JSON(await hub.command(robot, name, request_body))
         except ConsoleError as exc:

@@ -33,7 +33,8 @@
   function freshState() {
     return {
       world: null, mapImage: null, pose: null, path: [], gas: [], gasMap: null,
-      obstacles: [], goals: new Map(), checkpoints: new Map(), photos: [], detectors: new Map(), alarms: new Map(),
+      obstacles: [], goals: new Map(), checkpoints: new Map(), photos: [], plan: null,
+      detectors: new Map(), alarms: new Map(),
       questions: new Map(), tree: null, status: null, battery: null,
       backendAlive: false, executiveAlive: false, teleopDriving: false,
     };
@@ -93,6 +94,7 @@
       for (const g of m.goals || []) s.goals.set(g.id, g);
       for (const c of m.checkpoints || []) s.checkpoints.set(`${c.node}#${c.index}`, c);
       s.photos = m.photos || [];
+      s.plan = m.plan || null;
       for (const q of m.questions || []) s.questions.set(q.qid, q);
       for (const a of m.alarms || []) s.alarms.set(alarmKey(a), a);
       if (m.world) setWorld(m.world);
@@ -119,6 +121,7 @@
     goal(m) { s.goals.set(m.goal.id, m.goal); renderGoal(); dirty(); },
     checkpoint(m) { s.checkpoints.set(`${m.checkpoint.node}#${m.checkpoint.index}`, m.checkpoint); dirty(); },
     photo(m) { s.photos.push(m.photo); dirty(); },
+    plan(m) { s.plan = m.plan; dirty(); },
     teleop(m) {
       s.teleopDriving = m.driving;
       if (myTeleop && !m.mine) setTeleop(false, false); // released, or another page drives
@@ -188,6 +191,8 @@
   let pending = false;
   let lastDrawn = null;
   const drawLog = [];
+  // what the last frame drew of the layers tests check: plan points, checkpoints by state
+  let drawn = { plan: 0, checkpoints: {} };
   function dirty() {
     if (!pending) { pending = true; requestAnimationFrame(draw); }
   }
@@ -210,6 +215,7 @@
     const metre = f.scale / f.map.resolution; // CSS pixels per metre
     drawGas(metre);
     drawPath(s.path, "#42a5f5", 2);
+    drawn = { plan: drawPlan(), checkpoints: {} };
     drawObstacles(metre);
     drawDetectors(metre);
     drawDock(metre);
@@ -266,6 +272,17 @@
     ctx.strokeStyle = colour; ctx.lineWidth = width; ctx.beginPath();
     for (const [x, y] of points) { const p = worldToCanvas(x, y); ctx.lineTo(p.x, p.y); }
     ctx.stroke();
+  }
+
+  // The running navigate goal's plan (as the backend decimated it), dashed.
+  function drawPlan() {
+    const points = (s.plan && s.plan.points) || [];
+    if (points.length < 2) return 0;
+    ctx.save();
+    ctx.setLineDash([6, 4]);
+    drawPath(points, "#ab47bc", 2);
+    ctx.restore();
+    return points.length;
   }
 
   function drawObstacles(metre) {
@@ -326,6 +343,7 @@
       }
       ctx.fillStyle = "#1d2329";
       ctx.fillText(String(c.index + 1), p.x + r + 2, p.y + 3);
+      drawn.checkpoints[c.state] = (drawn.checkpoints[c.state] || 0) + 1;
     }
   }
 
@@ -338,7 +356,10 @@
     }
   }
 
-  const GOAL_COLOURS = { queued: "#8e24aa", driving: "#8e24aa", reached: "#2e7d32", failed: "#c62828" };
+  const GOAL_COLOURS = {
+    queued: "#8e24aa", driving: "#8e24aa", reached: "#2e7d32", failed: "#c62828",
+    replaced: "#9e9e9e", cancelled: "#9e9e9e",
+  };
 
   function drawGoals() {
     for (const g of s.goals.values()) {
@@ -362,14 +383,21 @@
     ctx.restore();
   }
 
+  // A click replaces the goal being driven (and any queued); shift-click queues behind.
   canvas.addEventListener("click", async (event) => {
     const rect = canvas.getBoundingClientRect();
     const target = canvasToWorld(event.clientX - rect.left, event.clientY - rect.top);
     if (!target || !s.world) return;
     $("goal-status").textContent = `goal (${target.x.toFixed(2)}, ${target.y.toFixed(2)}): sending...`;
-    const answer = await command("goto", { x: target.x, y: target.y });
+    const answer = await command("goto", { x: target.x, y: target.y, replace: !event.shiftKey });
     if (answer.goal) { s.goals.set(answer.goal.id, answer.goal); renderGoal(); dirty(); }
   });
+
+  // Esc: no more click goals (the one being driven stops, the queued ones are dropped).
+  async function cancelGoals() {
+    const answer = await command("goto_cancel");
+    if (answer.ok) notice(`goto cancelled${answer.dropped ? ` (${answer.dropped} queued dropped)` : ""}`);
+  }
 
   window.addEventListener("resize", dirty);
 
@@ -557,6 +585,7 @@
   document.addEventListener("keydown", (event) => {
     if (event.target instanceof HTMLInputElement || event.target instanceof HTMLSelectElement) return;
     if (event.key === "t") { setTeleop(!myTeleop, true); return; }
+    if (event.key === "Escape") { event.preventDefault(); cancelGoals(); return; }
     const key = KEYS[event.key];
     if (key && myTeleop) { event.preventDefault(); press(key); }
   });
@@ -620,6 +649,8 @@
     state() { return s; },
     // [pose t as sent, wall ms (epoch) of the frame that drew it], the last 2000 poses
     drawLog() { return drawLog.slice(); },
+    // what the last frame drew: {plan: points of the planned path, checkpoints: {state: n}}
+    drawn() { return JSON.parse(JSON.stringify(drawn)); },
   };
 
   connect();
