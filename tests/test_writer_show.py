@@ -20,4 +20,4 @@ def test_show_states_guards_and_subtrees() -> None:
     dot = eva("show", "--dot", "missions/examples/counted_retries.yaml").stdout
     assert '[label="state home (success -> done)"]' in dot and "[initial attempt]" in dot
     dot = eva("show", "--dot", "missions/examples/params_subtrees.yaml").stdout
-    assert "(Sequence)\\n[use visit]" in dot
+    assert "(SubtreeScope)\\n[use visit]" in dot

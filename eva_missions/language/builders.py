@@ -28,12 +28,13 @@ from eva_missions.language.compiler import (
 )
 from eva_missions.language.errors import MissionError, Site
 from eva_missions.language.fields import literal_fields
-from eva_missions.language.values import Computed
+from eva_missions.language.values import Computed, Ref
 from eva_missions.language.yaml_loader import MapNode, Node, ScalarNode, SeqNode, load_yaml
 from eva_missions.manifest import REQUIRED, Arg, check_value
 from eva_missions.nodes import decorators, leaves
 from eva_missions.nodes.for_each import ForEach
 from eva_missions.nodes.parallel import Parallel
+from eva_missions.nodes.scope import SubtreeScope
 from eva_missions.nodes.state_machine import ABORT, DONE, StateMachine
 
 Behaviour = py_trees.behaviour.Behaviour
@@ -306,7 +307,7 @@ def build_for_each(compiler: Compiler, body: Node, kind: str, name: str) -> Beha
     if not compiler.has_ref(items) and not isinstance(items, list):
         compiler.error(items_node, "'for_each' items must be a list or a $variable")
         return None
-    compiler.known_vars.add(var)
+    compiler.define(var)
     child = compiler.build(do)
     return None if child is None else ForEach(name, child, items, var)
 
@@ -381,7 +382,7 @@ def build_set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
         if computed is False:
             continue
         values[key] = compiler.value(node) if computed is None else computed
-        compiler.known_vars.add(key)
+        compiler.define(key)
         if key == "outcome":
             written = values[key] if isinstance(values[key], str) else "*"
             for collected in compiler.outcome_sets:
@@ -413,7 +414,7 @@ def build_check(compiler: Compiler, body: Node, kind: str, name: str) -> Behavio
 
 
 def build_use(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
-    with_node = compiler.take_with()
+    with_node, outputs_node = compiler.take_with(), compiler.take_outputs()
     unit = compiler.unit
     assert unit is not None
     if not isinstance(body, ScalarNode) or not isinstance(body.value, str):
@@ -424,8 +425,8 @@ def build_use(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
         known = ", ".join(unit.subtrees) or "none"
         compiler.error(body, f"unknown subtree '{body.value}' (subtrees: {known})")
         return None
-    return _labelled(_build_subtree(compiler, unit, body.value, subtree, with_node, body),
-                     f"use {body.value}")
+    built = _build_subtree(compiler, unit, body.value, subtree, with_node, body, outputs_node)
+    return _labelled(built, f"use {body.value}")
 
 
 def _labelled(built: Behaviour | None, origin: str) -> Behaviour | None:
@@ -438,8 +439,10 @@ def _labelled(built: Behaviour | None, origin: str) -> Behaviour | None:
 
 def _build_subtree(
     compiler: Compiler, unit: Any, name: str, subtree: MapNode, with_node: Node | None,
-    where: Node,
+    where: Node, outputs_node: Node | None = None,
 ) -> Behaviour | None:
+    """A used subtree: its root built with its parameters, inside its own blackboard
+    scope (``eva_missions.nodes.scope``); its declared outputs written to the caller."""
     key = (unit.resolved, name)
     if key in compiler.subtree_stack:
         chain = " -> ".join(n for _, n in [*compiler.subtree_stack[
@@ -451,17 +454,62 @@ def _build_subtree(
         return None
     specs = compiler.param_specs(subtree.get("params"))
     values = compiler.bind_params(specs, with_node, where, what=f"subtree '{name}'")
+    declared = compiler.declared_outputs(subtree, name)
+    remap = _output_map(compiler, outputs_node, declared, name)
     root = subtree.get("root")
     assert root is not None
+    params = {**unit.bound, **values}
     compiler.subtree_stack.append(key)
     try:
-        return compiler.build_in(unit, {**unit.bound, **values}, root)
+        built = compiler.build_scoped(unit, name, params, root, declared, subtree)
     finally:
         compiler.subtree_stack.pop()
+    for output in declared:
+        compiler.define(remap[output])
+    if built is None:
+        return None
+    return SubtreeScope(compiler.unique_name(name), built, remap, frozenset(_ref_names(params)))
+
+
+def _output_map(
+    compiler: Compiler, node: Node | None, declared: list[str], name: str
+) -> dict[str, str]:
+    """Declared output -> the caller's variable: ``outputs: {photo: first_photo}`` at the
+    ``use`` renames, an output not named there keeps its own name."""
+    remap = {output: output for output in declared}
+    if node is None:
+        return remap
+    if not isinstance(node, MapNode):
+        compiler.error(node, "'outputs' of a 'use' must map the subtree's outputs to "
+                             "variables, e.g. {photo: first_photo}")
+        return remap
+    for key, value in node.items():
+        target = value.value if isinstance(value, ScalarNode) else None
+        if key not in declared:
+            known = ", ".join(declared) or "none"
+            compiler.error(node.key_node(key), f"subtree '{name}' has no output '{key}' "
+                                               f"(outputs: {known})")
+        elif not isinstance(target, str) or not NAME_PATTERN.match(target):
+            compiler.error(value, f"output '{key}' must go to a variable name")
+        elif compiler.writable(value, target, "output"):
+            remap[key] = target
+    return remap
+
+
+def _ref_names(value: Any) -> set[str]:
+    """The blackboard variables a parameter value refers to (read from the caller)."""
+    if isinstance(value, Ref):
+        return {value.name}
+    if isinstance(value, dict):
+        return set().union(*(_ref_names(v) for v in value.values())) if value else set()
+    if isinstance(value, (list, tuple)):
+        return set().union(*(_ref_names(v) for v in value)) if value else set()
+    bindings = getattr(value, "bindings", None)  # a computed or template value
+    return _ref_names(bindings) if isinstance(bindings, dict) else set()
 
 
 def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
-    with_node = compiler.take_with()
+    with_node, outputs_node = compiler.take_with(), compiler.take_outputs()
     subtree_name: str | None = None
     file_node: Node | None = body
     if isinstance(body, MapNode):
@@ -502,7 +550,8 @@ def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behav
     compiler.include_stack.append(path)
     compiler.open_include(Site(file_node.file, file_node.line, file_node.col))
     try:
-        built = _build_included(compiler, doc, Path(path), subtree_name, with_node, body)
+        built = _build_included(compiler, doc, Path(path), subtree_name, with_node, body,
+                                outputs_node)
     finally:
         compiler.close_include()
         compiler.include_stack.pop()
@@ -592,7 +641,7 @@ def _split_with(
 
 def _build_included(
     compiler: Compiler, doc: MapNode, path: Path, subtree_name: str | None,
-    with_node: Node | None, where: Node,
+    with_node: Node | None, where: Node, outputs_node: Node | None = None,
 ) -> Behaviour | None:
     # Only the included file's params, subtrees and root are used (its guards do not run).
     unit = compiler.load_unit(doc, path)
@@ -606,7 +655,12 @@ def _build_included(
             return None
         file_with, subtree_with = _split_with(with_node, unit.params, subtree)
         unit.bound = compiler.bind_params(unit.params, file_with, where, what=f"'{path.name}'")
-        return _build_subtree(compiler, unit, subtree_name, subtree, subtree_with, where)
+        return _build_subtree(compiler, unit, subtree_name, subtree, subtree_with, where,
+                              outputs_node)
+    if outputs_node is not None:
+        compiler.error(outputs_node, "'outputs' goes with an included subtree "
+                                     "(include: {file: F, subtree: S}); a file's root "
+                                     "shares the including mission's variables")
     unit.bound = compiler.bind_params(unit.params, with_node, where, what=f"'{path.name}'")
     root = doc.get("root")
     if root is None:

@@ -58,8 +58,8 @@ MISSION_KEYS = (
     "mission", "description", "params", "teleop_override", "guards", "triggers", "subtrees",
     "root",
 )
-SUBTREE_KEYS = ("params", "root", "description")
-MODIFIERS = ("name", "on_failure", "with")
+SUBTREE_KEYS = ("params", "outputs", "root", "description")
+MODIFIERS = ("name", "on_failure", "with", "outputs")
 BUILTIN_NAMES = frozenset(
     {"battery", "robot", "time", "last_failure", "outcome", "comms_age", "goto_goals", "answer"}
 )
@@ -126,6 +126,20 @@ class Unit:
         self.resolved = self.path.resolve()
 
 
+Read = tuple[Node, str, str, tuple[Site, ...]]  # where, name, "ref"|"expr", include sites
+
+
+@dataclass
+class Scope:
+    """One subtree being built: the variables it writes and the names it reads, to check
+    that it reads only what it is given (its parameters), writes, or every scope shares
+    (``eva_missions.nodes.scope``)."""
+
+    subtree: str
+    defined: set[str] = field(default_factory=set)
+    reads: list[Read] = field(default_factory=list)
+
+
 class Compiler:
     def __init__(
         self, path: str | Path, overrides: dict[str, Any] | None = None,
@@ -147,7 +161,10 @@ class Compiler:
         self.unit: Unit | None = None
         self.known_vars: set[str] = set(BUILTIN_NAMES)
         # (where, name, "ref"|"expr", the include sites open when it was seen)
-        self.names_to_check: list[tuple[Node, str, str, tuple[Site, ...]]] = []
+        self.names_to_check: list[Read] = []
+        self.scopes: list[Scope] = []  # the subtrees being built, innermost last
+        self.scoped_names: dict[str, str] = {}  # a subtree's own variable -> the subtree
+        self._scope_reported: set[tuple[int, str]] = set()
         self.outcome_sets: list[set[str]] = []  # custom outcomes written, per open state
         self.include_stack: list[Path] = []
         self.include_sites: list[Site] = []  # the open includes' places, outermost first
@@ -459,15 +476,16 @@ class Compiler:
         kind = kinds[0]
         body = node.get(kind)
         assert body is not None
-        with_key = node.key_node("with")
-        if with_key is not None and kind not in ("use", "include"):
-            self.error(with_key, "'with' only goes with 'use' or 'include'")
+        for modifier in ("with", "outputs"):
+            key_node = node.key_node(modifier)
+            if key_node is not None and kind not in ("use", "include"):
+                self.error(key_node, f"'{modifier}' only goes with 'use' or 'include'")
         label = self._label(node)
         builder = self.plugins.nodes.get(kind)
         behaviour: py_trees.behaviour.Behaviour | None
         if builder is not None:
             name = "" if kind in ("use", "include") else self.unique_name(label or kind)
-            self._with = node.get("with")
+            self._with, self._outputs = node.get("with"), node.get("outputs")
             behaviour = builder(self, body, kind, name)
         else:
             manifest = self.registry.get(kind)
@@ -520,6 +538,84 @@ class Compiler:
         node, self._with = getattr(self, "_with", None), None
         return node
 
+    def take_outputs(self) -> Node | None:
+        """The ``outputs:`` of the node being built (for ``use`` / ``include``)."""
+        node, self._outputs = getattr(self, "_outputs", None), None
+        return node
+
+    # -- variables and subtree scopes ------------------------------------------------------------
+    def define(self, name: str) -> None:
+        """``name`` is written here: in the innermost subtree's own scope, or the mission's."""
+        if self.scopes:
+            self.scopes[-1].defined.add(name)
+            self.scoped_names.setdefault(name, self.scopes[-1].subtree)
+        else:
+            self.known_vars.add(name)
+
+    def _read(self, entry: Read) -> None:
+        (self.scopes[-1].reads if self.scopes else self.names_to_check).append(entry)
+
+    def open_scope(self, subtree: str) -> Scope:
+        scope = Scope(subtree)
+        self.scopes.append(scope)
+        return scope
+
+    def close_scope(self, scope: Scope) -> None:
+        """Check what the subtree read: its own variables and shared names only."""
+        self.scopes.pop()
+        for node, name, how, sites in scope.reads:
+            if name in scope.defined or name in self.known_vars_everywhere:
+                continue
+            self._scope_reported.add((id(node), name))
+            what = f"'${name}'" if how == "ref" else f"name '{name}' in expression"
+            message = (f"{what} is not visible in subtree '{scope.subtree}': a subtree sees "
+                       f"its parameters, the robot's state and what it writes itself (pass "
+                       f"it in: with: {{param: ${name}}})")
+            diagnostic = node.diagnostic(message) if how == "ref" else _at_name(node, name,
+                                                                                message)
+            self.add_diagnostic(diagnostic, sites)
+
+    def build_scoped(
+        self, unit: Unit, name: str, params: dict[str, Any], root: Node,
+        declared: list[str], subtree: MapNode,
+    ) -> py_trees.behaviour.Behaviour | None:
+        """Build a subtree's root in a scope of its own and check what it reads and writes."""
+        scope = self.open_scope(name)
+        try:
+            built = self.build_in(unit, params, root)
+        finally:
+            self.close_scope(scope)
+        outputs_node = subtree.get("outputs")
+        for output in declared:
+            if output not in scope.defined:
+                self.error(outputs_node, f"subtree '{name}' declares output '{output}' but "
+                                         "never writes it")
+        return built
+
+    def declared_outputs(self, subtree: MapNode, name: str) -> list[str]:
+        """``outputs: [var, ...]`` of a subtree: the variables it writes back to its caller."""
+        node = subtree.get("outputs")
+        if node is None:
+            return []
+        if not isinstance(node, SeqNode):
+            self.error(node, f"subtree '{name}' outputs must be a list of variable names")
+            return []
+        names: list[str] = []
+        for item in node:
+            value = item.value if isinstance(item, ScalarNode) else None
+            if not isinstance(value, str) or not NAME_PATTERN.match(value):
+                self.error(item, f"subtree '{name}' output must be a variable name")
+            elif value in names:
+                self.error(item, f"subtree '{name}' output '{value}' is listed twice")
+            elif self.writable(item, value, "output"):
+                names.append(value)
+        return names
+
+    @property
+    def known_vars_everywhere(self) -> frozenset[str]:
+        """Names every scope may read: the robot's state and the failure bookkeeping."""
+        return BUILTIN_NAMES | RESERVED_NAMES
+
     def build_skill(
         self, manifest: Manifest, body: Node, name: str
     ) -> py_trees.behaviour.Behaviour | None:
@@ -551,7 +647,7 @@ class Compiler:
                 if not self.writable(value_node, value, "output"):
                     ok = False
                     continue
-                self.known_vars.add(value)
+                self.define(value)
             args[key] = value
         for arg in manifest.args:
             if arg.required and arg.name not in args and body.get(arg.name) is None:
@@ -667,7 +763,7 @@ class Compiler:
             self.error(node, f"'{node.value}' is not a valid reference ($name or $name.field)")
             return None
         if ref.name not in self.params:
-            self.names_to_check.append((node, ref.name, "ref", tuple(self.include_sites)))
+            self._read((node, ref.name, "ref", tuple(self.include_sites)))
             return ref
         value = self.params[ref.name]
         if isinstance(value, Placeholder):
@@ -703,14 +799,20 @@ class Compiler:
             if name in self.params:
                 bindings[name] = self.params[name]
             else:
-                self.names_to_check.append((node, name, "expr", tuple(self.include_sites)))
+                self._read((node, name, "expr", tuple(self.include_sites)))
         return parsed, bindings
 
     def _check_names(self) -> None:
         for node, name, how, sites in self.names_to_check:
-            if name in self.known_vars:
+            if name in self.known_vars or (id(node), name) in self._scope_reported:
                 continue
-            if how == "ref":
+            inside = self.scoped_names.get(name)
+            if inside is not None:
+                message = (f"'{name}' is written only inside subtree '{inside}', whose "
+                           f"variables are its own: declare it in the subtree's outputs")
+                self.add_diagnostic(node.diagnostic(message) if how == "ref"
+                                    else _at_name(node, name, message), sites)
+            elif how == "ref":
                 message = (f"'${name}' is not defined (not a parameter, subtree parameter, "
                            "for_each variable, skill output or set variable)")
                 self.add_diagnostic(node.diagnostic(message), sites)
@@ -742,7 +844,8 @@ class Compiler:
             root = body.get("root")
             assert root is not None
             self.subtree_stack.append((unit.resolved, name))
-            self.build_in(unit, {**unit.bound, **values}, root)
+            declared = self.declared_outputs(body, name)
+            self.build_scoped(unit, name, {**unit.bound, **values}, root, declared, body)
             self.subtree_stack.pop()
 
 
