@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from eva_missions.manifest import Manifest
+from eva_missions.manifest import Arg, Manifest
 from eva_missions.registry import default_registry
 
 INTRO = """# Skills
@@ -78,7 +78,7 @@ def skills_markdown() -> str:
     return INTRO + "\n" + "\n".join(parts)
 
 
-def _range(arg) -> str:
+def _range(arg: Arg) -> str:
     if arg.choices:
         return " \\| ".join(arg.choices)
     if arg.min is None and arg.max is None:

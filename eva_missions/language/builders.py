@@ -348,7 +348,7 @@ def build_wait(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviou
 
 def build_log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     level = "info"
-    message = body
+    message: Node | None = body
     if isinstance(body, MapNode):
         compiler._check_keys(body, ("message", "level"), "'log'")
         level_node = body.get("level")
@@ -357,10 +357,11 @@ def build_log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
             if level not in ("info", "warn", "error"):
                 compiler.error(level_node, "'log' level must be info, warn or error")
                 return None
-        message = body.get("message")  # type: ignore[assignment]
+        message = body.get("message")
         if message is None:
             compiler.error(body, "'log' needs 'message'")
             return None
+    assert message is not None
     template, bindings = compiler.expression(message, "log message", template=True)
     if template is None:
         return None
@@ -397,7 +398,9 @@ def _computed(compiler: Compiler, node: Node, key: str) -> Computed | bool | Non
     """
     if not isinstance(node, MapNode) or list(node.keys()) != ["expr"]:
         return None
-    expression, bindings = compiler.expression(node.get("expr"), f"set {key}")
+    expr = node.get("expr")
+    assert expr is not None  # the one key is 'expr'
+    expression, bindings = compiler.expression(expr, f"set {key}")
     if expression is None:
         return False
     return Computed(expression, bindings)

@@ -201,7 +201,7 @@ class Compiler:
         unit.bound = self.bind_params(unit.params, None, doc, overrides=self.overrides)
         self.unit, self.params = unit, dict(unit.bound)
         root_node = doc.get("root")
-        root = None
+        root: py_trees.behaviour.Behaviour | None = None
         library = root_node is None and doc.get("subtrees") is not None
         if library:
             from eva_missions.nodes.leaves import Succeed
@@ -660,7 +660,8 @@ class Compiler:
         if not ok:
             return None
         assert manifest.factory is not None
-        return manifest.factory(name, args)
+        leaf: py_trees.behaviour.Behaviour = manifest.factory(name, args)
+        return leaf
 
     def _check_goals(self, arg: Arg, value: Any) -> str | None:
         """With a world (``eva validate --world``): why a literal pose or route point cannot
@@ -907,7 +908,8 @@ def _at_name(node: Node, name: str, message: str) -> Diagnostic:
     if isinstance(source, str) and "\n" not in source:
         match = re.search(rf"(?<![\w.$'\"]){re.escape(name)}(?!\w)", source)
         if match is not None:
-            col = node.col + (0 if node.plain else 1) + match.start()
+            quoted = isinstance(node, ScalarNode) and not node.plain
+            col = node.col + (1 if quoted else 0) + match.start()
     return Diagnostic(node.file, node.line, col, message)
 
 
