@@ -70,10 +70,13 @@ def _distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of each point to the segment a-b."""
     ab = b - a
     length2 = float(ab @ ab)
+    distance: np.ndarray
     if length2 <= 0.0:
-        return np.hypot(*(points - a).T)
+        distance = np.hypot(*(points - a).T)
+        return distance
     s = np.clip((points - a) @ ab / length2, 0.0, 1.0)
-    return np.hypot(*(points - (a + s[:, None] * ab)).T)
+    distance = np.hypot(*(points - (a + s[:, None] * ab)).T)
+    return distance
 
 
 class PlanKeeper:
