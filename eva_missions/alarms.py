@@ -153,6 +153,13 @@ class AlarmQueue:
     def pop(self) -> Alarm | None:
         return heapq.heappop(self._heap)[2] if self._heap else None
 
+    def requeue(self, alarm: Alarm, urgent: bool = False) -> None:
+        """Put back an alarm taken with ``pop`` (its detector stays busy): one no robot
+        could take yet, or one whose robot was lost or taken (``urgent``: first among
+        alarms of its level)."""
+        order = -1 - next(self._order) if urgent else next(self._order)
+        heapq.heappush(self._heap, (-alarm.level, order, alarm))
+
     def oldest(self) -> float | None:
         """When the longest-waiting alarm was raised (None when empty)."""
         return min(alarm.raised_at for _, _, alarm in self._heap) if self._heap else None

@@ -125,6 +125,13 @@ def build_parser() -> argparse.ArgumentParser:
     watch.add_argument(
         "--duration", type=float, default=None, help="stop after this many sim seconds"
     )
+    watch.add_argument(
+        "--robots",
+        default=None,
+        metavar="A,B,...",
+        help="a fleet: the background mission on every robot, each alarm answered by the "
+        "robot that can be there soonest (--param ROBOT:NAME=VALUE for one robot)",
+    )
     _add_unattended_arguments(watch)
 
     sim = sub.add_parser("sim", help="run the simulator backend alone")
@@ -242,7 +249,55 @@ def build_parser() -> argparse.ArgumentParser:
                 "--ack", default=None, metavar="ID|all", help="acknowledge alert ID, or all"
             )
         add_remote_arguments(remote)
+
+    from eva_missions.router import add_router_arguments
+    from eva_missions.transport.config_file import add_zenoh_config_argument
+
+    add_router_arguments(
+        sub.add_parser("router", help="a zenoh router between machines (docs/deployment.md)")
+    )
+    for name, command in sub.choices.items():
+        if name in ZENOH_COMMANDS and name != "sim":  # add_sim_arguments has it
+            add_zenoh_config_argument(command)
     return parser
+
+
+# The commands that open zenoh sessions: they take --zenoh-config (default
+# $EVA_ZENOH_CONFIG), the settings for TLS, users and access control.
+ZENOH_COMMANDS = (
+    "run", "watch", "sim", "ros1-bridge", "monitor", "teleop", "console", "router",
+    "pause", "resume", "cancel", "status", "answer", "goto", "capture", "lockdown",
+    "release", "alerts",
+)  # fmt: skip
+
+
+def _use_zenoh_config(args: argparse.Namespace) -> None:
+    """Apply ``--zenoh-config`` (or ``$EVA_ZENOH_CONFIG``) to the sessions of this process."""
+    from eva_missions.transport.config_file import ZenohConfigError, resolve_path
+    from eva_missions.transport.session import use_zenoh_config
+
+    if args.command not in ZENOH_COMMANDS:
+        return
+    path = resolve_path(args.zenoh_config)
+    if path is None:
+        return
+    if args.command in ("run", "watch") and not args.connect:
+        raise UsageError(
+            f"eva {args.command}: --zenoh-config (or $EVA_ZENOH_CONFIG) is for a backend "
+            "reached with --connect; the embedded simulator is private to this run"
+        )
+    try:
+        settings = use_zenoh_config(path)
+    except ZenohConfigError as exc:
+        raise UsageError(f"eva {args.command}: {exc}") from None
+    control = getattr(args, "control", None)
+    if settings is not None and control and control.strip().lower() != "none":
+        if settings.get("transport", "auth", "usrpwd", "user") and not settings.authenticates:
+            raise UsageError(
+                f"eva {args.command}: --control {control} would refuse every operator tool "
+                f"({path} gives a user but no user dictionary): run with --control none and "
+                "reach this executive through the routers (docs/deployment.md)"
+            )
 
 
 def _add_unattended_arguments(watch: argparse.ArgumentParser) -> None:
@@ -302,6 +357,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace) -> int:
+    _use_zenoh_config(args)
+    if args.command == "router":
+        from eva_missions.router import router_command
+
+        return router_command(args)
     if args.command == "run":
         from eva_missions.runner import run_command
 

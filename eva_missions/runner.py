@@ -89,7 +89,7 @@ class EmbeddedSimulator:
             self.process.stderr.close()
 
 
-def _open_executive_session(
+def open_executive_session(
     backend_endpoint: str, control_endpoint: str | None, command: str
 ) -> zenoh.Session:
     """Connect to the backend; listen on the control endpoint so that ``eva pause`` and
@@ -188,7 +188,7 @@ def connect_backend(
         )
         stack.callback(sim.stop)
         endpoint = sim.endpoint
-    session = _open_executive_session(endpoint, args.control, command)
+    session = open_executive_session(endpoint, args.control, command)
     stack.enter_context(session)
     backend = Backend(session, args.robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
     stack.callback(backend.close)

@@ -35,7 +35,7 @@ from eva_missions import protocol
 from eva_missions.alarms import Alarm, AlarmQueue, DetectorWatch, TriggerError, triggers_of
 from eva_missions.backend import Backend
 from eva_missions.control import ControlServer
-from eva_missions.executive import CANCELLED, FAILURE, Executive, RunResult
+from eva_missions.executive import CANCELLED, FAILURE, Executive
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
@@ -303,17 +303,7 @@ class Watcher:
         status, reason = run.executive.outcome() or (FAILURE, None)
         self._end_run(run, status, reason)
         alarm = run.alarm
-        record = alarm.record
-        ctx = run.executive.ctx
-        outcome = ctx.blackboard.get("outcome")
-        record["outcome"] = outcome if status == "SUCCESS" and outcome in OUTCOMES else "failed"
-        checks = [e for e in ctx.events if e["type"] == "gas_check"]
-        if checks:
-            record["measured_level"] = checks[-1]["detail"].get("mean")
-        first = next((e for e in ctx.events if e["type"] == "gas_first_sample"), None)
-        if first is not None:
-            record["response_time_s"] = round(first["t"] - alarm.raised_at, 3)
-        record["report"] = str(run.directory.relative_to(self.report_dir))
+        record = close_alarm_record(run, status, self.report_dir)
         self._event("alarm_closed", detector=alarm.detector, outcome=record["outcome"])
         self._publish_alarm(record, "closed")
         self.alarm_queue.done(alarm)
@@ -324,25 +314,8 @@ class Watcher:
                 "resumed_after_alarm", None, detector=alarm.detector
             )
 
-    def _end_run(self, run: ActiveRun, status: str, reason: str | None) -> RunResult:
-        result = run.executive.finish(status, reason)
-        report = write_run_report(
-            run.executive.compiled, result, run.executive.ctx, self.backend, run.directory
-        )
-        if run.alarm is not None:
-            report_path = run.directory / "report.json"
-            report["alarm"] = run.alarm.record
-            report_path.write_text(json.dumps(report, indent=1, default=str))
-        run.stack.close()
-        self.runs.append(
-            {
-                "mission": run.executive.compiled.mission.name,
-                "status": status,
-                "reason": reason,
-                "report": str(run.directory.relative_to(self.report_dir)),
-            }
-        )
-        return result
+    def _end_run(self, run: ActiveRun, status: str, reason: str | None) -> None:
+        self.runs.append(end_run(run, status, reason, self.backend, self.report_dir))
 
     def _shutdown(self, status: str) -> None:
         if self.active is not None:
@@ -370,10 +343,57 @@ class Watcher:
         }
 
 
+def end_run(
+    run: ActiveRun, status: str, reason: str | None, backend: Backend, report_dir: Path,
+    robot: str | None = None,
+) -> dict[str, Any]:
+    """Finish a run, write its report (with its alarm's record), and say what it was."""
+    result = run.executive.finish(status, reason)
+    report = write_run_report(
+        run.executive.compiled, result, run.executive.ctx, backend, run.directory
+    )
+    if run.alarm is not None:
+        report_path = run.directory / "report.json"
+        report["alarm"] = run.alarm.record
+        report_path.write_text(json.dumps(report, indent=1, default=str))
+    run.stack.close()
+    entry: dict[str, Any] = {
+        "mission": run.executive.compiled.mission.name,
+        "status": status,
+        "reason": reason,
+        "report": str(run.directory.relative_to(report_dir)),
+    }
+    if robot is not None:
+        entry["robot"] = robot
+    return entry
+
+
+def close_alarm_record(run: ActiveRun, status: str, report_dir: Path) -> dict[str, Any]:
+    """Fill the alarm's record from its response run: outcome, measured level, response
+    time (raised to the first independent gas sample), report folder."""
+    assert run.alarm is not None
+    record = run.alarm.record
+    ctx = run.executive.ctx
+    outcome = ctx.blackboard.get("outcome")
+    record["outcome"] = outcome if status == "SUCCESS" and outcome in OUTCOMES else "failed"
+    checks = [e for e in ctx.events if e["type"] == "gas_check"]
+    if checks:
+        record["measured_level"] = checks[-1]["detail"].get("mean")
+    first = next((e for e in ctx.events if e["type"] == "gas_first_sample"), None)
+    if first is not None:
+        record["response_time_s"] = round(first["t"] - run.alarm.raised_at, 3)
+    record["report"] = str(run.directory.relative_to(report_dir))
+    return record
+
+
 def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
+    if getattr(args, "robots", None):
+        from eva_missions.fleet import fleet_command
+
+        return fleet_command(args, params)
     schedule_path = getattr(args, "schedule", None)
     try:
-        background, triggered = _load(args.files, params, schedule_path is not None)
+        background, triggered = load_missions(args.files, params, schedule_path is not None)
         check_backend_arguments(args, "watch")
         unattended = _unattended_inputs(args) if schedule_path else None
     except (MissionError, InputError, TriggerError) as exc:
@@ -451,7 +471,7 @@ def _unattended_inputs(args: argparse.Namespace) -> tuple[Any, Path, Any, Any]:
     return schedule, state_path, saved, webhook
 
 
-def _load(
+def load_missions(
     files: list[str], params: dict[str, Any], scheduled: bool = False
 ) -> tuple[CompiledMission | None, list[TriggeredMission]]:
     background: CompiledMission | None = None
