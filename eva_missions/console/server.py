@@ -186,8 +186,8 @@ def _robot(request: Request | WebSocket) -> str:
         raise BadArgument(str(exc)) from None
 
 
-def build_app(session: Any, settings: Settings) -> Starlette:
-    """The Starlette application over an open zenoh ``session``."""
+def build_app(session: zenoh.Session, settings: Settings) -> ASGIApp:
+    """The Starlette application over an open zenoh ``session``, behind the Guard."""
     state: dict[str, Hub] = {}
 
     @contextlib.asynccontextmanager
@@ -298,7 +298,7 @@ def build_app(session: Any, settings: Settings) -> Starlette:
         lifespan=lifespan,
         exception_handlers={BadArgument: lambda request, exc: _error(400, str(exc))},
     )
-    return Guard(app, settings)  # type: ignore[return-value]
+    return Guard(app, settings)
 
 
 async def _bounded_body(request: Request) -> bytes | None:
