@@ -142,8 +142,9 @@ def qualifies(candidate: Candidate, need_sight: bool = True) -> bool:
 
 
 def _rank(candidate: Candidate) -> tuple[int, float]:
-    if qualifies(candidate):
-        return (0, float(candidate["path_length"]))  # type: ignore[arg-type]
+    length = candidate["path_length"]
+    if qualifies(candidate) and isinstance(length, float):  # qualifies: a length (m)
+        return (0, length)
     return (1, 0.0)  # stable sort keeps the rest in angle order
 
 
