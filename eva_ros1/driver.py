@@ -260,6 +260,8 @@ class Ros1Driver(Driver):
             self._gas = (rospy.get_time(), float(msg.data))
 
     # -- capabilities ---------------------------------------------------------------------
+    # A property where Driver has an attribute (mypy: override): what this robot has
+    # changes while it runs, as its topics appear.
     @property
     def capabilities(self) -> frozenset[str]:  # type: ignore[override]
         """What the robot has now: navigate when move_base answered, sensors once their
