@@ -69,20 +69,31 @@ def mission_text(leaves: int, changing: int) -> str:
 
 
 class Monitor:
-    """A second zenoh session subscribed to the executive's tree, as ``eva monitor``."""
+    """A second zenoh session subscribed to the executive's tree, as ``eva monitor``, and
+    (``events``) to its journal events, as ``eva console`` is."""
 
-    def __init__(self, endpoint: str, robot: str) -> None:
+    def __init__(self, endpoint: str, robot: str, events: bool = True) -> None:
         self.session = open_session(connect=[endpoint])
         self.received = 0
+        self.events = 0
         self._lock = threading.Lock()
-        self._sub = self.session.declare_subscriber(Keys(robot).mission("tree"), self._on_tree)
+        keys = Keys(robot)
+        self._subs = [self.session.declare_subscriber(keys.mission("tree"), self._on_tree)]
+        if events:
+            event = self.session.declare_subscriber(keys.mission("event"), self._on_event)
+            self._subs.append(event)
 
     def _on_tree(self, _sample: Any) -> None:
         with self._lock:  # only counts: callbacks do no work
             self.received += 1
 
+    def _on_event(self, _sample: Any) -> None:
+        with self._lock:
+            self.events += 1
+
     def close(self) -> None:
-        self._sub.undeclare()
+        for sub in self._subs:
+            sub.undeclare()
         self.session.close()
 
 
@@ -136,6 +147,7 @@ def measure(leaves: int, changing: int, ticks: int, tmp: Path) -> dict[str, Any]
         "wall_overhead_ms": round(full.median("wall") - bare.median("wall"), 4),
         "events_per_tick": round(events / len(full.cpu), 1),
         "trees_received": monitor.received,
+        "events_received": monitor.events,
     }
 
 

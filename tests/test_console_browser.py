@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, SimProcess, read_json, wait_until, write_world
+from conftest import ROOT, VG12, SimProcess, read_json, wait_until, write_world
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.actions.action_builder import ActionBuilder
@@ -441,3 +441,153 @@ def test_the_selector_switches_between_live_robots(tmp_path: Path, console, brow
     finally:
         for sim in sims:
             sim.stop()
+
+
+def journal_events(run, kind: str) -> list[dict]:
+    import json
+
+    lines = run.journal_text().splitlines()
+    return [e for e in map(json.loads, filter(None, lines)) if e["type"] == kind]
+
+
+def closest_approach(truth: dict, point: tuple[float, float]) -> float:
+    """How near the true robot came to ``point`` over the whole run (sim_truth.json)."""
+    return min(math.dist((x, y), point) for _, x, y, _ in truth["trajectory"])
+
+
+def page_value(browser: WebDriver, expression: str):
+    return browser.execute_script(f"return {expression}")
+
+
+REPLACE_MISSION = """\
+mission: click_replace
+root:
+  sequence:
+    - ask_operator: {question: drive by clicks?, options: [go, stop], timeout: 300,
+                     default: stop}
+    - goto_queue: {idle_s: 300}
+"""
+
+
+def test_a_second_click_replaces_the_first_goal_and_the_plan_is_drawn(
+    tmp_path: Path, eva_run, console, browser, sim_process
+) -> None:
+    mission = tmp_path / "replace.yaml"
+    mission.write_text(REPLACE_MISSION)
+    sim = sim_process(VG12, SPEED, ("--truth", str(tmp_path / "truth.json")))
+    run = eva_run(str(mission), "--connect", sim.endpoint, report=tmp_path / "r", speed=SPEED)
+    # the question is asked before the console exists: the page shows it all the same
+    assert run.wait_for("operator_question", 30), run.journal_text()[-1500:]
+    page = console(run.control)
+    open_page(browser, page.url)
+    button = "#questions [data-answer=go]"
+    assert wait_until(lambda: browser.find_elements(By.CSS_SELECTOR, button), 10)
+    browser.find_element(By.CSS_SELECTOR, button).click()
+    assert wait_until(lambda: "GotoQueue) RUNNING" in text_of(browser, "tree"), 15)
+
+    first, second = (1.0, -2.3), (-0.3, 0.5)
+    start = pose(browser)
+    click_world(browser, *first)
+    # the plan of the navigate goal is drawn, and leads to the click
+    assert wait_until(lambda: page_value(browser, "evaConsole.drawn().plan") >= 2, 10), (
+        page_value(browser, "evaConsole.state().plan")
+    )
+    plan = page_value(browser, "evaConsole.state().plan.points")
+    assert math.dist(plan[-1], first) < 0.2, plan
+    assert wait_until(lambda: math.dist(pose(browser)[:2], start[:2]) > 0.3, 15)
+    click_world(browser, *second)  # replaces the first, on its way
+    status = browser.find_element(By.ID, "goal-status")
+    assert wait_until(lambda: status.get_attribute("data-state") == "reached", 30), (
+        status.text,
+        run.journal_text()[-2000:],
+    )
+    goals = page_value(browser, "[...evaConsole.state().goals.values()]")
+    assert [g["state"] for g in goals] == ["replaced", "reached"], goals
+    assert near(goals[0]["goal"], first, 0.05) and near(goals[1]["goal"], second, 0.05)
+    replaced, reached = (journal_events(run, k) for k in ("goto_replaced", "goto_reached"))
+    assert len(replaced) == 1 and near(replaced[0]["detail"]["goal"], first, 0.05)
+    assert len(reached) == 1 and near(reached[0]["detail"]["goal"], second, 0.05)
+    assert not journal_events(run, "skill_failure")
+    assert errors(browser) == []
+    click(browser, "cancel")
+    returncode, stderr = run.finish(30)
+    assert returncode == 130, stderr[-2000:]
+    sim.stop()  # it writes the truth as it exits
+    truth = read_json(tmp_path / "truth.json")
+    assert math.dist(truth["final_pose"][:2], second) < 0.3, truth["final_pose"]
+    assert closest_approach(truth, first) > 0.3  # the first goal was never reached
+
+
+ROUTE_MISSION = """\
+mission: route_then_clicks
+root:
+  sequence:
+    - wait: 2  # the console links to the fresh executive first: events are not replayed
+    - follow_route: {waypoints: [[0.5, 0.0], [30.0, 30.0], [0.5, -0.6]],
+                     on_unreachable: skip}
+    - goto_queue: {idle_s: 300}
+"""
+
+
+def test_route_checkpoints_are_drawn_and_esc_stops_a_click_goal(
+    tmp_path: Path, eva_run, console, browser, monkeypatch, sim_process
+) -> None:
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.keys import Keys
+
+    mission = tmp_path / "route.yaml"
+    mission.write_text(ROUTE_MISSION)
+    sim = sim_process(VG12, SPEED, ("--truth", str(tmp_path / "truth.json")))
+    page, run = console_then_run(
+        console, eva_run, monkeypatch, str(mission), "--connect", sim.endpoint,
+        report=tmp_path / "r", speed=SPEED,
+    )
+    open_page(browser, page.url)
+    # checkpoints: numbered, current while driven to, then visited; the one off the map
+    # is skipped (its marker is drawn wherever it is, off the canvas)
+    seen: set[str] = set()
+
+    def route_done() -> bool:
+        drawn = page_value(browser, "evaConsole.drawn().checkpoints")
+        seen.update(drawn)
+        return drawn.get("visited", 0) == 2 and drawn.get("skipped", 0) == 1
+
+    assert wait_until(route_done, 30), (
+        seen, page_value(browser, "[...evaConsole.state().checkpoints.values()]")
+    )
+    assert "current" in seen, seen
+    shown = page_value(browser, "[...evaConsole.state().checkpoints.values()]")
+    assert [(c["index"], c["state"]) for c in shown] == [
+        (0, "visited"), (1, "skipped"), (2, "visited"),
+    ]
+    assert shown[1]["reason"] == "invalid_goal"
+    assert wait_until(lambda: "GotoQueue) RUNNING" in text_of(browser, "tree"), 15)
+
+    goal = (1.0, -2.3)
+    start = pose(browser)
+    click_world(browser, *goal)
+    assert wait_until(lambda: math.dist(pose(browser)[:2], start[:2]) > 0.3, 15)
+    ActionChains(browser).send_keys(Keys.ESCAPE).perform()
+    status = browser.find_element(By.ID, "goal-status")
+    assert wait_until(lambda: status.get_attribute("data-state") == "cancelled", 10), (
+        status.text,
+        run.journal_text()[-2000:],
+    )
+    cancelled = journal_events(run, "goto_cancelled")
+    assert len(cancelled) == 1 and near(cancelled[0]["detail"]["goal"], goal, 0.05), cancelled
+
+    def still() -> bool:  # the robot stands: the pose shown does not change for 1 s
+        before = pose(browser)
+        time.sleep(1.0)
+        return math.dist(before[:2], pose(browser)[:2]) < 0.01
+
+    assert wait_until(still, 10)
+    assert "GotoQueue) RUNNING" in text_of(browser, "tree")  # the skill goes on, idle
+    assert page_value(browser, "evaConsole.state().plan") is None  # no goal, no plan
+    assert errors(browser) == []
+    click(browser, "cancel")
+    returncode, stderr = run.finish(30)
+    assert returncode == 130, stderr[-2000:]
+    sim.stop()
+    truth = read_json(tmp_path / "truth.json")
+    assert closest_approach(truth, goal) > 0.3, truth["final_pose"]

@@ -106,6 +106,10 @@ def test_the_api_serves_world_map_camera_and_refuses_bad_commands(
     assert request(f"{base}/api/robots/eva/command/explode", {})[0] == 404
     status, body, _ = request(f"{base}/api/robots/eva/command/goto", {"x": "a", "y": 0})
     assert status == 400 and b"x must be a number" in body
+    status, body, _ = request(
+        f"{base}/api/robots/eva/command/goto", {"x": 1, "y": 0, "replace": "yes"}
+    )
+    assert status == 400 and b"replace must be true or false" in body
     status, body, _ = request(f"{base}/api/robots/eva/command/answer", {"text": "x" * 70000})
     assert status == 413 and b"at most" in body
     status, body, _ = request(f"{base}/api/robots/eva/command/answer", {"text": " "})
@@ -329,6 +333,47 @@ def test_goto_outcome_events_settle_the_click_goal() -> None:
         ("reached", None),
         ("failed", "unreachable"),
     ]
+
+
+def test_replaced_dropped_and_cancelled_click_goals_say_so() -> None:
+    from eva_missions.console.hub import ClickGoal, Hub
+
+    hub = Hub(session=None, loop=None)
+    view = hub.view("eva")
+    first, queued, second, third = (
+        ClickGoal(1, [1.0, -2.3], "driving"),
+        ClickGoal(2, [2.0, 0.0]),
+        ClickGoal(3, [0.5, 0.5]),
+        ClickGoal(4, [0.0, 1.0], "driving"),
+    )
+    view.goals = [first, queued, second, third]
+    hub._settle(view, first, {"status": "canceled", "result": {"reason": "canceled"}})
+    assert (first.state, first.reason) == ("failed", "canceled")  # before the executive's word
+    for kind, goal, reason in (
+        ("goto_replaced", [1.0, -2.3], None),
+        ("goto_dropped", [2.0, 0.0], "replaced"),
+        ("goto_cancelled", [0.0, 1.0], None),
+    ):
+        detail = {"goal": goal, **({"reason": reason} if reason else {})}
+        hub._on_event(view, {"type": kind, "node": "q", "detail": detail})
+    assert [(g.state, g.reason) for g in view.goals] == [
+        ("replaced", None),
+        ("replaced", None),
+        ("queued", None),
+        ("cancelled", None),
+    ]
+
+
+def test_questions_asked_before_the_console_come_from_the_status() -> None:
+    from eva_missions.console.hub import Hub
+
+    hub = Hub(session=None, loop=None)
+    view = hub.view("eva")
+    open_question = {"qid": "q1", "question": "go?", "options": ["go"], "node": "ask"}
+    hub._on_status(view, {"mission": "m", "state": "running", "questions": [open_question]})
+    assert view.questions["q1"]["question"] == "go?" and view.questions["q1"]["answer"] is None
+    hub._on_status(view, {"mission": "m", "state": "running", "questions": []})
+    assert view.questions["q1"]["answer"] == ""  # closed unheard: no longer shown as open
 
 
 def _line(stream, timeout_s: float = 30.0) -> str:

@@ -612,6 +612,7 @@ class Hub:
         goals = state.get("goals") or {}
         if any(g.state in ("queued", "driving") for g in view.goals):
             self._track_goals(view, goals)
+        view.seen_goal_ids.update(goals)  # goals before a click are never the click's
         await self._refresh_plan(view, goals)
 
     async def _refresh_plan(self, view: RobotView, goals: dict[str, Any]) -> None:
@@ -692,13 +693,16 @@ class Hub:
 
         The executive queues a click for its ``goto_queue`` skill, which sends a navigate
         goal when it gets to it. A navigate goal is taken as the click's own once it
-        starts while the active skill is a ``GotoQueue`` node, in the order of the clicks.
+        starts while the active skill is a ``GotoQueue`` node, in the order of the clicks;
+        one that had ended when first seen (a route's last goal, say) never is.
         """
         for goal_id, record in goals.items():
             if record.get("action") != "navigate":
                 continue
             mine = next((g for g in view.goals if g.goal_id == goal_id), None)
-            if mine is None and goal_id not in view.seen_goal_ids and self._goto_active(view):
+            fresh = goal_id not in view.seen_goal_ids
+            running = record.get("status") not in protocol.TERMINAL_STATES
+            if mine is None and fresh and running and self._goto_active(view):
                 mine = next((g for g in view.goals if g.state == "queued"), None)
                 if mine is not None:
                     mine.goal_id, mine.state = goal_id, "driving"
