@@ -22,7 +22,11 @@ not declared is answered with reason ``unsupported`` and never waited for. Names
 ``scan``, ``camera/rgb``, ``camera/ir``, ``gas``, ``battery``
     sensors;
 ``lockstep``
-    :meth:`Driver.advance` simulates time on request (simulators only).
+    :meth:`Driver.advance` simulates time on request (simulators only);
+``plan``
+    :meth:`Driver.plan_length` answers ``srv/plan``: the length of the path the robot's
+    planner would take to a point (a fleet dispatcher's cost). Without it the service
+    answers ``reason: unsupported``.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from eva_backend.messages import (
     Frame,
     GasReading,
     Localisation,
+    PlanLength,
     Pose,
     Progress,
     RobotInfo,
@@ -49,7 +54,7 @@ if TYPE_CHECKING:
 
 MOTION_ACTIONS = protocol.ACTIONS  # navigate, rotate, recovery, dock, circle
 SENSORS = ("scan", "camera/rgb", "camera/ir", "gas", "battery")
-CAPABILITIES = (*MOTION_ACTIONS, "velocity", *SENSORS, "lockstep")
+CAPABILITIES = (*MOTION_ACTIONS, "velocity", *SENSORS, "lockstep", "plan")
 
 
 class Unsupported(Exception):
@@ -146,6 +151,12 @@ class Driver(ABC):
         """The navigation costmap (``sim_backend.costmap.Costmap``), when the driver
         keeps one; else the server keeps its own from the map and the scans."""
         return None
+
+    def plan_length(self, goal: tuple[float, float]) -> PlanLength:
+        """Plan from the estimated pose to ``goal`` (x, y) on the robot's map and costmap
+        without moving (``plan`` capability); must not block for long (the server's loop
+        waits on it). The default: the robot cannot say."""
+        raise Unsupported("plan: this robot's planner cannot be asked for a path length")
 
     # -- commands ---------------------------------------------------------------------
     def start_goal(self, action: str, goal: dict[str, Any]) -> MotionGoal | str:

@@ -37,7 +37,7 @@ from eva_missions.protocol import (
 __all__ = [
     "ABORTED", "ACCEPTED", "CANCELED", "EXECUTING", "SUCCEEDED", "TERMINAL_STATES",
     "BatteryState", "Detector", "Frame", "GasReading", "GoalFeedback", "GoalRecord",
-    "GoalReply", "GoalResult", "GoalState", "Localisation", "MapMessage", "Pose",
+    "GoalReply", "GoalResult", "GoalState", "Localisation", "MapMessage", "PlanLength", "Pose",
     "Progress", "Reason", "RobotInfo", "Scan", "SiteGas", "Twist",
 ]
 
@@ -236,6 +236,32 @@ class RobotInfo:
     start: tuple[float, float, float] | None = None
     dock: tuple[float, float, float] | None = None
     gas_detectors: tuple[Detector, ...] = ()
+
+
+@dataclass(frozen=True)
+class PlanLength:
+    """The answer of ``srv/plan``: can the robot's planner reach a point, and how far is
+    it along the path it would take from the estimated pose (metres; None when not
+    reachable). ``reason`` is a :class:`Reason` (``invalid_goal``, ``unreachable``,
+    ``unsupported``) when not reachable, ``blocked`` when reachable on the map but only
+    dynamic obstacles block it now (``length`` is then the map route's); ``message``
+    says why in words."""
+
+    reachable: bool
+    length: float | None = None
+    reason: str | None = None
+    message: str | None = None
+
+    def to_wire(self) -> dict[str, Any]:
+        wire: dict[str, Any] = {
+            "reachable": self.reachable,
+            "length": None if self.length is None else round(float(self.length), 3),
+        }
+        if self.reason is not None:
+            wire["reason"] = str(self.reason)
+        if self.message:
+            wire["message"] = self.message
+        return wire
 
 
 @dataclass

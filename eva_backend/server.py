@@ -36,6 +36,7 @@ from eva_backend.messages import (
     CANCELED,
     GoalRecord,
     MapMessage,
+    PlanLength,
     Reason,
     Scan,
 )
@@ -51,7 +52,9 @@ TELEOP_DEADMAN_S = 0.5
 POSE_PERIOD_S = 0.05
 GAS_PERIOD_S = 0.5
 BATTERY_PERIOD_S = 1.0
-SERVICES = ("state", "step", "world_info", "camera/rgb", "camera/ir", "perception", "view_poses")
+SERVICES = (
+    "state", "step", "world_info", "camera/rgb", "camera/ir", "perception", "view_poses", "plan",
+)
 
 
 class BackendServer:
@@ -62,14 +65,19 @@ class BackendServer:
         robot: str = protocol.DEFAULT_ROBOT,
         speed: float | None = None,
         executive_lease_s: float = deadman_mod.DEFAULT_LEASE_S,
+        inbox: Inbox | None = None,
     ) -> None:
+        """``inbox``: where requests queue (default: one of its own). Several servers in
+        one process whose clock is external (``sim_backend.fleet``) pass inboxes that
+        wake one loop; that loop calls :meth:`start`, :meth:`handle_pending`,
+        :meth:`advance` and :meth:`close` instead of :meth:`run`."""
         if speed is None and "lockstep" not in driver.capabilities:
             raise ValueError("this robot runs in real time; lockstep needs a simulator")
         self.driver = driver
         self.session = session
         self.keys = Keys(robot)
         self.speed = speed
-        self.inbox = Inbox(session)
+        self.inbox = inbox if inbox is not None else Inbox(session)
         self.goals = GoalTable(self._goal_ended)
         self.deadman = deadman_mod.ExecutiveDeadman(
             session, self.keys, lease_s=executive_lease_s, lockstep=speed is None
@@ -123,9 +131,26 @@ class BackendServer:
             self.driver.close()
 
     # -- loop ---------------------------------------------------------------------------
-    def run(self) -> None:
+    def start(self) -> None:
+        """Declare the keys and the liveliness token: the backend serves from now on."""
         self._declare()
         threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
+
+    def handle_pending(self) -> bool:
+        """Answer every request queued now (an external loop); True if there was any."""
+        handled = False
+        for item in self.inbox.drain():
+            self._handle(*item)
+            handled = True
+        return handled
+
+    def advance(self, dt: float) -> None:
+        """Let ``dt`` of backend time pass as the free-running loop does (an external
+        clock: the driver's ``advance`` is called, then goals, dead-men, publications)."""
+        self._advance(dt)
+
+    def run(self) -> None:
+        self.start()
         try:
             if self.speed is None:
                 self._run_lockstep()
@@ -225,6 +250,8 @@ class BackendServer:
             from eva_backend.viewpoints import view_poses_reply
 
             reply(query, view_poses_reply(self, request))
+        elif name == "plan":
+            reply(query, self.plan(request).to_wire())
         elif name in self._extra:
             reply(query, self._extra[name](request))
 
@@ -319,6 +346,25 @@ class BackendServer:
         self.events.append(event)
         log.warning("executive %s lost (%s): %s", owner, why,
                     "goals canceled, robot stopped" if stopped else "letting the goal finish")
+
+    def plan(self, request: dict[str, Any]) -> PlanLength:
+        """``srv/plan`` ``{goal: [x, y]}``: the driver's planned path length from the
+        estimated pose; ``reason: unsupported`` when the driver has no ``plan``."""
+        goal = request.get("goal")
+        if (
+            not isinstance(goal, (list, tuple))
+            or len(goal) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in goal)
+            or not all(math.isfinite(v) for v in goal)
+        ):
+            raise ValueError("'goal' must be [x, y], two finite numbers")
+        if "plan" not in self.driver.capabilities:
+            return PlanLength(False, None, Reason.UNSUPPORTED,
+                              "this robot's planner cannot be asked for a path length")
+        try:
+            return self.driver.plan_length((float(goal[0]), float(goal[1])))
+        except Unsupported as exc:
+            return PlanLength(False, None, Reason.UNSUPPORTED, str(exc))
 
     # -- teleop -------------------------------------------------------------------------
     def _on_takeover(self, active: bool) -> None:

@@ -45,6 +45,7 @@ POLL_S = 0.05  # how often liveliness is consulted while waiting
 # the ticks within 1.5 s.
 SLOW_SERVICES_S = {"perception": 4.0, "view_poses": 4.0}
 SEND_GOAL_S = 4.0  # a navigate goal is planned before it is accepted
+PLAN_S = 2.0  # srv/plan: one plan on the robot's costmap (tens of ms on vg12)
 
 
 class Backend:
@@ -221,6 +222,24 @@ class Backend:
         if answer.get("accepted"):
             return goal_id, None
         return goal_id, Rejected(str(answer.get("reason", "rejected")), answer.get("message"))
+
+    def plan(self, goal: tuple[float, float], timeout_s: float = PLAN_S) -> dict[str, Any]:
+        """``srv/plan``: ``{reachable, length, reason?, message?}`` for the path the robot's
+        planner would take from its estimated pose to ``goal`` (x, y). A robot without
+        the service answers ``reason: "unsupported"``. Transport errors (no backend,
+        no answer within ``timeout_s``) raise, as for every call."""
+        return self.rpc.call(
+            self.keys.service("plan"), {"goal": [float(goal[0]), float(goal[1])]}, timeout_s
+        )
+
+    def plan_length(self, goal: tuple[float, float], timeout_s: float = PLAN_S) -> float | None:
+        """The planned path length (m) to ``goal``, or None when the robot cannot reach it
+        or cannot say (``plan`` gives the reason)."""
+        answer = self.plan(goal, timeout_s)
+        length = answer.get("length")
+        if not answer.get("reachable") or not isinstance(length, (int, float)):
+            return None
+        return float(length)
 
     def cancel_goal(self, action: str, goal_id: str) -> None:
         self.rpc.call(self.keys.action(action, "cancel"), {"goal_id": goal_id})

@@ -8,7 +8,7 @@ import re
 import signal
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import ExitStack
 from pathlib import Path
 from types import FrameType
@@ -45,17 +45,25 @@ class EmbeddedSimulator:
     """
 
     def __init__(
-        self, world: str | None, robot: str, speed: float | None, seed: int, truth: Path
+        self,
+        world: str | None,
+        robot: str,
+        speed: float | None,
+        seed: int,
+        truth: Path,
+        robots: Sequence[str] | None = None,
     ) -> None:
+        """``robots``: several robots of a fleet world in this one simulator (each its
+        own backend ``eva/<name>``; ``robot`` is then ignored); see spawn_embedded_sim."""
         self.endpoint = free_loopback_endpoint()
+        who = ["--robots", ",".join(robots)] if robots else ["--robot", robot]
         command = [
             sys.executable,
             "-m",
             "sim_backend",
             "--listen",
             self.endpoint,
-            "--robot",
-            robot,
+            *who,
             "--speed",
             "max" if speed is None else str(speed),
             "--seed",
@@ -87,6 +95,18 @@ class EmbeddedSimulator:
                 self.process.wait()
         if self.process.stderr:
             self.process.stderr.close()
+
+
+def spawn_embedded_sim(
+    world: str, robots: Sequence[str], speed: float, seed: int, truth: Path
+) -> EmbeddedSimulator:
+    """One embedded simulator for the robots ``robots`` of the fleet world ``world``
+    (``robots:``), free-running at ``speed``: each robot is its own backend under
+    ``eva/<name>`` on the returned simulator's ``endpoint``; ``truth`` gets the fleet's
+    ``sim_truth.json`` when it stops (``stop()``). Lockstep needs one robot: the child
+    refuses several without a speed. Its errors (a robot the world lacks, ...) come back
+    as ``failure()`` once it has exited, as for one robot."""
+    return EmbeddedSimulator(world, robots[0], speed, seed, truth, robots=list(robots))
 
 
 def open_executive_session(

@@ -23,8 +23,10 @@ from eva_backend.messages import (
     Frame,
     GasReading,
     Localisation,
+    PlanLength,
     Pose,
     Progress,
+    Reason,
     RobotInfo,
     Scan,
     SiteGas,
@@ -158,14 +160,35 @@ class SimDriver(Driver):
 
         sim = self.sim
         if kind == "rgb":
-            image = camera.render_rgb(sim.world.grid, sim.world.obstacles, sim.body.pose)
+            image = camera.render_rgb(sim.world.grid, sim.visible_obstacles(), sim.body.pose)
         elif kind == "ir":
             # the gas field, not the bare leaks: a filament plume is drawn as it disperses
-            image = camera.render_ir(sim.world.grid, sim.world.obstacles, sim.gas, sim.body.pose)
+            image = camera.render_ir(
+                sim.world.grid, sim.visible_obstacles(), sim.gas, sim.body.pose
+            )
         else:
             raise Unsupported(f"camera/{kind}: no such camera")
         return Frame(sim.t, camera.encode_png(image), int(image.shape[1]), int(image.shape[0]),
                      sim.spec.camera_hfov_deg, sim.estimated_pose)
+
+    def plan_length(self, goal: tuple[float, float]) -> PlanLength:
+        """The navigator's own planner on its costmap (map + what the LiDAR saw) from the
+        estimated pose, as ``navigate`` would plan it; nothing moves."""
+        from sim_backend.planner import check_goal, path_length, plan
+
+        nav = self.sim.navigator
+        problem = check_goal(nav.costmap, goal)
+        if problem is not None:
+            return PlanLength(False, None, Reason.INVALID_GOAL, getattr(problem, "message", None))
+        x, y, _ = self.sim.estimated_pose
+        path = plan(nav.costmap, (x, y), goal, nav.params.planner)
+        if path is not None:
+            return PlanLength(True, path_length(path))
+        static = plan(nav.costmap, (x, y), goal, nav.params.planner, dynamic=False)
+        if static is None:
+            return PlanLength(False, None, Reason.UNREACHABLE, "no route to it on the map")
+        return PlanLength(True, path_length(static), Reason.BLOCKED,
+                          "obstacles the robot sees block every route now; length on the map")
 
     # -- commands -------------------------------------------------------------------------
     def start_goal(self, action: str, goal: dict[str, Any]) -> MotionGoal | str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -57,6 +58,9 @@ class Body:
         self.collisions = 0
         self.in_contact = False
         self.distance = 0.0
+        # In a fleet: True when a footprint at the pose would overlap another robot (the
+        # fleet counts those contacts itself; ``collisions`` stays walls and obstacles).
+        self.blocked_by: Callable[[tuple[float, float, float]], bool] | None = None
 
     @property
     def pose(self) -> tuple[float, float, float]:
@@ -111,6 +115,9 @@ class Body:
             self.state = BodyState(st.x, st.y, st.yaw, 0.0, 0.0)
             return
         self.in_contact = False
+        if (v != 0.0 or w != 0.0) and self.blocked_by is not None and self.blocked_by(new):
+            self.state = BodyState(st.x, st.y, st.yaw, 0.0, 0.0)
+            return
         self.distance += abs(v) * dt
         self.state = BodyState(new[0], new[1], new[2], v, w)
 

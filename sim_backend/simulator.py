@@ -8,6 +8,7 @@ in ``outbox``; the ground truth stays in ``truth`` for ``sim_truth.json``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,7 +19,7 @@ from eva_missions.robot import WAFFLE_PI
 from sim_backend.activities import ACTIVITIES, Activity, Progress
 from sim_backend.battery import Battery
 from sim_backend.gas import GasField
-from sim_backend.geometry import rasterise
+from sim_backend.geometry import Obstacle, rasterise
 from sim_backend.lidar import Lidar
 from sim_backend.localisation import ParticleFilter
 from sim_backend.navigation import Navigator
@@ -64,7 +65,20 @@ class Goal:
 
 
 class Simulation:
-    def __init__(self, world: World, seed: int = 0) -> None:
+    """One robot in its world. ``seed`` seeds its random streams (an int, or a sequence
+    of ints: a fleet seeds robot ``i`` with ``[seed, i]``).
+
+    In a fleet (``sim_backend.fleet``) the world outside this robot comes in through
+    three hooks, all None alone: ``others()`` lists the other robots as obstacles (the
+    LiDAR and the camera see them), ``body.blocked_by`` refuses a step into another
+    robot, and ``gas`` is the fleet's one field (read as sensor ``gas_sensor``);
+    ``site_detectors`` is False on every robot but the one that relays the platform's
+    mounted detectors.
+    """
+
+    def __init__(
+        self, world: World, seed: int | Sequence[int] = 0, gas: GasField | None = None
+    ) -> None:
         self.world = world
         self.spec = WAFFLE_PI
         self.rng = np.random.default_rng(seed)
@@ -80,7 +94,10 @@ class Simulation:
         self.localisation = ParticleFilter(world.grid, rng=self.rng)
         self.localisation.initialise(world.start)
         self.navigator = Navigator(world.grid, self.spec)
-        self.gas = GasField(world.gas_leaks, self.rng)
+        self.gas = gas if gas is not None else GasField(world.gas_leaks, self.rng)
+        self.gas_sensor = "robot"
+        self.site_detectors = True
+        self.others: Callable[[], list[Obstacle]] | None = None
         self.battery = Battery(level=world.battery)
         self.charging = False
         self.goals: dict[str, Goal] = {}
@@ -144,6 +161,10 @@ class Simulation:
         for _ in range(n):
             self._substep(STEP_S)
 
+    def substep(self) -> None:
+        """One physics step of ``STEP_S`` (a fleet interleaves its robots' steps)."""
+        self._substep(STEP_S)
+
     def _substep(self, dt: float) -> None:
         prev_true = self.body.pose
         v, w = self._command(dt)
@@ -163,7 +184,7 @@ class Simulation:
             self.outbox.append(("odom", self.odometry.to_message(self.t)))
         if self._due(GAS_PERIOD_S):
             x, y, _ = self.body.pose
-            self.last_gas = round(float(self.gas.read(x, y, self.t)), 3)
+            self.last_gas = round(float(self.gas.read(x, y, self.t, self.gas_sensor)), 3)
             self.last_gas_t = self.t
             self.outbox.append(
                 (
@@ -177,7 +198,8 @@ class Simulation:
                 )
             )
         if self._due(SITE_PERIOD_S):
-            self._site_detectors()
+            if self.site_detectors:
+                self._site_detectors()
             self.outbox.append(
                 (
                     "battery",
@@ -214,6 +236,8 @@ class Simulation:
 
     def _scan(self) -> dict[str, Any]:
         # The twist distorts the scan of a rotating LiDAR (LidarConfig.sweep).
+        if self.others is not None:  # the other robots of a fleet, where they are now
+            self.lidar.set_obstacles(self.visible_obstacles())
         ranges = self.lidar.scan(self.body.pose, (self.body.state.v, self.body.state.w))
         return {
             "t": self.t,
@@ -272,6 +296,12 @@ class Simulation:
     def _record_truth(self) -> None:
         x, y, yaw = self.body.pose
         self.truth.append([round(self.t, 3), round(x, 4), round(y, 4), round(yaw, 4)])
+
+    def visible_obstacles(self) -> list[Obstacle]:
+        """The world's obstacles and, in a fleet, the other robots as they stand now."""
+        if self.others is None:
+            return self.world.obstacles
+        return [*self.world.obstacles, *self.others()]
 
     # -- what the outside sees -----------------------------------------------------------
     @property

@@ -26,6 +26,7 @@ WORLD_KEYS = {
     "name",
     "map",
     "robot",
+    "robots",
     "lidar",
     "obstacles",
     "gas_leaks",
@@ -51,10 +52,22 @@ OBSTACLE_KEYS = {
 # (a path to /dev/zero or a multi-gigabyte file must not hang the simulator).
 MAX_FILE_BYTES = 4 << 20
 LIDAR_PRESETS = ("standard", "ideal", "high")
+FLEET_ROBOT_KEYS = ("name", "start", "dock", "battery")
 
 
 class WorldError(ValueError):
     """A world file that cannot be used."""
+
+
+@dataclass(frozen=True)
+class FleetRobot:
+    """One robot of a fleet world (``robots:``): its name (the key prefix ``eva/<name>``),
+    where it starts, its dock (None: the world's ``dock:``, if any) and battery level."""
+
+    name: str
+    start: tuple[float, float, float]
+    dock: tuple[float, float, float] | None = None
+    battery: float = 1.0
 
 
 @dataclass
@@ -73,6 +86,25 @@ class World:
     battery: float = 1.0  # level at the start
     odometry: dict[str, Any] = field(default_factory=dict)
     wall_reflectivity: float = 0.8  # painted walls at the LiDAR's near infrared
+    # A fleet world's robots (``robots:``); empty for the single ``robot:``. With a fleet,
+    # ``start``, ``dock`` and ``battery`` above are the first robot's.
+    robots: list[FleetRobot] = field(default_factory=list)
+
+    @property
+    def robot_names(self) -> list[str]:
+        return [r.name for r in self.robots]
+
+    def for_robot(self, name: str) -> World:
+        """The world as robot ``name`` of a fleet sees it: its own start, dock, battery."""
+        from dataclasses import replace
+
+        robot = next((r for r in self.robots if r.name == name), None)
+        if robot is None:
+            known = ", ".join(self.robot_names) or "none: a single-robot world"
+            raise WorldError(f"{self.path}: no robot '{name}' in this world (robots: {known})")
+        return replace(
+            self, start=robot.start, dock=robot.dock or self.dock, battery=robot.battery
+        )
 
     def describe(self) -> dict[str, Any]:
         """What a backend may tell the executive: no hidden objects, no leaks."""
@@ -149,6 +181,10 @@ def _parse(path: Path, data: Any) -> World:
     world = World(
         path=path, name=str(data.get("name", path.parent.name)), map_path=map_path, grid=grid
     )
+    if "robot" in data and "robots" in data:
+        raise fail(
+            "'robot' and 'robots' together: give one robot as 'robot:' or a fleet as 'robots:'"
+        )
     robot = data.get("robot", {}) or {}
     if not isinstance(robot, dict) or set(robot) - {"start", "battery"}:
         raise fail("'robot' must be a mapping with 'start: [x, y, yaw]' and 'battery: level'")
@@ -171,9 +207,51 @@ def _parse(path: Path, data: Any) -> World:
         raise fail("gas_detectors: detector ids must be unique")
     if data.get("dock") is not None:
         world.dock = _pose(data["dock"], "dock", fail)
+    if "robots" in data:
+        world.robots = _fleet(data["robots"], fail)
+        first = world.robots[0]
+        world.start, world.battery = first.start, first.battery
+        world.dock = first.dock or world.dock
     world.odometry = _odometry(data.get("odometry", {}) or {}, world.start, fail)
     _check_placement(world, fail)
     return world
+
+
+def _fleet(value: Any, fail) -> list[FleetRobot]:
+    """The ``robots:`` list: names unique and valid robot names, starts checked later."""
+    from eva_missions.protocol import ProtocolError, check_robot_name
+
+    if not isinstance(value, list) or not value:
+        raise fail("'robots' must be a non-empty list of {name, start: [x, y, yaw], dock, battery}")
+    robots: list[FleetRobot] = []
+    for i, item in enumerate(value):
+        what = f"robots[{i}]"
+        if not isinstance(item, dict):
+            raise fail(f"{what} must be a mapping with name, start: [x, y, yaw], dock, battery")
+        unknown = sorted(str(k) for k in set(item) - set(FLEET_ROBOT_KEYS))
+        if unknown:
+            raise fail(f"{what}: unknown key '{unknown[0]}' (known: {', '.join(FLEET_ROBOT_KEYS)})")
+        name = item.get("name")
+        if not isinstance(name, str):
+            raise fail(f"{what}.name is required: a robot name such as 'alpha'")
+        try:
+            check_robot_name(name)
+        except ProtocolError as exc:
+            raise fail(f"{what}.name: {exc}") from None
+        for j, other in enumerate(robots):
+            if other.name == name:
+                raise fail(f"{what}.name '{name}' is already robots[{j}]'s: names must be unique")
+        if "start" not in item:
+            raise fail(f"{what}.start is required: [x, y, yaw]")
+        start = _pose(item["start"], f"{what}.start", fail)
+        dock = None if item.get("dock") is None else _pose(item["dock"], f"{what}.dock", fail)
+        battery = 1.0
+        if "battery" in item:
+            battery = _number(item["battery"], f"{what}.battery", fail)
+            if not 0.0 <= battery <= 1.0:
+                raise fail(f"{what}.battery must be a level between 0 and 1")
+        robots.append(FleetRobot(name, start, dock, battery))
+    return robots
 
 
 def _list(data: dict, key: str, fail) -> list:
@@ -323,19 +401,30 @@ def _detector(value: Any, index: int, fail) -> GasDetector:
 
 
 def _check_placement(world: World, fail) -> None:
+    from sim_backend.footprint import overlap
+
     grid = world.grid
     for i, obstacle in enumerate(world.obstacles):
         x, y = obstacle.center
         if grid.value_at(x, y) == -1:
             raise fail(f"obstacles[{i}] at ({x:g}, {y:g}) is outside the map")
-    x, y, _ = world.start
-    if not grid.is_free(x, y):
-        raise fail(f"robot.start ({x:g}, {y:g}) is not in free space of the map")
-    for i, obstacle in enumerate(world.obstacles):
-        reach = obstacle.bounding_radius() + 0.15
-        near = math.hypot(obstacle.center[0] - x, obstacle.center[1] - y) < reach
-        if near and bool(obstacle.contains(*_robot_disc(x, y)).any()):
-            raise fail(f"robot.start ({x:g}, {y:g}) is inside obstacles[{i}]")
+    starts = [(f"robots[{i}].start", r.start) for i, r in enumerate(world.robots)]
+    for what, (x, y, _) in starts or [("robot.start", world.start)]:
+        if not grid.is_free(x, y):
+            raise fail(f"{what} ({x:g}, {y:g}) is not in free space of the map")
+        for i, obstacle in enumerate(world.obstacles):
+            reach = obstacle.bounding_radius() + 0.15
+            near = math.hypot(obstacle.center[0] - x, obstacle.center[1] - y) < reach
+            if near and bool(obstacle.contains(*_robot_disc(x, y)).any()):
+                raise fail(f"{what} ({x:g}, {y:g}) is inside obstacles[{i}]")
+    for i, (what, pose) in enumerate(starts):
+        for j in range(i):
+            if overlap(pose, starts[j][1]):
+                x, y, _ = pose
+                raise fail(
+                    f"{what} ({x:g}, {y:g}): the robot would overlap robots[{j}] "
+                    f"('{world.robots[j].name}') at its start"
+                )
     for det in world.gas_detectors:
         if grid.value_at(*det.position) == -1:
             raise fail(f"gas detector '{det.id}' at {det.position} is outside the map")
