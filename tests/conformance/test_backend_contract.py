@@ -187,6 +187,36 @@ def test_view_poses_ranks_reachable_views(backend_proc, client_of) -> None:
     assert abs(math.remainder(yaw - facing, 2 * math.pi)) < 0.01
 
 
+PLAN_BOUND_S = 1.5  # wall seconds a srv/plan answer may take (one plan; tens of ms on vg12)
+
+
+def test_plan_answers_within_a_bound_or_says_unsupported(backend_proc, client_of) -> None:
+    """``srv/plan``: a driver with ``plan`` answers the planned path length from the
+    estimated pose within the bound (at least the straight line, and not absurdly
+    more on this open room), refuses a point in a wall; one without says unsupported."""
+    backend = client_of(backend_proc)
+    backend.advance(0.1)
+    x, y, _ = backend.pose  # where the planner starts
+    started = time.monotonic()
+    answer = backend.plan(FREE_SPOT, timeout_s=PLAN_BOUND_S)
+    elapsed = time.monotonic() - started
+    if "plan" not in backend.info["capabilities"]:
+        assert answer["reachable"] is False and answer["length"] is None
+        assert answer["reason"] == Reason.UNSUPPORTED
+        assert backend.plan_length(FREE_SPOT) is None
+        return
+    assert elapsed < PLAN_BOUND_S
+    straight = math.dist((x, y), FREE_SPOT)
+    assert answer["reachable"] is True and answer.get("reason") is None, answer
+    assert straight - 0.1 <= answer["length"] <= 1.5 * straight + 1.0, (answer, straight)
+    assert backend.plan_length(FREE_SPOT) == pytest.approx(answer["length"], abs=0.2)
+    wall = backend.plan(IN_A_WALL, timeout_s=PLAN_BOUND_S)
+    assert wall["reachable"] is False and wall["length"] is None
+    assert wall["reason"] == Reason.INVALID_GOAL
+    with pytest.raises(RemoteError, match="bad request"):
+        backend.rpc.call(backend.keys.service("plan"), {"goal": [1.0, "a"]})
+
+
 def test_perception_maps_the_driver_scans(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
     assert backend.call("perception", {"op": "start", "method": "expected_range",
