@@ -5,8 +5,10 @@ node). ``--changing`` of them are ``repeat: wait 0.1 s`` branches whose leaf goe
 RUNNING -> SUCCESS -> RUNNING, so that many statuses change on *every* tick; the others
 stay RUNNING. The executive runs with what it has in ``eva run``: a real zenoh session with
 its :class:`ControlServer` (the tree is published at each change, status each second) and
-a second session subscribed to the tree (a monitor), and a journal file on disk
-(every status change is an event written and flushed). The backend is an in-memory clock:
+a second session subscribed to the tree (a monitor) and to the journal events (as a
+console is: every event is then published on ``mission/event``, one a message; with
+nobody subscribed they cost nothing), and a journal file on disk (every status change
+is an event written and flushed). The backend is an in-memory clock:
 its round trips are the transport benchmark's, not the executive's.
 
 Two copies of the mission are ticked in interleaved blocks: one by ``tree.tick()`` alone,
