@@ -39,7 +39,6 @@ from eva_missions.control import ControlServer  # noqa: E402
 from eva_missions.executive import Executive  # noqa: E402
 from eva_missions.language.budgets import MAX_JOURNAL_BYTES  # noqa: E402
 from eva_missions.language.compiler import compile_mission  # noqa: E402
-from eva_missions.nodes.testing import FakeBackend  # noqa: E402
 from eva_missions.protocol import Keys  # noqa: E402
 from eva_missions.transport.session import free_loopback_endpoint, open_session  # noqa: E402
 
@@ -58,8 +57,18 @@ def ticks_within_budget(ticks: int, changing: int) -> int:
     return max(BLOCK, min(ticks, fit // BLOCK * BLOCK))
 
 
-class Backend(FakeBackend):
+class Backend:
+    """The in-memory backend: a clock (``time``, ``advance``) and a snapshot, no robot."""
+
     pose = (0.0, 0.0, 0.0)
+
+    def __init__(self) -> None:
+        self.time = 0.0
+        self.snapshot: dict[str, Any] = {"battery": 1.0, "t": 0.0, "teleop": False}
+
+    def advance(self, dt: float) -> None:
+        self.time = round(self.time + dt, 9)
+        self.snapshot["t"] = self.time
 
 
 def mission_text(leaves: int, changing: int) -> str:

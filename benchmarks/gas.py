@@ -48,6 +48,7 @@ if str(ROOT) not in sys.path:
 
 from benchmarks.perception import ROUTE, drive_route, load_room, run_goal  # noqa: E402
 from eva_missions import protocol  # noqa: E402
+from eva_missions.geometry import wrap_angle  # noqa: E402
 from eva_missions.perception.gas_map import GasMapParams, KernelDMV  # noqa: E402
 from eva_missions.perception.ir import detect_cold_region, triangulate  # noqa: E402
 from eva_missions.progress import progress_map  # noqa: E402
@@ -132,7 +133,7 @@ def ir_scan(sim: Simulation, on_step: _GasLog, tag: str) -> list[tuple[float, fl
         if region is not None:
             x, y, yaw = sim.estimated_pose
             offset = abs(region.cx + 0.5 - image.shape[1] / 2)
-            observations.append((x, y, math.remainder(yaw + region.bearing, 2 * math.pi), offset))
+            observations.append((x, y, wrap_angle(yaw + region.bearing), offset))
     return observations
 
 

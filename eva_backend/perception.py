@@ -14,8 +14,6 @@ from typing import Any
 
 from eva_backend.messages import Scan
 
-METHODS = ("baseline", "expected_range")
-
 
 class PerceptionService:
     def __init__(self, grid_map: Callable[[], Any]) -> None:
@@ -44,7 +42,7 @@ class PerceptionService:
         return {"ok": False, "error": f"unknown op '{op}' (known: start, stop, snapshot, outline)"}
 
     def _start(self, request: dict[str, Any]) -> dict[str, Any]:
-        from eva_missions.perception.obstacles import make_detector
+        from eva_missions.perception.obstacles import METHODS, make_detector
 
         method = request.get("method", "expected_range")
         if method not in METHODS:

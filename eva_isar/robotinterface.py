@@ -14,10 +14,10 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Mapping
 from datetime import datetime, timezone
 from queue import Queue
 from threading import Thread
-from collections.abc import Mapping
 from typing import Any
 
 from alitra import Frame, Orientation, Pose, Position
@@ -56,6 +56,7 @@ from eva_isar.mission import CALL_TIMEOUT_S, FAILED, MissionRun
 from eva_isar.settings import AdapterSettings, SettingsError, load_settings
 from eva_missions import protocol
 from eva_missions.backend import Backend
+from eva_missions.geometry import quaternion_from_yaw
 from eva_missions.language.compiler import compile_document
 from eva_missions.language.errors import MissionError
 from eva_missions.report.paths import safe_stem
@@ -328,7 +329,7 @@ class Robot(RobotInterface):
         if frame.name != "robot":
             x, y = self.settings.alignment.to_asset(x, y)
             yaw = self.settings.alignment.yaw_to_asset(yaw)
-        quat = Orientation(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2), frame=frame)
+        quat = Orientation(*quaternion_from_yaw(yaw), frame=frame)
         return Pose(position=Position(x, y, z, frame=frame), orientation=quat, frame=frame)
 
     def _connected_backend(self) -> Backend:

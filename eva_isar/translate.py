@@ -25,6 +25,8 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
+from eva_missions.geometry import heading_to
+
 IMAGE, THERMAL, CO2, HOME = (
     "take_image",
     "take_thermal_image",
@@ -58,7 +60,7 @@ def node_name(index: int) -> str:
 def facing(pose: tuple[float, float, float], target: tuple[float, float]) -> float:
     """The heading at ``pose`` that faces ``target`` (the pose's own yaw when on it)."""
     dx, dy = target[0] - pose[0], target[1] - pose[1]
-    return math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-6 else pose[2]
+    return heading_to(pose[:2], target) if math.hypot(dx, dy) > 1e-6 else pose[2]
 
 
 def mission_name(mission_id: str) -> str:

@@ -25,7 +25,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parse_param(text: str) -> tuple[str, Any]:
-    """``NAME=VALUE`` with VALUE parsed as YAML (``goal=[1.0,-2.3,0]``).
+    """``NAME=VALUE`` with VALUE parsed as YAML (``goal=[1.0,-2.3,0]``); ``ROBOT:NAME``
+    gives one robot of a fleet its own value (``eva watch --robots``).
 
     The value goes through the mission files' bounded loader (size, nesting, nodes after
     alias expansion, no tags): a value is as untrusted as a mission file.
@@ -34,7 +35,8 @@ def parse_param(text: str) -> tuple[str, Any]:
     from eva_missions.language.yaml_loader import load_yaml_text
 
     name, sep, raw = text.partition("=")
-    if not sep or not name.isidentifier() or not name.isascii():
+    robot, colon, bare = name.rpartition(":")  # ROBOT:NAME: one robot of a fleet's
+    if not sep or not bare.isidentifier() or not name.isascii() or (colon and not robot):
         raise UsageError(printable(f"--param '{_cut(text)}': expected NAME=VALUE"))
     if not raw.strip():
         return name, ""

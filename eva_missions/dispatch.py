@@ -30,6 +30,7 @@ ROBOT_SPEED_M_S = 0.22
 DETOUR_FACTOR = 1.5
 STATES = ("idle", "patrolling", "responding")
 PLAN_TIMEOUT_S = 2.0  # wall seconds for one robot's plan; past it, the straight line
+STANDOFF_M = 0.5  # where gas_alarm_response stands to measure (its default standoff)
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,14 @@ def choose(level: float, candidates: list[Candidate]) -> Choice | None:
         why = (f"every robot is answering an alarm; {best.robot}'s is of a lower level "
                f"({best.handling_level:g} < {level:g}) and it is {best.eta_s:.0f} s away")
         return Choice(best.robot, True, why, tuple(candidates))
+    unplanned = [c for c in candidates if c.state != "responding" and not c.reachable]
+    if not reachable and unplanned:
+        # No planner found a way (a map that is out of date, a detector deep in plant):
+        # the response mission still tries, from the robot nearest in a straight line.
+        best = min(unplanned, key=lambda c: (c.state != "idle", c.straight_m, c.robot))
+        why = (f"no robot's planner found a path; {best.robot} is the nearest in a straight "
+               f"line ({best.straight_m:.1f} m)")
+        return Choice(best.robot, False, why, tuple(candidates))
     return None
 
 
@@ -124,7 +133,21 @@ def straight_distance(pose: tuple[float, float, float], target: list[float]) -> 
 def plan_length(backend: Any, target: list[float]) -> tuple[float | None, bool]:
     """``(length, planned)`` from the robot's ``plan`` service (docs/protocol.md):
     ``(metres, True)``, ``(None, True)`` when its planner finds no path, ``(None, False)``
-    when the backend has no planner or does not answer in time."""
+    when the backend has no planner or does not answer in time.
+
+    A mounted detector usually stands on a wall or in plant, where no path ends: when
+    the detector's own place is unreachable, the shortest path to a point of the ring
+    the response stands on (``STANDOFF_M`` around it) counts."""
+    length, planned = _plan(backend, target)
+    if length is not None or not planned:
+        return length, planned
+    ring = [[target[0] + STANDOFF_M * math.cos(a), target[1] + STANDOFF_M * math.sin(a)]
+            for a in (k * math.pi / 4 for k in range(8))]
+    lengths = [found for point in ring if (found := _plan(backend, point)[0]) is not None]
+    return (min(lengths) + STANDOFF_M if lengths else None), True
+
+
+def _plan(backend: Any, target: list[float]) -> tuple[float | None, bool]:
     from eva_missions.transport.errors import RemoteError, TransportError
 
     try:

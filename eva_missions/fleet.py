@@ -474,6 +474,7 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
                              "runs a schedule)")
         per_robot = split_params(params, robots)
         background, triggered = _load_fleet(args.files, per_robot)
+        endpoints = _endpoints(args)
         check_backend_arguments(args, "watch")
         report_dir = Path(args.report)
         prepare_report_dir(report_dir, "watch")
@@ -483,7 +484,7 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         return EXIT_BAD_INPUT
     try:
         with ExitStack() as stack:
-            session, backends = connect_fleet(args, robots, report_dir, stack)
+            session, backends = connect_fleet(args, robots, endpoints, report_dir, stack)
             watcher = FleetWatcher(args, per_robot, background, triggered, session, backends,
                                    report_dir)
             stack.callback(watcher.close)
@@ -518,12 +519,31 @@ def _load_fleet(
     return background, triggered
 
 
+def _endpoints(args: argparse.Namespace) -> list[str]:
+    """``--connect EP[,EP...]``: a fleet simulator, a router, or each robot's backend.
+    The first is left in ``args.connect`` for the shared checks."""
+    if args.connect is None:
+        return []
+    endpoints = [part.strip() for part in str(args.connect).split(",")]
+    from eva_missions.runner import InputError
+    from eva_missions.transport.session import validate_endpoint
+
+    for endpoint in endpoints:
+        try:
+            validate_endpoint(endpoint)
+        except ValueError as exc:
+            raise InputError(f"eva watch: --connect: {exc}") from None
+    args.connect = endpoints[0]
+    return endpoints
+
+
 def connect_fleet(
-    args: argparse.Namespace, robots: list[str], report_dir: Path, stack: ExitStack
+    args: argparse.Namespace, robots: list[str], endpoints: list[str], report_dir: Path,
+    stack: ExitStack,
 ) -> tuple[Any, dict[str, Backend]]:
-    """One session for the fleet (the embedded fleet simulator unless --connect: a
-    fleet simulator, or a router the robots' backends reach); a Backend per robot, each
-    connected (InputError naming the robot that does not answer)."""
+    """One session for the fleet: the embedded fleet simulator unless ``endpoints`` (a
+    fleet simulator, a router the robots' backends reach, or each backend); a Backend
+    per robot, each connected (InputError naming the robot that does not answer)."""
     from eva_missions.runner import (
         CONNECT_TIMEOUT_S,
         EMBEDDED_CONNECT_TIMEOUT_S,
@@ -532,15 +552,14 @@ def connect_fleet(
         open_executive_session,
     )
 
-    endpoint = args.connect
     sim = None
-    if endpoint is None:
+    if not endpoints:
         report_dir.mkdir(parents=True, exist_ok=True)
         sim = EmbeddedSimulator(args.world, robots[0], args.speed, args.seed,
                                 report_dir / "sim_truth.json")
         stack.callback(sim.stop)
-        endpoint = sim.endpoint
-    session = open_executive_session(endpoint, args.control, "watch")
+        endpoints = [sim.endpoint]
+    session = open_executive_session(endpoints, args.control, "watch")
     stack.enter_context(session)
     backends: dict[str, Backend] = {}
     for robot in robots:

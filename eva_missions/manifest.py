@@ -15,6 +15,9 @@ from typing import Any
 
 
 class _Required:
+    """The default of an argument or mission parameter that has none (one sentinel for
+    manifests and missions alike): the mission must give a value."""
+
     def __repr__(self) -> str:
         return "REQUIRED"
 

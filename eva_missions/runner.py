@@ -110,17 +110,18 @@ def spawn_embedded_sim(
 
 
 def open_executive_session(
-    backend_endpoint: str, control_endpoint: str | None, command: str
+    backend_endpoint: str | list[str], control_endpoint: str | None, command: str
 ) -> zenoh.Session:
     """Connect to the backend; listen on the control endpoint so that ``eva pause`` and
     friends in another terminal reach this executive. A busy control port (another run has
     it) is bad input: the operator's commands would reach that other run, so nothing
     starts (InputError, exit 2) unless ``--control none`` says to run without remote
-    control."""
+    control. ``backend_endpoint``: one, or a list (a fleet's backends)."""
+    backends = [backend_endpoint] if isinstance(backend_endpoint, str) else backend_endpoint
     if control_endpoint:
         try:
             return open_session(
-                listen=[control_endpoint], connect=[backend_endpoint], mode="router"
+                listen=[control_endpoint], connect=backends, mode="router"
             )
         except Exception as exc:  # noqa: BLE001 - zenoh raises ZError when the port is taken
             raise InputError(
@@ -129,7 +130,7 @@ def open_executive_session(
                 "endpoint, or --control none to run without remote control"
             ) from None
     try:
-        return open_session(connect=[backend_endpoint])
+        return open_session(connect=backends)
     except Exception as exc:  # noqa: BLE001 - zenoh's ZError: one line, not a traceback
         raise InputError(f"eva {command}: cannot open a zenoh session ({exc})") from None
 

@@ -3,12 +3,12 @@ objects, so this module imports no ROS package itself)."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import cv2
 import numpy as np
 
+from eva_missions.geometry import yaw_from_quaternion
 from eva_missions.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap
 
 # nav_msgs/OccupancyGrid: 0..100 occupancy probability, -1 unknown. map_server writes 0
@@ -19,11 +19,7 @@ FREE_BELOW = 20
 
 def yaw_of(q: Any) -> float:
     """Yaw (rad) of a geometry_msgs/Quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def quaternion_xyzw(yaw: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
 def grid_of(msg: Any) -> GridMap:

@@ -45,6 +45,7 @@ from eva_backend.messages import (
     Scan,
 )
 from eva_backend.messages import Twist as EvaTwist
+from eva_missions.geometry import quaternion_from_yaw
 from eva_missions.gridmap import FREE, GridMap
 from eva_ros1 import convert
 from eva_ros1.config import BridgeConfig
@@ -451,7 +452,7 @@ class Ros1Driver(Driver):
         msg.target_pose.header.stamp = rospy.Time.now()
         msg.target_pose.pose.position.x, msg.target_pose.pose.position.y = target[0], target[1]
         yaw = target[2] if target[2] is not None else self.pose().yaw
-        q = convert.quaternion_xyzw(yaw)
+        q = quaternion_from_yaw(yaw)
         o = msg.target_pose.pose.orientation
         o.x, o.y, o.z, o.w = q
         self.halt_velocity()

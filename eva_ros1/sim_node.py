@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from eva_missions.geometry import wrap_angle
 from sim_backend.main import DEFAULT_WORLD
 
 PROG = "eva ros1-sim"
@@ -348,7 +349,7 @@ class RosSimNode:
         dt = self.sim.t - last[0]
         dx, dy = x - last[1], y - last[2]
         v = (dx * math.cos(last[3]) + dy * math.sin(last[3])) / dt
-        return v, math.remainder(yaw - last[3], math.tau) / dt
+        return v, wrap_angle(yaw - last[3]) / dt
 
     def _publish_scan(self, message: dict[str, Any], stamp: Any) -> None:
         from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -429,23 +430,23 @@ class RosSimNode:
 
 
 def _set_pose(pose: Any, x: float, y: float, yaw: float) -> None:
-    from eva_ros1.convert import quaternion_xyzw
+    from eva_missions.geometry import quaternion_from_yaw
 
     pose.position.x, pose.position.y = float(x), float(y)
     o = pose.orientation
-    o.x, o.y, o.z, o.w = quaternion_xyzw(float(yaw))
+    o.x, o.y, o.z, o.w = quaternion_from_yaw(float(yaw))
 
 
 def _transform(stamp: Any, parent: str, child: str, x: float, y: float, yaw: float) -> Any:
     from geometry_msgs.msg import TransformStamped
 
-    from eva_ros1.convert import quaternion_xyzw
+    from eva_missions.geometry import quaternion_from_yaw
 
     t = TransformStamped()
     t.header.stamp, t.header.frame_id, t.child_frame_id = stamp, parent, child
     t.transform.translation.x, t.transform.translation.y = float(x), float(y)
     r = t.transform.rotation
-    r.x, r.y, r.z, r.w = quaternion_xyzw(float(yaw))
+    r.x, r.y, r.z, r.w = quaternion_from_yaw(float(yaw))
     return t
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from eva_missions import protocol
-from sim_backend.robot import wrap_angle
+from eva_missions.geometry import wrap_angle
 
 if TYPE_CHECKING:
     from sim_backend.simulator import Simulation

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from eva_missions.geometry import wrap_angle
 from eva_missions.robot import WAFFLE_PI, RobotSpec
 from sim_backend.costmap import LETHAL, Costmap
 
@@ -176,7 +177,7 @@ class PurePursuit:
 
     def rotate_to(self, pose: Pose, yaw: float, dt: float) -> Command:
         """Rotate in place toward ``yaw`` (collision-checked); mode ``"blocked"`` if not."""
-        err = _wrap(yaw - pose[2])
+        err = wrap_angle(yaw - pose[2])
         w = self._rotate_speed(err, dt)
         cmd = Command(0.0, w, "rotate")
         if not self._rotation_is_free(pose, w):
@@ -307,7 +308,3 @@ def _arc_poses(pose: Pose, v: float, w: float, times: np.ndarray) -> np.ndarray:
         out[:, 0] = x + v / w * (np.sin(ths) - math.sin(th))
         out[:, 1] = y - v / w * (np.cos(ths) - math.cos(th))
     return out
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi

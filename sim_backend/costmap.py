@@ -31,6 +31,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from eva_missions.geometry import wrap_angles
 from eva_missions.gridmap import FREE, UNKNOWN, GridMap
 from eva_missions.robot import WAFFLE_PI, RobotSpec
 
@@ -312,7 +313,7 @@ class Costmap:
         else:
             valid = (beam >= 0) & (beam < n)
             beam = np.clip(beam, 0, n - 1)
-        off = np.abs(np.mod(rel[:, None] - beam * increment + np.pi, 2.0 * np.pi) - np.pi)
+        off = np.abs(wrap_angles(rel[:, None] - beam * increment))
         through = valid & (off <= half[:, None]) & (free_len[beam] >= dist[:, None])
         clear = through.any(axis=1)
         self.dynamic[rows[clear], cols[clear]] = False

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from eva_missions.geometry import wrap_angle, wrap_angles
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
 
 Pose = tuple[float, float, float]
@@ -108,21 +109,11 @@ class MclParams:
             raise ValueError("need 0 <= recovery_alpha_slow <= recovery_alpha_fast <= 1")
 
 
-def wrap_angle(a):
-    """Angle(s) wrapped to ``[-pi, pi)``."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _wrap(a: float) -> float:
-    """A scalar angle wrapped to ``[-pi, pi)`` (``wrap_angle`` without numpy's overhead)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def relative_pose(a: Pose, b: Pose) -> Pose:
     """Pose of ``b`` in the frame of ``a`` (``a^-1 * b``)."""
     dx, dy = b[0] - a[0], b[1] - a[1]
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (c * dx + s * dy, -s * dx + c * dy, _wrap(b[2] - a[2]))
+    return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2]))
 
 
 def odometry_deltas(a: Pose, b: Pose) -> tuple[float, float, float]:
@@ -132,14 +123,14 @@ def odometry_deltas(a: Pose, b: Pose) -> tuple[float, float, float]:
     if trans < _MIN_TRANS_FOR_HEADING:  # turning on the spot: all rotation in rot2
         rot1 = 0.0
     else:
-        rot1 = _wrap(math.atan2(dy, dx) - a[2])
-    return rot1, trans, _wrap(b[2] - a[2] - rot1)
+        rot1 = wrap_angle(math.atan2(dy, dx) - a[2])
+    return rot1, trans, wrap_angle(b[2] - a[2] - rot1)
 
 
 def compose_pose(a: Pose, d: Pose) -> Pose:
     """Pose ``a * d``: the relative motion ``d`` applied in the frame of ``a``."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], _wrap(a[2] + d[2]))
+    return (a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], wrap_angle(a[2] + d[2]))
 
 
 class ParticleFilter:
@@ -226,7 +217,7 @@ class ParticleFilter:
         """
         n = self.params.n_particles
         cloud = self.rng.normal(np.asarray(pose, float), np.asarray(std, float), size=(n, 3))
-        cloud[:, 2] = wrap_angle(cloud[:, 2])
+        cloud[:, 2] = wrap_angles(cloud[:, 2])
         self._reset(cloud)
 
     def initialise_global(self) -> None:
@@ -307,8 +298,8 @@ class ParticleFilter:
         a1, a2, a3, a4 = self.params.alphas
         rot1, trans, rot2 = odometry_deltas(odom_from, odom_to)
         # Driving backwards is a rot1 of ~pi, not a large turn: size noise by the smaller one.
-        r1 = min(abs(rot1), abs(_wrap(rot1 - math.pi)))
-        r2 = min(abs(rot2), abs(_wrap(rot2 - math.pi)))
+        r1 = min(abs(rot1), abs(wrap_angle(rot1 - math.pi)))
+        r2 = min(abs(rot2), abs(wrap_angle(rot2 - math.pi)))
         std_rot1 = math.sqrt(a1 * r1**2 + a2 * trans**2)
         std_trans = math.sqrt(a3 * trans**2 + a4 * (r1**2 + r2**2))
         std_rot2 = math.sqrt(a1 * r2**2 + a2 * trans**2)
@@ -318,7 +309,7 @@ class ParticleFilter:
         trans_hat = trans - self.rng.normal(0.0, std_trans, n)
         p[:, 0] += trans_hat * np.cos(heading)
         p[:, 1] += trans_hat * np.sin(heading)
-        p[:, 2] = wrap_angle(heading + rot2 - self.rng.normal(0.0, std_rot2, n))
+        p[:, 2] = wrap_angles(heading + rot2 - self.rng.normal(0.0, std_rot2, n))
         self._stats = None
 
     def _select_beams(
@@ -449,7 +440,7 @@ class ParticleFilter:
         w, p = self._weights, self._particles
         mx, my = float(w @ p[:, 0]), float(w @ p[:, 1])
         myaw = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))
-        dev = np.column_stack([p[:, 0] - mx, p[:, 1] - my, wrap_angle(p[:, 2] - myaw)])
+        dev = np.column_stack([p[:, 0] - mx, p[:, 1] - my, wrap_angles(p[:, 2] - myaw)])
         cov = (dev * w[:, None]).T @ dev
         return (mx, my, myaw), cov
 

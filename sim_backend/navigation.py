@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from eva_missions.geometry import wrap_angle
 from eva_missions.gridmap import GridMap
 from eva_missions.robot import WAFFLE_PI, RobotSpec
 from sim_backend.controller import ControllerParams, PurePursuit
@@ -125,7 +126,7 @@ class Behaviour:
         return self._back_up(pose)
 
     def _spin(self, pose: Pose, dt: float) -> tuple[tuple[float, float], str | None]:
-        self.turned += abs(_wrap(pose[2] - self.last_yaw))
+        self.turned += abs(wrap_angle(pose[2] - self.last_yaw))
         self.last_yaw = float(pose[2])
         left = self.params.spin_angle - self.turned
         if left <= 0.02:
@@ -274,7 +275,7 @@ class Navigator:
         """Turn to the goal yaw; aim at half the tolerance so noise cannot undo it."""
         yaw = self._goal[2]
         assert yaw is not None
-        err = abs(_wrap(yaw - pose[2]))
+        err = abs(wrap_angle(yaw - pose[2]))
         if err <= 0.5 * self.params.yaw_tolerance:
             return self._succeed()
         cmd = self.controller.rotate_to(pose, yaw, dt)
@@ -448,7 +449,3 @@ class Navigator:
 
 def _xy(pose: Pose) -> tuple[float, float]:
     return (float(pose[0]), float(pose[1]))
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi

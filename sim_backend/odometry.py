@@ -35,6 +35,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from eva_missions.geometry import wrap_angle
+
 Pose = Sequence[float]  # (x, y, yaw)
 
 DEFAULT_ALPHAS = (0.05, 0.01, 0.05, 0.01)
@@ -52,11 +54,6 @@ DEFAULT_STEP_S = 0.05
 SPEC_KEYS = ("preset", "alphas", "slip", "wheel_radius_error", "track_error", "turn_slip")
 # Below this translation (m) a step is a pure rotation: its direction is undefined.
 _MIN_TRANS = 1e-9
-
-
-def wrap_angle(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def decompose(prev: Pose, now: Pose) -> tuple[float, float, float]:

@@ -9,13 +9,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from eva_missions.geometry import wrap_angle
 from eva_missions.gridmap import GridMap
 from eva_missions.robot import WAFFLE_PI, RobotSpec
 from sim_backend.geometry import Obstacle
-
-
-def wrap_angle(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass

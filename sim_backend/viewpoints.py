@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from eva_missions.geometry import wrap_angles
 from sim_backend.costmap import Costmap
 
 PlanFn = Callable[[tuple[float, float], tuple[float, float]], "np.ndarray | None"]
@@ -45,7 +46,7 @@ def candidate_poses(
     counter-clockwise tangent (``angle + pi/2``) when ``tangent``."""
     angles = np.arange(n) * (2.0 * math.pi / n)
     yaw = angles + (0.5 * math.pi if tangent else -math.pi)
-    yaw = np.mod(yaw + math.pi, 2.0 * math.pi) - math.pi
+    yaw = wrap_angles(yaw)
     return np.column_stack([
         target_xy[0] + radius * np.cos(angles), target_xy[1] + radius * np.sin(angles), yaw,
     ])

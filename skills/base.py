@@ -308,7 +308,3 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:.2f}" if math.isfinite(value) else str(value)
     return str(value)
-
-
-def heading_to(a: tuple[float, float], b: tuple[float, float]) -> float:
-    return math.atan2(b[1] - a[1], b[0] - a[0])

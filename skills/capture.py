@@ -22,10 +22,11 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
+from eva_missions.geometry import heading_to, wrap_angle
 from eva_missions.gridmap import GridMap, MapError
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.report.paths import UnsafePath, report_path, safe_stem
-from skills.base import ActionSkill, heading_to
+from skills.base import ActionSkill
 from skills.photograph import target_name, target_of
 
 TURN_SPEED = 1.0  # rad/s: the rotate goal's speed (the simulator's limit is about 1.8)
@@ -98,7 +99,7 @@ class Capture(ActionSkill):
         if grid is not None and not line_of_sight(grid, (x, y), self.xy, 0.5 * self.size):
             self.fail("no_line_of_sight", f"the map blocks the view from ({x:.2f}, {y:.2f})")
             return None
-        error = _wrap(heading_to((x, y), self.xy) - yaw)
+        error = wrap_angle(heading_to((x, y), self.xy) - yaw)
         if self.turned or abs(error) <= math.radians(float(self.args["tolerance_deg"])):
             return None  # facing the target: on_no_goal takes the photo
         self.turned = True
@@ -134,10 +135,6 @@ class Capture(ActionSkill):
         self.ctx.record("capture", self.name, **record)
         self.output(record)
         return Status.SUCCESS
-
-
-def _wrap(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 Capture.manifest = Manifest(

@@ -13,8 +13,9 @@ from typing import Any
 
 from py_trees.common import Status
 
+from eva_missions.geometry import heading_to
 from eva_missions.manifest import Arg, Manifest
-from skills.base import ActionSkill, heading_to
+from skills.base import ActionSkill
 
 SKIPPABLE = ("unreachable", "blocked", "invalid_goal", "timeout")
 

@@ -9,9 +9,10 @@ import cv2
 import numpy as np
 from py_trees.common import Status
 
+from eva_missions.geometry import wrap_angle
 from eva_missions.manifest import Arg, Manifest
-from eva_missions.transport.errors import RemoteError
 from eva_missions.perception.ir import detect_cold_region
+from eva_missions.transport.errors import RemoteError
 from skills.base import ActionSkill
 
 
@@ -65,7 +66,7 @@ class IrScan(ActionSkill):
         self.feedback(views=f"{self.taken}/{self.views}", detections=len(self.observations))
         if region is None:
             return
-        bearing = math.atan2(math.sin(yaw + region.bearing), math.cos(yaw + region.bearing))
+        bearing = wrap_angle(yaw + region.bearing)
         self.observations.append(
             {
                 "x": round(x, 4),

@@ -32,7 +32,6 @@ def test_idle_robots_go_first() -> None:
 def test_a_robot_whose_planner_finds_no_path_is_not_chosen() -> None:
     choice = choose(25.0, [_c("a", "idle", None, straight=0.5), _c("b", "idle", 20.0)])
     assert choice is not None and choice.robot == "b"
-    assert choose(25.0, [_c("a", "idle", None)]) is None
 
 
 def test_without_a_planner_the_straight_line_is_inflated() -> None:
@@ -82,3 +81,10 @@ def test_robot_names_and_per_robot_params() -> None:
     assert own == {"a": {"laps": 2}, "b": {"laps": 5}, "c": {"laps": 2, "route": [[0, 0]]}}
     with pytest.raises(ValueError, match="'z' is not one of --robots a,b"):
         split_params({"z:laps": 1}, ["a", "b"])
+
+
+def test_when_no_planner_finds_a_way_the_nearest_in_a_straight_line_goes() -> None:
+    choice = choose(25.0, [_c("a", "patrolling", None, straight=6.0),
+                           _c("b", "patrolling", None, straight=2.0)])
+    assert choice is not None and choice.robot == "b"
+    assert "no robot's planner found a path" in choice.why

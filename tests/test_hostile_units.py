@@ -10,6 +10,7 @@ from typing import Any
 
 import py_trees
 import pytest
+from node_doubles import Runner, compile_text
 from py_trees.common import Status
 
 from eva_missions import protocol
@@ -22,7 +23,6 @@ from eva_missions.language.compiler import CompiledMission, Mission, contains_re
 from eva_missions.language.errors import Diagnostic, printable
 from eva_missions.language.expressions import ExpressionError, parse_expression, parse_template
 from eva_missions.language.values import Ref, ResolveError, resolve
-from eva_missions.nodes.testing import Runner, compile_text
 from eva_missions.report.paths import UnsafePath, report_path, safe_stem
 
 

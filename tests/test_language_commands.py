@@ -50,8 +50,8 @@ def test_skills_table_lists_every_skill(capsys: pytest.CaptureFixture[str]) -> N
 def test_schema_covers_language_nodes_and_skills(capsys: pytest.CaptureFixture[str]) -> None:
     assert schema_command() == 0
     schema = json.loads(capsys.readouterr().out)
-    kinds = {next(iter(v["required"])) for v in schema["$defs"]["node"]["oneOf"]}
+    node = schema["$defs"]["node"]
+    kinds = {next(iter(v["required"])) for v in node["oneOf"]}  # exactly one type key
     assert {"state_machine", "for_each", "navigate", "follow_route"} <= kinds
-    nav = next(v for v in mission_schema()["$defs"]["node"]["oneOf"]
-               if v["required"] == ["navigate"])
-    assert nav["properties"]["navigate"]["required"] == ["goal"]
+    assert kinds <= set(node["properties"])
+    assert mission_schema()["$defs"]["node"]["properties"]["navigate"]["required"] == ["goal"]

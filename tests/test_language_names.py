@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from node_doubles import compile_text, fake_skills
 
 from eva_missions.language.errors import MissionError
-from eva_missions.nodes.testing import compile_text, fake_skills
 
 
 @pytest.fixture(autouse=True)

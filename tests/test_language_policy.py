@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from node_doubles import Runner, compile_text, fake_skills
 from py_trees.common import Status
 
 from eva_missions.language.errors import MissionError
 from eva_missions.nodes.base import ensure_operator
-from eva_missions.nodes.testing import Runner, compile_text, fake_skills
 from eva_missions.operator import OperatorChannel
 
 

@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from node_doubles import Runner, compile_text, fake_skills
 from py_trees.common import Status
-
-from eva_missions.nodes.testing import Runner, compile_text, fake_skills
 
 
 @pytest.fixture(autouse=True)

@@ -17,8 +17,9 @@ import cv2
 import numpy as np
 import pytest
 
+from eva_missions.geometry import wrap_angle
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
-from sim_backend.localisation import MclParams, ParticleFilter, wrap_angle
+from sim_backend.localisation import MclParams, ParticleFilter
 
 MAP_YAML = Path(__file__).resolve().parents[1] / "worlds" / "vg12" / "map.yaml"
 ANGLE_INC = math.radians(1.0)

@@ -14,7 +14,8 @@ from conftest import ROOT, eva, read_json
 from test_report_browser import _browse
 from test_report_render import parse_html
 
-from eva_missions.report import render
+from eva_missions.report.canvas import OBSTACLE_COLOUR, PATH_COLOUR
+from eva_missions.report.map_image import render_map
 
 OBSTACLE_WORLD = "worlds/vg12_obstacles/world.yaml"  # a box, a cylinder and a gas leak
 INSPECTION_ROUTE = "route=[[1.0, -2.3], [2.75, -0.8], [3.5, 0.25], [4.8, -1.0]]"
@@ -66,14 +67,14 @@ def test_inspection_map_png_shows_the_path_and_markers_where_the_report_says(
 ) -> None:
     run = _copy_of(inspection, tmp_path)  # render_map writes map.png: not into the shared run
     report = read_json(run / "report.json")
-    info = render.render_map(report, run)
+    info = render_map(report, run)
     image = cv2.imread(str(info.image_path))
     for obstacle in report["obstacles"]:
         px, py = info.obstacle_pixels[str(obstacle["id"])]
-        assert tuple(image[py, px]) == render.OBSTACLE_COLOUR
+        assert tuple(image[py, px]) == OBSTACLE_COLOUR
         assert (px, py) == info.canvas.world_to_pixel(obstacle["x"], obstacle["y"])
     path = info.path_pixels
-    on_path = [tuple(image[y, x]) == render.PATH_COLOUR for x, y in path[len(path) // 4 :: 10]]
+    on_path = [tuple(image[y, x]) == PATH_COLOUR for x, y in path[len(path) // 4 :: 10]]
     assert np.mean(on_path) > 0.6
 
 

@@ -21,15 +21,10 @@ import numpy as np
 import pytest
 
 from eva_missions.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap
-from eva_missions.perception.obstacles import (
-    BaselineDetector,
-    BaselineParams,
-    DetectedObstacle,
-    ExpectedRangeDetector,
-    contour_centroid,
-    make_detector,
-    removed_objects,
-)
+from eva_missions.perception.expected_range import ExpectedRangeDetector
+from eva_missions.perception.obstacle_baseline import BaselineDetector, BaselineParams
+from eva_missions.perception.obstacle_common import DetectedObstacle, contour_centroid
+from eva_missions.perception.obstacles import make_detector, removed_objects
 from eva_missions.perception.occupancy import LogOddsGrid, log10_odds, trace_scan
 from eva_missions.perception.outline import fit_circle, fit_rectangle, refine_outline
 

@@ -19,9 +19,21 @@ import pytest
 
 from eva_missions.gridmap import GridMap
 from eva_missions.perception.gas_map import GasMapParams, KernelDMV
-from eva_missions.report import render
+from eva_missions.report.canvas import (
+    DOCK_COLOUR,
+    FREE_COLOUR,
+    IR_COLOUR,
+    OBSTACLE_COLOUR,
+    OCCUPIED_COLOUR,
+    PATH_COLOUR,
+    SKIPPED_COLOUR,
+    SOURCE_COLOUR,
+    START_COLOUR,
+)
 from eva_missions.report.commands import report_command
+from eva_missions.report.heatmap import render_heatmap
 from eva_missions.report.html import write_html_report
+from eva_missions.report.map_image import render_map
 
 ROOT = Path(__file__).resolve().parent.parent
 VG12_MAP = ROOT / "worlds" / "vg12" / "map.yaml"
@@ -157,37 +169,37 @@ def test_files_written(run: tuple[dict[str, Any], Path]) -> None:
 
 def test_map_draws_path_and_obstacles_where_the_report_says(tmp_path: Path) -> None:
     report = synthetic_report(tmp_path)
-    info = render.render_map(report, tmp_path)
+    info = render_map(report, tmp_path)
     img = cv2.imread(str(info.image_path))
     canvas = info.canvas
     assert tuple(info.path_pixels[0]) == canvas.world_to_pixel(0.0, 0.0)
     assert tuple(info.path_pixels[-1]) == canvas.world_to_pixel(2.75, -0.8)
-    on_path = [_colour(img, tuple(p)) == render.PATH_COLOUR for p in info.path_pixels]
+    on_path = [_colour(img, tuple(p)) == PATH_COLOUR for p in info.path_pixels]
     # Start / final markers sit on the path's ends; everything else shows the path.
     assert np.mean(on_path) >= 0.85, np.mean(on_path)
     assert len(info.path_pixels) >= 20
-    assert _colour(img, canvas.world_to_pixel(4.5, 2.0)) != render.PATH_COLOUR
+    assert _colour(img, canvas.world_to_pixel(4.5, 2.0)) != PATH_COLOUR
     assert set(info.obstacle_pixels) == set(OBSTACLES)
     for ident, (x, y, _) in OBSTACLES.items():
         assert info.obstacle_pixels[ident] == canvas.world_to_pixel(x, y)
-        assert _colour(img, info.obstacle_pixels[ident]) == render.OBSTACLE_COLOUR
+        assert _colour(img, info.obstacle_pixels[ident]) == OBSTACLE_COLOUR
     (skipped,) = info.checkpoint_pixels["skipped"]
     assert skipped == canvas.world_to_pixel(4.0, -2.35)
-    assert _colour(img, skipped) == render.SKIPPED_COLOUR
-    assert _colour(img, info.start_pixel) == render.START_COLOUR
-    assert _colour(img, info.dock_pixel) == render.DOCK_COLOUR
+    assert _colour(img, skipped) == SKIPPED_COLOUR
+    assert _colour(img, info.start_pixel) == START_COLOUR
+    assert _colour(img, info.dock_pixel) == DOCK_COLOUR
 
 
 def test_map_background_is_the_map_the_right_way_up(tmp_path: Path) -> None:
     report = synthetic_report(tmp_path)
-    info = render.render_map(report, tmp_path)
+    info = render_map(report, tmp_path)
     img = cv2.imread(str(info.image_path))
     gridmap = GridMap.load(VG12_MAP)
     iy, ix = np.nonzero(gridmap.occupied)
     xs, ys = gridmap.cell_to_world(ix, iy)
     pixels = info.canvas.world_to_pixels(np.column_stack([xs, ys]))
     colours = img[pixels[:, 1], pixels[:, 0]]
-    wall = np.all(colours == render.OCCUPIED_COLOUR, axis=1)
+    wall = np.all(colours == OCCUPIED_COLOUR, axis=1)
     # Markers and labels cover a few walls; a flipped or shifted map would match ~10 %.
     assert wall.mean() > 0.9, wall.mean()
     scale = info.canvas.px_per_m
@@ -197,39 +209,39 @@ def test_map_background_is_the_map_the_right_way_up(tmp_path: Path) -> None:
 def test_map_fallback_to_repository_world(tmp_path: Path) -> None:
     report = synthetic_report(tmp_path)
     report["world"]["map"] = "/nonexistent/map.yaml"
-    info = render.render_map(report, tmp_path)
-    assert np.any(np.all(info.canvas.plot == render.OCCUPIED_COLOUR, axis=2))
+    info = render_map(report, tmp_path)
+    assert np.any(np.all(info.canvas.plot == OCCUPIED_COLOUR, axis=2))
     report["world"] = {"world": "../vg12"}  # not a plain world name: no map, still drawn
-    info = render.render_map(report, tmp_path)
-    assert not np.any(np.all(info.canvas.plot == render.OCCUPIED_COLOUR, axis=2))
+    info = render_map(report, tmp_path)
+    assert not np.any(np.all(info.canvas.plot == OCCUPIED_COLOUR, axis=2))
     assert info.obstacle_pixels.keys() == OBSTACLES.keys()
 
 
 def test_heatmap_shows_gas_and_source(tmp_path: Path) -> None:
     report = synthetic_report(tmp_path)
-    gmap = render.render_map(report, tmp_path)
-    heat = render.render_heatmap(report, tmp_path)
+    gmap = render_map(report, tmp_path)
+    heat = render_heatmap(report, tmp_path)
     assert heat is not None
     img = cv2.imread(str(heat.image_path))
     plain = cv2.imread(str(gmap.image_path))
     source = report["gas"]["map"]["source"]
     assert math.hypot(source["x"] - LEAK[0], source["y"] - LEAK[1]) < 0.3
     assert heat.source_pixel == heat.canvas.world_to_pixel(source["x"], source["y"])
-    assert _colour(img, heat.source_pixel) == render.SOURCE_COLOUR
-    assert _colour(img, heat.ir_leak_pixel) == render.IR_COLOUR
+    assert _colour(img, heat.source_pixel) == SOURCE_COLOUR
+    assert _colour(img, heat.ir_leak_pixel) == IR_COLOUR
     # Near the leak the free floor is coloured (TURBO red/orange), not white.
     near = (-1.05, 0.65)
-    assert _colour(plain, gmap.canvas.world_to_pixel(*near)) == render.FREE_COLOUR
+    assert _colour(plain, gmap.canvas.world_to_pixel(*near)) == FREE_COLOUR
     b, g, r = _colour(img, heat.canvas.world_to_pixel(*near))
     assert r > 150 and b < 120, (b, g, r)
     # Far from every reading there is no data: the floor stays white.
-    assert _colour(img, heat.canvas.world_to_pixel(4.5, -1.5)) == render.FREE_COLOUR
+    assert _colour(img, heat.canvas.world_to_pixel(4.5, -1.5)) == FREE_COLOUR
 
 
 def test_no_heatmap_without_gas(tmp_path: Path) -> None:
     report = synthetic_report(tmp_path)
     del report["gas"]
-    assert render.render_heatmap(report, tmp_path) is None
+    assert render_heatmap(report, tmp_path) is None
     write_html_report(tmp_path / "out", report)
     assert not (tmp_path / "out" / "heatmap.png").exists()
     assert (tmp_path / "out" / "map.png").exists()
@@ -249,7 +261,7 @@ def test_html_markers_photos_and_self_contained(run: tuple[dict[str, Any], Path]
     assert "http://" not in text and "https://" not in text
     assert not any(tag == "link" for tag, _ in doc.elements)
     assert [attrs.get("src") for tag, attrs in doc.elements if tag == "script"] == [None]
-    assert INJECTED not in text and "&lt;script&gt;alert(&quot;x&quot;)" in text
+    assert INJECTED not in text and "&lt;script&gt;alert(&#34;x&#34;)" in text
     assert doc.with_class("status-failure")
     skipped = [a for _, a in doc.with_class("stat") if a.get("data-key") == "checkpoints_skipped"]
     assert len(skipped) == 1
@@ -260,6 +272,65 @@ def test_html_markers_photos_and_self_contained(run: tuple[dict[str, Any], Path]
     failures = [a for tag, a in doc.with_class("failure") if tag == "li"]
     assert len(failures) == 2
     assert len(doc.with_class("alarm")) >= 1
+
+
+class _Text(HTMLParser):
+    """The text of every element with a given class (entities decoded), and every tag."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tags: list[str] = []
+        self.texts: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        self.tags.append(tag)
+
+    def handle_data(self, data: str) -> None:
+        self.texts.append(data)
+
+
+def test_hostile_text_is_escaped_everywhere(tmp_path: Path) -> None:
+    """Mission names, log lines, operator answers, obstacle labels and every other string
+    from report.json reach the page as text: no tag, attribute or script of theirs."""
+    hostile = """<script>alert("x")</script><img src=x onerror='alert(1)'> & "q" 'a'"""
+    report = synthetic_report(tmp_path)
+    report.update(mission=hostile, reason=hostile, status=hostile)
+    report["world"]["world"] = hostile
+    report["obstacles"][0]["id"] = hostile
+    report["obstacles"].append({"id": "x", "x": 1.0, "y": 1.0, "photo": hostile})
+    report["logs"] = [{"t": 1.0, "level": hostile, "node": hostile, "message": hostile}]
+    report["photos"] = [{"photo": hostile, "target": [1.0, 1.0], "t": 2.0, "node": hostile}]
+    report["gas_readings"] = [{"t": 3.0, "node": hostile, "at": [1.0, 1.0], "mean": 1.0,
+                               "std": 0.1, "n": hostile, "threshold": 2.0, "unit": hostile}]
+    report["alarms"].append({"detector": hostile, "outcome": hostile})
+    report["checkpoints"]["skipped"].append({"point": [1.0, 1.0], "reason": hostile})
+    report["handled"] = {hostile: 1}
+    report["gas"]["map"]["source"]["method"] = hostile
+    report["gas"]["detectors"].append({"id": hostile, "position": [0.0, 0.0], "level": 1.0})
+    report["events"] += [
+        {"t": 5.0, "type": "operator_question", "node": hostile,
+         "detail": {"qid": "q1", "question": hostile, "options": [hostile]}},
+        {"t": 6.0, "type": "operator_answer", "node": None,
+         "detail": {"qid": "q1", "text": hostile}},
+        {"t": 7.0, "type": hostile, "node": "n", "detail": {hostile: hostile}},
+    ]
+    text = write_html_report(tmp_path, report).read_text()
+    assert "<script>alert" not in text and "<img src=x" not in text
+    assert "onerror='" not in text and 'onerror="' not in text
+    doc = _Text()
+    doc.feed(text)
+    # Only the page's own elements: one script, and images that are all data: URIs.
+    assert doc.tags.count("script") == 1
+    images = [a for tag, a in parse_html(text).elements if tag == "img"]
+    assert images and all(a["src"].startswith("data:image/") for a in images)
+    assert all(set(a) <= {"id", "class", "src", "width", "height", "alt"} for a in images)
+    # ... and the hostile text, shown as the text it is, in each place it came from.
+    shown = "".join(doc.texts)
+    assert shown.count(hostile) >= 20, shown.count(hostile)
+    ids = [a["data-id"] for _, a in parse_html(text).with_class("obstacle")]
+    assert hostile in ids  # an attribute value, decoded back to the same string
+    assert [a["class"] for _, a in parse_html(text).with_class("log")] == [
+        "log script-alert-x-script-img-src-x-onerror-alert-1-q-a"]
 
 
 def test_photo_outside_directory_is_not_embedded(tmp_path: Path) -> None:
@@ -281,7 +352,7 @@ def test_malformed_report_still_renders(tmp_path: Path) -> None:
     page = write_html_report(tmp_path, report)
     doc = parse_html(page.read_text())
     assert len(doc.with_class("obstacle")) == 4
-    info = render.render_map(report, tmp_path)
+    info = render_map(report, tmp_path)
     assert list(info.obstacle_pixels) == ["b"]
     assert len(info.path_pixels) == 1
 

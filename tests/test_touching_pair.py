@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
-from eva_missions.perception.obstacles import ExpectedRangeDetector
+from eva_missions.perception.expected_range import ExpectedRangeDetector
 from eva_missions.perception.outline import split_circle
 from sim_backend.geometry import Obstacle
 from sim_backend.lidar import Lidar, LidarConfig

@@ -6,10 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from node_doubles import Runner, compile_text
 from py_trees.common import Status
 
 from eva_missions.language.errors import MissionError
-from eva_missions.nodes.testing import Runner, compile_text
 
 
 def _diagnostics(tmp_path: Path, text: str) -> list:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from node_doubles import Runner, compile_text
 from py_trees.common import Status
 
-from eva_missions.nodes.testing import Runner, compile_text
 from tests.conftest import eva, read_json
 
 MACHINE = """mission: machine

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import cv2
 
-from eva_missions.report.render import GAS_BELOW_COLOUR, PHOTO_COLOUR, render_map
+from eva_missions.report.canvas import GAS_BELOW_COLOUR, PHOTO_COLOUR
+from eva_missions.report.map_image import render_map
 from tests.conftest import eva, read_json
 
 MISSION = """mission: rep

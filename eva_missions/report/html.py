@@ -2,8 +2,14 @@
 
 Everything is inside the file: the pictures (``map.png``, ``heatmap.png`` and the
 obstacle photos) as base64 ``data:`` URIs, the CSS inline, a Content-Security-Policy
-that forbids every network fetch. Every value that comes from ``report.json`` is data
-and is HTML-escaped. Missing fields are left out (or shown as "n/a").
+that forbids every network fetch. Missing fields are left out (or shown as "n/a").
+
+The page is the Jinja2 template ``templates/report.html`` (with ``report.css`` and
+``report.js`` inlined) rendered with autoescaping: every value from ``report.json`` is
+data and reaches the page HTML-escaped, in text and in attributes alike. This module
+turns the report into the template's view (:func:`page_view`): plain values, already
+formatted for display (numbers with their units, "n/a" for what is missing), and no
+markup; the markup is all in the templates.
 
 Stable class names and ids (tests and scripts may rely on them):
 
@@ -32,14 +38,19 @@ page has loaded (so a headless browser's DOM dump shows whether pictures decoded
 from __future__ import annotations
 
 import base64
-import html
+import functools
 import json
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from eva_missions.report.render import (
-    RenderInfo,
+import jinja2
+
+from eva_missions.report.canvas import RenderInfo
+from eva_missions.report.heatmap import render_heatmap
+from eva_missions.report.map_image import render_map
+from eva_missions.report.model import (
     as_dict,
     as_float,
     as_list,
@@ -49,8 +60,6 @@ from eva_missions.report.render import (
     load_map,
     obstacle_id,
     obstacle_point,
-    render_heatmap,
-    render_map,
 )
 
 # Lists longer than this are collapsed in a <details>.
@@ -65,81 +74,23 @@ _IMAGE_MAGIC = ((b"\x89PNG\r\n\x1a\n", "image/png"), (b"\xff\xd8\xff", "image/jp
 CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
        "script-src 'unsafe-inline'; base-uri 'none'; form-action 'none'")
 
-CSS = """
-:root { --fg:#1f2328; --muted:#59636e; --line:#d1d9e0; --bg:#f6f8fa; --card:#fff;
-  --ok:#1a7f37; --bad:#cf222e; --warn:#9a6700; }
-* { box-sizing: border-box; }
-body { margin:0; background:var(--bg); color:var(--fg);
-  font:15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif; }
-main { max-width:1320px; margin:0 auto; padding:24px 28px 48px; }
-header.report-header { display:flex; flex-wrap:wrap; align-items:center; gap:14px; }
-h1 { font-size:26px; margin:0; word-break:break-word; }
-h2 { font-size:19px; margin:0 0 12px; padding-bottom:6px; border-bottom:1px solid var(--line); }
-h3 { font-size:16px; margin:0 0 6px; word-break:break-word; }
-.status-badge { font-weight:700; font-size:15px; letter-spacing:.04em; color:#fff;
-  padding:5px 14px; border-radius:999px; }
-.status-success { background:var(--ok); } .status-failure { background:var(--bad); }
-.status-cancelled { background:var(--warn); } .status-unknown { background:#6e7781; }
-.reason { margin:8px 0 0; font-size:16px; color:var(--muted); width:100%; }
-.reason strong { color:var(--fg); }
-section { background:var(--card); border:1px solid var(--line); border-radius:10px;
-  padding:18px 20px; margin-top:20px; }
-.summary { display:grid; grid-template-columns:repeat(auto-fill, minmax(145px, 1fr)); gap:12px;
-  background:none; border:none; padding:0; }
-.stat { background:var(--card); border:1px solid var(--line); border-radius:10px;
-  padding:12px 14px; }
-.stat .label { color:var(--muted); font-size:13px; text-transform:uppercase;
-  letter-spacing:.04em; }
-.stat .value { font-size:22px; font-weight:650; }
-.stat .sub { color:var(--muted); font-size:13px; }
-.stat.attention { border-color:var(--warn); background:#fff8c5; }
-.stat.bad { border-color:var(--bad); background:#ffebe9; }
-figure { margin:0; }
-.report-image { display:block; width:100%; height:auto; border:1px solid var(--line);
-  border-radius:6px; }
-figcaption, .note { color:var(--muted); font-size:13px; margin-top:6px; }
-.obstacle-list { display:grid; grid-template-columns:repeat(auto-fill, minmax(520px, 1fr));
-  gap:14px; }
-.obstacle, .photo-card { display:flex; gap:14px; border:1px solid var(--line); border-radius:8px;
-  padding:12px; align-items:flex-start; }
-.obstacle-photo, .target-photo { width:240px; height:auto; border-radius:4px;
-  border:1px solid var(--line); flex:none; }
-.no-photo { width:240px; height:140px; flex:none; display:flex; align-items:center;
-  justify-content:center; background:var(--bg); color:var(--muted); border-radius:4px;
-  border:1px dashed var(--line); font-size:13px; text-align:center; padding:8px; }
-dl.facts { display:grid; grid-template-columns:max-content 1fr; gap:3px 14px; margin:0; }
-dl.facts dt { color:var(--muted); } dl.facts dd { margin:0; font-variant-numeric:tabular-nums; }
-.gas-grid { display:grid; grid-template-columns:minmax(0, 1fr) minmax(0, 1fr); gap:24px;
-  margin-bottom:14px; }
-table { border-collapse:collapse; width:100%; font-size:14px; }
-th, td { text-align:left; padding:6px 10px; border-bottom:1px solid var(--line);
-  vertical-align:top; }
-th { background:var(--bg); font-weight:600; }
-td.num { font-variant-numeric:tabular-nums; white-space:nowrap; }
-td.detail { font-family:ui-monospace, "DejaVu Sans Mono", monospace; font-size:12.5px;
-  word-break:break-word; }
-tr.event.failure td, li.failure { color:var(--bad); }
-tr.event.alarm td { color:var(--warn); }
-.outcome-confirmed { color:var(--bad); font-weight:600; }
-.outcome-dismissed { color:var(--ok); font-weight:600; }
-ul.failures { margin:0; padding-left:20px; } li.failure { margin:4px 0; }
-details > summary { cursor:pointer; font-weight:600; margin:4px 0 8px; }
-footer { color:var(--muted); font-size:12px; margin-top:24px; text-align:center; }
-@media (max-width: 900px) { .gas-grid { grid-template-columns:1fr; }
-  .obstacle-list { grid-template-columns:1fr; } }
-"""
-
-SCRIPT = """window.addEventListener("load", function () {
-  for (const img of document.images) {
-    img.dataset.loaded = img.complete && img.naturalWidth > 0 ? "yes" : "no";
-  }
-  document.body.dataset.ready = "yes";
-});"""
+View = dict[str, Any]
+Facts = list[tuple[str, str]]
 
 
-def esc(value: Any) -> str:
-    """HTML-escape any report value (quotes included, so it is safe in attributes)."""
-    return html.escape(str(value), quote=True)
+@functools.cache
+def environment() -> jinja2.Environment:
+    """The templates of ``eva_missions/report/templates``, autoescaped (every template,
+    whatever its name), strict about undefined names."""
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("eva_missions.report", "templates"),
+        autoescape=True,
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.globals.update(collapse_after=COLLAPSE_AFTER, csp=CSP)
+    return env
 
 
 def fmt_num(value: Any, unit: str = "", digits: int = 2) -> str:
@@ -190,49 +141,27 @@ def file_data_uri(directory: Path, relative: Any) -> str | None:
         return None
 
 
-def _facts(rows: list[tuple[str, str]]) -> str:
-    """A <dl> of (label, already-escaped value) rows."""
-    body = "".join(f"<dt>{esc(k)}</dt><dd>{v}</dd>" for k, v in rows)
-    return f'<dl class="facts">{body}</dl>'
-
-
-def _collapsible(title: str, body: str, count: int, limit: int = COLLAPSE_AFTER) -> str:
-    """``body`` as is when ``count`` is small, else inside a closed <details>."""
-    if count <= limit:
-        return body
-    return f"<details><summary>{esc(title)} ({count})</summary>{body}</details>"
-
-
-def _table(headers: list[str], rows: list[str]) -> str:
-    head = "".join(f"<th>{esc(h)}</th>" for h in headers)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
-
-
 def _css_token(value: Any) -> str:
     """A value reduced to a safe class-name fragment."""
     return re.sub(r"[^a-z0-9_-]+", "-", str(value).lower()).strip("-") or "none"
 
 
-# --------------------------------------------------------------------------- sections
+# --------------------------------------------------------------------------- the view
 
-def _header(report: dict[str, Any]) -> str:
+def _header(report: dict[str, Any]) -> View:
     status = str(report.get("status", "UNKNOWN"))
-    badge = STATUS_CLASSES.get(status, "status-unknown")
     reason = report.get("reason")
-    reason_html = (f'<p class="reason"><strong>Reason:</strong> {esc(reason)}</p>'
-                   if reason not in (None, "") else "")
-    return (f'<header class="report-header"><h1>Mission report: '
-            f'<span class="mission-name">{esc(report.get("mission", "unnamed"))}</span></h1>'
-            f'<span class="status-badge {badge}">{esc(status)}</span>{reason_html}</header>')
+    return {"mission": str(report.get("mission", "unnamed")), "status": status,
+            "badge": STATUS_CLASSES.get(status, "status-unknown"),
+            "reason": None if reason in (None, "") else str(reason)}
 
 
-def _stat(key: str, label: str, value: str, sub: str = "", tone: str = "") -> str:
-    sub_html = f'<div class="sub">{sub}</div>' if sub else ""
-    return (f'<div class="stat {tone}" data-key="{key}"><div class="label">{esc(label)}</div>'
-            f'<div class="value">{value}</div>{sub_html}</div>')
+def _card(key: str, label: str, value: str, sub: str = "", tone: str = "") -> View:
+    """A ``.stat`` card of the summary (plain text; ``tone``: a CSS class or "")."""
+    return {"key": key, "label": label, "value": value, "sub": sub, "tone": tone}
 
 
-def _summary(report: dict[str, Any]) -> str:
+def _summary(report: dict[str, Any]) -> list[View]:
     world = as_dict(report.get("world"))
     checkpoints = as_dict(report.get("checkpoints"))
     n_obstacles = len(as_list(report.get("obstacles")))
@@ -241,50 +170,48 @@ def _summary(report: dict[str, Any]) -> str:
     alarms = [as_dict(a) for a in as_list(report.get("alarms"))]
     confirmed = sum(str(a.get("outcome", "")).lower() == "confirmed" for a in alarms)
     cards = [
-        _stat("sim_time_s", "Sim time", esc(fmt_duration(report.get("sim_time_s")))),
-        _stat("wall_time_s", "Wall time", esc(fmt_duration(report.get("wall_time_s")))),
-        _stat("distance_m", "Distance", esc(fmt_num(report.get("distance_m"), "m"))),
-        _stat("obstacles", "Obstacles found", str(n_obstacles)),
+        _card("sim_time_s", "Sim time", fmt_duration(report.get("sim_time_s"))),
+        _card("wall_time_s", "Wall time", fmt_duration(report.get("wall_time_s"))),
+        _card("distance_m", "Distance", fmt_num(report.get("distance_m"), "m")),
+        _card("obstacles", "Obstacles found", str(n_obstacles)),
     ]
     if checkpoints:
-        cards.append(_stat("checkpoints_visited", "Checkpoints visited", str(n_visited)))
-    cards.append(_stat("checkpoints_skipped", "Checkpoints skipped", str(n_skipped),
+        cards.append(_card("checkpoints_visited", "Checkpoints visited", str(n_visited)))
+    cards.append(_card("checkpoints_skipped", "Checkpoints skipped", str(n_skipped),
                        tone="attention" if n_skipped else ""))
     if alarms:
-        cards.append(_stat("alarms", "Alarms", str(len(alarms)), f"{confirmed} confirmed",
+        cards.append(_card("alarms", "Alarms", str(len(alarms)), f"{confirmed} confirmed",
                            "bad" if confirmed else ""))
     handled = as_dict(report.get("handled"))
     n_handled = sum(int(v) for v in handled.values() if isinstance(v, int))
     if n_handled:
         text = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in handled.items()
                          if isinstance(v, int) and v)
-        cards.append(_stat("handled", "Failures handled", str(n_handled), esc(text),
-                           "attention"))
+        cards.append(_card("handled", "Failures handled", str(n_handled), text, "attention"))
     logs = [as_dict(x) for x in as_list(report.get("logs"))]
     if logs:
         errors = sum(x.get("level") == "error" for x in logs)
-        cards.append(_stat("logs", "Warnings and errors", str(len(logs)), f"{errors} errors",
+        cards.append(_card("logs", "Warnings and errors", str(len(logs)), f"{errors} errors",
                            "bad" if errors else "attention"))
     photos = as_list(report.get("photos"))
     if photos:
-        cards.append(_stat("photos", "Photos", str(len(photos))))
+        cards.append(_card("photos", "Photos", str(len(photos))))
     if isinstance(world.get("world"), str):
-        cards.append(_stat("world", "World", esc(world["world"]),
-                           f"final pose {esc(fmt_point(report.get('final_pose')))}"))
-    return f'<section class="summary">{"".join(cards)}</section>'
+        cards.append(_card("world", "World", world["world"],
+                           f"final pose {fmt_point(report.get('final_pose'))}"))
+    return cards
 
 
-def _map_section(info: RenderInfo) -> str:
+def _image(info: RenderInfo | None) -> View | None:
+    """A rendered picture as a data URI with its size; None when it was not drawn."""
+    if info is None:
+        return None
     uri = file_data_uri(info.image_path.parent, info.image_path.name)
     if uri is None:
-        return ""
-    w, h = info.size
-    return (f'<section id="map"><h2>Map</h2><figure>'
-            f'<img id="map-image" class="report-image" src="{uri}" width="{w}" height="{h}" '
-            f'alt="Map of the run: path, checkpoints and obstacles">'
-            f'<figcaption>Map coordinates in metres, 1 m grid; scale '
-            f'{info.canvas.px_per_m:.0f} px/m. Estimated poses, not ground truth.'
-            f'</figcaption></figure></section>')
+        return None
+    width, height = info.size
+    return {"uri": uri, "width": width, "height": height,
+            "px_per_m": f"{info.canvas.px_per_m:.0f}"}
 
 
 def _failures(report: dict[str, Any]) -> list[tuple[str, str, str]]:
@@ -316,193 +243,114 @@ def _failures(report: dict[str, Any]) -> list[tuple[str, str, str]]:
     return found
 
 
-def _failures_section(report: dict[str, Any]) -> str:
-    failures = _failures(report)
-    if not failures:
-        return ""
-    items = "".join(f'<li class="failure"><strong>{esc(t)}</strong> {esc(node)}: {esc(reason)}'
-                    f"</li>" for t, node, reason in failures)
-    body = _collapsible("Failures", f'<ul class="failures">{items}</ul>', len(failures))
-    return f'<section id="failures"><h2>Failures ({len(failures)})</h2>{body}</section>'
+def _logs(report: dict[str, Any]) -> list[View]:
+    """The mission's warn and error ``log`` lines, for the summary (not only the timeline)."""
+    return [{"level_class": _css_token(x.get("level")), "t": fmt_num(x.get("t"), "s", 1),
+             "level": str(x.get("level")), "node": str(x.get("node")),
+             "message": str(x.get("message"))}
+            for x in (as_dict(x) for x in as_list(report.get("logs")))]
 
 
-def _logs_section(report: dict[str, Any]) -> str:
-    """The mission's warn and error ``log`` lines, in the summary (not only the timeline)."""
-    logs = [as_dict(x) for x in as_list(report.get("logs"))]
-    if not logs:
-        return ""
-    items = "".join(
-        f'<li class="log {_css_token(x.get("level"))}"><strong>{esc(fmt_num(x.get("t"), "s", 1))}'
-        f"</strong> {esc(x.get('level'))} {esc(x.get('node'))}: {esc(x.get('message'))}</li>"
-        for x in logs)
-    return (f'<section id="logs"><h2>Warnings and errors ({len(logs)})</h2>'
-            f"<ul>{items}</ul></section>")
-
-
-def _photos_section(report: dict[str, Any], directory: Path) -> str:
+def _photos(report: dict[str, Any], directory: Path) -> list[View]:
     """Every photo of the run (point targets and obstacles), with its target and time."""
-    photos = [as_dict(p) for p in as_list(report.get("photos"))]
-    if not photos:
-        return ""
     cards = []
-    for photo in photos:
-        name = photo.get("photo")
-        uri = file_data_uri(directory, name)
+    for photo in (as_dict(p) for p in as_list(report.get("photos"))):
+        name = str(photo.get("photo"))
         target = as_point(photo.get("target"))
         where = fmt_point(target) + " m" if target else "n/a"
-        image = (f'<img class="target-photo" src="{uri}" '
-                 f'alt="Photo of the target at {esc(where)}">' if uri is not None else
-                 f'<div class="no-photo">photo not found:<br>{esc(name)}</div>')
-        facts = [("target", esc(where)), ("taken", esc(fmt_num(photo.get("t"), "s", 1))),
-                 ("node", esc(photo.get("node"))), ("file", esc(name))]
-        cards.append(f'<div class="photo-card" data-photo="{esc(name)}">{image}'
-                     f'<div class="obstacle-info">{_facts(facts)}</div></div>')
-    return (f'<section id="photos"><h2>Photos ({len(photos)})</h2>'
-            f'<div class="obstacle-list">{"".join(cards)}</div></section>')
+        facts: Facts = [("target", where), ("taken", fmt_num(photo.get("t"), "s", 1)),
+                        ("node", str(photo.get("node"))), ("file", name)]
+        cards.append({"name": name, "uri": file_data_uri(directory, photo.get("photo")),
+                      "where": where, "facts": facts})
+    return cards
 
 
-def _gas_readings_section(report: dict[str, Any]) -> str:
+def _gas_readings(report: dict[str, Any]) -> View | None:
     """Every ``gas_check`` reading: where, mean, spread, samples, against its threshold."""
     readings = [as_dict(r) for r in as_list(report.get("gas_readings"))]
     if not readings:
-        return ""
+        return None
     rows = []
     for r in readings:
         unit = str(r.get("unit") or "")
-        above = bool(r.get("above"))
-        rows.append(
-            f'<tr class="gas-reading{" above" if above else ""}">'
-            f"<td>{esc(fmt_num(r.get('t'), 's', 1))}</td><td>{esc(r.get('node'))}</td>"
-            f"<td>{esc(fmt_point(r.get('at')))}</td>"
-            f"<td>{esc(fmt_num(r.get('mean'), unit))} ± {esc(fmt_num(r.get('std')))}</td>"
-            f"<td>{esc(r.get('n'))}</td><td>{esc(fmt_num(r.get('threshold'), unit))}</td>"
-            f"<td>{'above' if above else 'below'}</td></tr>")
-    table = _table(["t", "node", "at (m)", "mean ± std", "readings", "threshold", ""], rows)
-    return (f'<section id="gas-readings"><h2>Gas readings ({len(readings)})</h2>{table}'
-            f'<p class="note">Levels in the unit of the robot\'s detector '
-            f"({esc(readings[0].get('unit') or 'not stated')}).</p></section>")
+        rows.append({"above": bool(r.get("above")), "t": fmt_num(r.get("t"), "s", 1),
+                     "node": str(r.get("node")), "at": fmt_point(r.get("at")),
+                     "mean": fmt_num(r.get("mean"), unit), "std": fmt_num(r.get("std")),
+                     "n": str(r.get("n")), "threshold": fmt_num(r.get("threshold"), unit)})
+    return {"rows": rows, "unit": str(readings[0].get("unit") or "not stated")}
 
 
-def _obstacle_card(obstacle: dict[str, Any], index: int, directory: Path) -> str:
-    ident = obstacle_id(obstacle, index)
+def _obstacle(obstacle: dict[str, Any], index: int, directory: Path) -> View:
     point = obstacle_point(obstacle)
-    photo_name = obstacle.get("photo")
-    uri = file_data_uri(directory, photo_name)
-    if uri is not None:
-        photo = (f'<img class="obstacle-photo" src="{uri}" '
-                 f'alt="Photo of obstacle {esc(ident)}">')
-    elif photo_name:
-        photo = f'<div class="no-photo">photo not found:<br>{esc(photo_name)}</div>'
-    else:
-        photo = '<div class="no-photo">no photo taken</div>'
+    photo = obstacle.get("photo")
     outline = as_list(obstacle.get("outline"))
-    facts = [("position", esc(fmt_point(point)) + " m" if point else "n/a"),
-             ("size", esc(fmt_num(obstacle.get("size"), "m"))),
-             ("outline", f"{len(outline)} points" if outline else "none")]
+    facts: Facts = [("position", fmt_point(point) + " m" if point else "n/a"),
+                    ("size", fmt_num(obstacle.get("size"), "m")),
+                    ("outline", f"{len(outline)} points" if outline else "none")]
     if obstacle.get("scans") is not None:
-        facts.append(("scans", esc(obstacle["scans"])))
+        facts.append(("scans", str(obstacle["scans"])))
     if obstacle.get("confidence") is not None:
-        facts.append(("confidence", esc(fmt_num(obstacle["confidence"]))))
-    return (f'<div class="obstacle" data-id="{esc(ident)}">{photo}<div class="obstacle-info">'
-            f"<h3>{esc(ident)}</h3>{_facts(facts)}</div></div>")
+        facts.append(("confidence", fmt_num(obstacle["confidence"])))
+    return {"id": obstacle_id(obstacle, index), "uri": file_data_uri(directory, photo),
+            "photo": str(photo) if photo else None, "facts": facts}
 
 
-def _obstacles_section(report: dict[str, Any], directory: Path) -> str:
-    obstacles = [as_dict(o) for o in as_list(report.get("obstacles"))]
-    if not obstacles:
-        return ('<section id="obstacles"><h2>Obstacles (0)</h2>'
-                '<p class="note">No new obstacle was found.</p></section>')
-    cards = [_obstacle_card(o, i, directory) for i, o in enumerate(obstacles)]
-    shown = f'<div class="obstacle-list">{"".join(cards[:OBSTACLES_SHOWN])}</div>'
-    rest = ""
-    if len(cards) > OBSTACLES_SHOWN:
-        rest = (f"<details><summary>{len(cards) - OBSTACLES_SHOWN} more obstacles</summary>"
-                f'<div class="obstacle-list">{"".join(cards[OBSTACLES_SHOWN:])}</div></details>')
-    return f'<section id="obstacles"><h2>Obstacles ({len(obstacles)})</h2>{shown}{rest}</section>'
-
-
-def _checkpoints_section(report: dict[str, Any]) -> str:
+def _checkpoints(report: dict[str, Any]) -> View | None:
     checkpoints = as_dict(report.get("checkpoints"))
     if not checkpoints:
-        return ""
-    visited = as_list(checkpoints.get("visited"))
+        return None
     skipped = [as_dict(s) for s in as_list(checkpoints.get("skipped"))]
-    rows = [f'<tr class="skipped-checkpoint"><td class="num">{esc(fmt_point(s.get("point")))}'
-            f'</td><td>{esc(s.get("reason", ""))}</td></tr>' for s in skipped]
-    table = _collapsible("Skipped checkpoints", _table(["point (m)", "reason"], rows),
-                         len(rows)) if rows else '<p class="note">No checkpoint was skipped.</p>'
-    visited_list = ", ".join(esc(fmt_point(p)) for p in visited) or "none"
-    return (f'<section id="checkpoints"><h2>Checkpoints</h2>'
-            f"<p><strong>Visited ({len(visited)}):</strong> {visited_list}</p>"
-            f"<h3>Skipped ({len(skipped)})</h3>{table}</section>")
+    return {"visited": [fmt_point(p) for p in as_list(checkpoints.get("visited"))],
+            "skipped": [{"point": fmt_point(s.get("point")),
+                         "reason": str(s.get("reason", ""))} for s in skipped]}
 
 
-def _estimate_text(estimate: dict[str, Any]) -> str:
-    """"(x, y) m +- 2-sigma semi-axes" of a position estimate (escaped)."""
+def _estimate(estimate: dict[str, Any]) -> View | None:
+    """A position estimate's centre and 2-sigma semi-axes, formatted; None without one."""
     x, y = as_float(estimate.get("x")), as_float(estimate.get("y"))
     if x is None or y is None:
-        return "n/a"
-    text = f"({x:.2f}, {y:.2f}) m"
+        return None
     axes = ellipse_axes(estimate)
-    if axes is not None:
-        angle = round(axes[2])  # an int: never "-0"
-        text += f" &plusmn; {axes[0]:.2f} &times; {axes[1]:.2f} m (2&sigma; axes, {angle}&deg;)"
-    return text
+    return {"x": f"{x:.2f}", "y": f"{y:.2f}",
+            "axes": None if axes is None else {
+                "major": f"{axes[0]:.2f}", "minor": f"{axes[1]:.2f}",
+                "angle": str(round(axes[2]))}}  # an int: never "-0"
 
 
-def _gas_section(report: dict[str, Any], heat: RenderInfo | None) -> str:
+def _gas(report: dict[str, Any], heat: RenderInfo | None) -> View | None:
     gas = as_dict(report.get("gas"))
     if not gas:
-        return ""
+        return None
     gas_map = as_dict(gas.get("map"))
     source, ir_leak = as_dict(gas_map.get("source")), as_dict(gas.get("ir_leak"))
-    facts = [("source estimate", f'<span class="gas-source">{_estimate_text(source)}</span>')]
-    if source.get("method"):
-        facts.append(("method", esc(source["method"])))
-    facts.append(("IR leak estimate", f'<span class="ir-leak">{_estimate_text(ir_leak)}</span>'
-                  + (f" from {esc(ir_leak['n'])} views" if ir_leak.get("n") is not None else "")))
+    facts: Facts = []
     for key, label, unit in (("n_readings", "readings", ""), ("max_mean", "peak mean", ""),
                              ("kernel_width", "kernel width", "m"), ("cell", "cell", "m")):
         if gas_map.get(key) is not None:
             value = gas_map[key]
-            facts.append((label, esc(value if key == "n_readings" else fmt_num(value, unit))))
-    rows = [f'<tr class="detector" data-id="{esc(ident)}"><td>{esc(ident)}</td>'
-            f'<td class="num">{esc(fmt_point(pos))}</td>'
-            f'<td class="num">{esc(fmt_num(level, "", 1))}</td></tr>'
-            for ident, pos, level in detectors(report)]
-    det_table = _table(["detector", "position (m)", "last level"], rows) if rows else ""
-    image = ""
-    if heat is not None and (uri := file_data_uri(heat.image_path.parent, heat.image_path.name)):
-        w, h = heat.size
-        image = (f'<figure><img id="heatmap-image" class="report-image" src="{uri}" '
-                 f'width="{w}" height="{h}" alt="Gas concentration map with the source '
-                 f'estimate"><figcaption>Gas mean (Kernel DM+V) over the map; black cross '
-                 f'and ellipse: source estimate with 2&sigma; uncertainty; magenta diamond: '
-                 f'IR leak estimate.</figcaption></figure>')
-    detectors_html = det_table or '<p class="note">none</p>'
-    return (f'<section id="gas"><h2>Gas</h2><div class="gas-grid"><div>{_facts(facts)}</div>'
-            f"<div><h3>Detectors</h3>{detectors_html}</div></div>{image}</section>")
+            facts.append((label, str(value) if key == "n_readings" else fmt_num(value, unit)))
+    return {"source": _estimate(source),
+            "method": str(source["method"]) if source.get("method") else None,
+            "ir_leak": _estimate(ir_leak),
+            "ir_views": None if ir_leak.get("n") is None else str(ir_leak["n"]),
+            "facts": facts,
+            "detectors": [{"id": ident, "position": fmt_point(pos),
+                           "level": fmt_num(level, "", 1)}
+                          for ident, pos, level in detectors(report)],
+            "image": _image(heat)}
 
 
-def _alarms_section(report: dict[str, Any]) -> str:
-    alarms = [as_dict(a) for a in as_list(report.get("alarms"))]
-    if not alarms:
-        return ""
+def _alarms(report: dict[str, Any]) -> list[View]:
     rows = []
-    for alarm in alarms:
+    for alarm in (as_dict(a) for a in as_list(report.get("alarms"))):
         outcome = str(alarm.get("outcome", ""))
-        rows.append(
-            f'<tr class="alarm" data-detector="{esc(alarm.get("detector", ""))}">'
-            f'<td>{esc(alarm.get("detector", ""))}</td>'
-            f'<td class="num">{esc(fmt_num(alarm.get("raised_at"), "s", 1))}</td>'
-            f'<td class="num">{esc(fmt_num(alarm.get("level"), "", 1))}</td>'
-            f'<td class="outcome-{_css_token(outcome)}">{esc(outcome or "n/a")}</td>'
-            f'<td class="num">{esc(fmt_num(alarm.get("measured_level"), "", 1))}</td>'
-            f'<td class="num">{esc(fmt_num(alarm.get("response_time_s"), "s", 1))}</td></tr>')
-    table = _table(["detector", "raised at", "level", "outcome", "measured", "response time"],
-                   rows)
-    return (f'<section id="alarms"><h2>Alarms ({len(alarms)})</h2>'
-            f"{_collapsible('Alarms', table, len(rows))}</section>")
+        rows.append({"detector": str(alarm.get("detector", "")),
+                     "raised_at": fmt_num(alarm.get("raised_at"), "s", 1),
+                     "level": fmt_num(alarm.get("level"), "", 1),
+                     "outcome_class": _css_token(outcome), "outcome": outcome or "n/a",
+                     "measured": fmt_num(alarm.get("measured_level"), "", 1),
+                     "response": fmt_num(alarm.get("response_time_s"), "s", 1)})
+    return rows
 
 
 def _detail_text(detail: Any) -> str:
@@ -513,49 +361,57 @@ def _detail_text(detail: Any) -> str:
                      for k, v in detail.items())
 
 
-def _timeline_section(report: dict[str, Any]) -> str:
-    events = [as_dict(e) for e in as_list(report.get("events"))]
-    if not events:
-        return ""
+def _events(report: dict[str, Any]) -> list[View]:
     rows = []
-    for event in events:
+    for event in (as_dict(e) for e in as_list(report.get("events"))):
         kind = str(event.get("type", ""))
         detail = as_dict(event.get("detail"))
         tone = ("failure" if kind == "skill_failure" or str(detail.get("outcome", "")).upper()
                 in FAILURE_OUTCOMES else "alarm" if kind == "alarm" else "")
-        rows.append(f'<tr class="event {tone}" data-type="{esc(kind)}">'
-                    f'<td class="num">{esc(fmt_num(event.get("t"), "", 1))}</td>'
-                    f"<td>{esc(kind)}</td><td>{esc(event.get('node', ''))}</td>"
-                    f'<td class="detail">{esc(_detail_text(event.get("detail")))}</td></tr>')
-    table = _table(["t (s)", "type", "node", "detail"], rows)
-    return (f'<section id="timeline"><h2>Timeline ({len(events)} events)</h2>'
-            f"{_collapsible('Show all events', table, len(rows))}</section>")
+        rows.append({"tone": tone, "type": kind, "t": fmt_num(event.get("t"), "", 1),
+                     "node": str(event.get("node", "")),
+                     "detail": _detail_text(event.get("detail"))})
+    return rows
+
+
+def page_view(report: dict[str, Any], directory: Path, map_info: RenderInfo | None,
+              heat_info: RenderInfo | None) -> View:
+    """What ``templates/report.html`` shows of ``report``: display text, no markup."""
+    obstacles = [_obstacle(as_dict(o), i, directory)
+                 for i, o in enumerate(as_list(report.get("obstacles")))]
+    return {
+        "title": f"Mission report: {str(report.get('mission', 'unnamed'))}",
+        "header": _header(report),
+        "cards": _summary(report),
+        "map": _image(map_info),
+        "failures": [{"t": t, "node": node, "reason": reason}
+                     for t, node, reason in _failures(report)],
+        "logs": _logs(report),
+        "photos": _photos(report, directory),
+        "gas_readings": _gas_readings(report),
+        "obstacles": obstacles[:OBSTACLES_SHOWN],
+        "more_obstacles": obstacles[OBSTACLES_SHOWN:],
+        "checkpoints": _checkpoints(report),
+        "gas": _gas(report, heat_info),
+        "alarms": _alarms(report),
+        "events": _events(report),
+    }
 
 
 def render_html(report: dict[str, Any], directory: Path, map_info: RenderInfo | None,
                 heat_info: RenderInfo | None) -> str:
     """The whole page for ``report`` (pictures read from their files in ``directory``)."""
-    body = "".join([
-        _header(report), _summary(report),
-        _map_section(map_info) if map_info is not None else "",
-        _failures_section(report), _logs_section(report), _photos_section(report, directory),
-        _gas_readings_section(report), _obstacles_section(report, directory),
-        _checkpoints_section(report), _gas_section(report, heat_info),
-        _alarms_section(report), _timeline_section(report),
-    ])
-    title = esc(f"Mission report: {report.get('mission', 'unnamed')}")
-    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-            f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
-            f'<meta name="viewport" content="width=device-width, initial-scale=1">'
-            f"<title>{title}</title><style>{CSS}</style></head>\n"
-            f'<body><main class="report">{body}'
-            f"<footer>Rendered from report.json by eva report.</footer></main>"
-            f"<script>{SCRIPT}</script></body></html>\n")
+    view = page_view(report, directory, map_info, heat_info)
+    return environment().get_template("report.html").render(view)
 
 
-def write_html_report(directory: Path, report: dict[str, Any]) -> Path:
+def write_html_report(directory: Path, report: Mapping[str, Any]) -> Path:
     """Write ``report.html``, ``map.png`` and (with gas data) ``heatmap.png`` into
-    ``directory``; return the path of ``report.html``."""
+    ``directory``; return the path of ``report.html``.
+
+    ``report`` is read as untyped data (a ``report.json`` from disk may hold anything).
+    """
+    report = dict(report)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     gridmap = load_map(report, directory)

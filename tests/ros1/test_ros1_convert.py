@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from eva_missions.geometry import quaternion_from_yaw
 from eva_missions.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap
 from eva_ros1 import convert
 
@@ -67,7 +68,7 @@ def test_pose_covariance_blocks_and_yaw() -> None:
     assert len(cov6) == 36 and cov6[35] == 0.01 and cov6[5] == 0.002 and cov6[14] == 0.0
     assert np.allclose(np.array(convert.covariance3(cov6)).reshape(3, 3), cov3)
     for yaw in (-3.0, -0.5, 0.0, 1.2, 3.1):
-        x, y, z, w = convert.quaternion_xyzw(yaw)
+        x, y, z, w = quaternion_from_yaw(yaw)
         assert math.isclose(convert.yaw_of(NS(x=x, y=y, z=z, w=w)), yaw, abs_tol=1e-9)
 
 

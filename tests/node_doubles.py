@@ -1,4 +1,6 @@
-"""Test helpers: a fake backend, small fake skills and a tick loop (no simulator needed).
+"""Test doubles for the language tests: a fake backend, small fake skills and a tick loop
+(no simulator needed). Tests import it as ``from node_doubles import ...`` (``tests/`` is on
+the path, as for ``conftest``).
 
 ``fake_skills()`` registers ``fake_route`` and ``fake_action`` for the duration of a
 ``with`` block (they are not part of the product's skill set).
@@ -14,7 +16,7 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
-from eva_missions.context import MissionContext
+from eva_missions.context import Event, MissionContext
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.registry import default_registry
@@ -149,5 +151,5 @@ class Runner:
                 return status
         return self.root.status
 
-    def events(self, kind: str) -> list[dict[str, Any]]:
+    def events(self, kind: str) -> list[Event]:
         return [e for e in self.ctx.events if e["type"] == kind]

@@ -1,0 +1,109 @@
+"""``eva watch --robots``: the fleet answers alarms end to end, with real simulators and
+a real executive over zenoh.
+
+Here each robot is its own backend process (as real robots are), all three on the vg12
+map; only robot a's simulator simulates the platform's detector (the platform has one).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, SimProcess, read_json, wait_until, write_world
+
+from eva_missions.transport.session import free_loopback_endpoint
+
+LEAK = "gas_leaks: [{center: [1.3, 0.2], spread: 2.0, noise: 0.5}]\n"
+DETECTOR = "gas_detectors: [{id: gd-1, position: [0.15, 0.84]}]\n"
+SPEED = "2"
+
+pytestmark = pytest.mark.xdist_group("fleet")
+
+
+def _fleet(tmp_path: Path, starts: dict[str, str]) -> dict[str, SimProcess]:
+    sims = {}
+    for robot, start in starts.items():
+        body = f"map: map.yaml\nrobot: {{start: [{start}, 0.0]}}\n{LEAK}"
+        if robot == "a":
+            body += DETECTOR
+        world = write_world(tmp_path / f"world-{robot}", body)
+        sims[robot] = SimProcess(world, SPEED, ("--robot", robot))
+    return sims
+
+
+def _watch(report: Path, sims: dict[str, SimProcess], *extra: str) -> subprocess.Popen[str]:
+    connect = ",".join(sim.endpoint for sim in sims.values())
+    return subprocess.Popen(
+        [sys.executable, "-m", "eva_missions.cli", "watch",
+         "missions/gas_alarm_response.yaml", "--robots", ",".join(sims), "--connect",
+         connect, "--report", str(report), "--control", free_loopback_endpoint(), *extra],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+
+
+def _finish(watch: subprocess.Popen[str], timeout: float = 180) -> tuple[int, str]:
+    try:
+        _, stderr = watch.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        watch.kill()
+        _, stderr = watch.communicate()
+        raise AssertionError(f"eva watch did not end: {stderr[-2000:]}") from None
+    return watch.returncode, stderr
+
+
+def test_the_nearest_robot_answers_and_a_lost_one_is_replaced(tmp_path: Path) -> None:
+    # b stands beside the detector, c 3.4 m away, a 5 m away: b answers; b's backend is
+    # killed on the way; the alarm goes to c, which confirms it.
+    sims = _fleet(tmp_path, {"a": "4.0, -2.35", "b": "0.6, 0.3", "c": "3.5, 0.25"})
+    report = tmp_path / "report"
+    watch = _watch(report, sims, "--duration", "150")
+    try:
+        b_run = report / "alarm-01-gd-1-b"
+        assert wait_until(lambda: (b_run / "events.jsonl").exists(), 120), "b never answered"
+        time.sleep(1.0)  # b is on its way
+        os.kill(sims["b"].process.pid, signal.SIGKILL)
+        killed_at = time.monotonic()
+        assert wait_until(lambda: any(report.glob("alarm-*-gd-1-c")), 30)
+        reassigned_after = time.monotonic() - killed_at
+        code, stderr = _finish(watch)
+    finally:
+        if watch.poll() is None:
+            watch.kill()
+        for sim in sims.values():
+            sim.stop()
+    assert code == 0, stderr
+    assert reassigned_after <= 5.0
+    record = read_json(report / "watch.json")
+    (alarm,) = record["alarms"]
+    assert alarm["chosen"]["robot"] == "b"
+    ranked = {c["robot"]: c for c in alarm["chosen"]["candidates"]}
+    assert ranked["b"]["eta_s"] < ranked["c"]["eta_s"] < ranked["a"]["eta_s"]
+    (move,) = alarm["reassignments"]
+    assert move["from"] == "b" and move["to"] == "c" and "lost" in move["reason"]
+    assert alarm["robot"] == "c" and alarm["outcome"] == "confirmed"
+    assert record["robots"]["b"]["state"] == "lost"
+    runs = {(r["robot"], r["mission"]): r for r in record["runs"]}
+    assert runs[("b", "gas_alarm_response")]["reason"] == "backend_lost"
+    assert runs[("c", "gas_alarm_response")]["status"] == "SUCCESS"
+
+
+def test_bad_fleet_arguments_are_one_line(tmp_path: Path) -> None:
+    for extra, message in (
+        (("--robots", "a,a"), "named twice"),
+        (("--robots", "a,b", "--param", "z:standoff=1"), "'z' is not one of --robots a,b"),
+        (("--robots", "a", "--connect", "tcp/127.0.0.1:1,nonsense"), "--connect"),
+    ):
+        result = subprocess.run(
+            [sys.executable, "-m", "eva_missions.cli", "watch",
+             "missions/gas_alarm_response.yaml", *extra, "--report", str(tmp_path / "r")],
+            cwd=ROOT, capture_output=True, text=True, timeout=60,
+        )
+        assert result.returncode == 2, result.stderr
+        (line,) = result.stderr.strip().splitlines()
+        assert message in line and "Traceback" not in result.stderr
