@@ -48,6 +48,10 @@ from eva_missions.runner import cancel_on_signals, new_context, restore_signals
 from eva_missions.transport.errors import TransportError
 from eva_missions.watch import GATHER_S, ActiveRun, TriggeredMission, close_alarm_record, end_run
 
+# The embedded fleet simulator runs free (several executives cannot share a lockstep
+# clock); the fleet loop keeps up with a few robots at this real-time factor.
+FLEET_SPEED = 5.0
+
 
 @dataclass
 class RobotSlot:
@@ -547,16 +551,20 @@ def connect_fleet(
     from eva_missions.runner import (
         CONNECT_TIMEOUT_S,
         EMBEDDED_CONNECT_TIMEOUT_S,
-        EmbeddedSimulator,
         InputError,
         open_executive_session,
+        spawn_embedded_sim,
     )
 
     sim = None
     if not endpoints:
+        if args.world is None:
+            raise InputError("eva watch: --robots needs --world (a world with those robots: "
+                             "'robots:' in it) or --connect")
         report_dir.mkdir(parents=True, exist_ok=True)
-        sim = EmbeddedSimulator(args.world, robots[0], args.speed, args.seed,
-                                report_dir / "sim_truth.json")
+        speed = FLEET_SPEED if args.speed is None else args.speed
+        sim = spawn_embedded_sim(args.world, robots, speed, args.seed,
+                                 report_dir / "sim_truth.json")
         stack.callback(sim.stop)
         endpoints = [sim.endpoint]
     session = open_executive_session(endpoints, args.control, "watch")

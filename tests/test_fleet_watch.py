@@ -107,3 +107,39 @@ def test_bad_fleet_arguments_are_one_line(tmp_path: Path) -> None:
         assert result.returncode == 2, result.stderr
         (line,) = result.stderr.strip().splitlines()
         assert message in line and "Traceback" not in result.stderr
+
+
+def test_three_robots_in_one_world_the_nearest_answers_and_none_collide(tmp_path: Path) -> None:
+    # The fleet world's three robots patrol their own corners of vg12; a leak by the
+    # south-west detector: charlie, patrolling nearby, answers; the others go on.
+    fleet = (ROOT / "worlds" / "vg12_fleet" / "world.yaml").read_text()
+    body = fleet.replace("map: ../vg12/map.yaml", "map: map.yaml").split("gas_leaks:")[0]
+    world = write_world(tmp_path / "world", body
+                        + "gas_leaks: [{center: [1.9, -1.5], spread: 1.5, noise: 0.5}]\n"
+                        + "gas_detectors: [{id: gd-sw, position: [1.6, -1.7]}]\n")
+    report = tmp_path / "report"
+    routes = {"alpha": "[[-0.5, 1.2], [0.2, 0.4]]", "bravo": "[[4.2, -0.4], [4.6, -1.0]]",
+              "charlie": "[[1.0, -1.9], [1.2, -2.2]]"}
+    params = [arg for robot, route in routes.items()
+              for arg in ("--param", f"{robot}:route={route}")]
+    result = subprocess.run(
+        [sys.executable, "-m", "eva_missions.cli", "watch", "missions/patrol.yaml",
+         "missions/gas_alarm_response.yaml", "--robots", "alpha,bravo,charlie", "--world",
+         str(world), "--speed", "3", "--param", "laps=1", *params, "--duration", "110",
+         "--report", str(report), "--control", free_loopback_endpoint()],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
+    )
+    assert result.returncode == 0, result.stderr
+    record = read_json(report / "watch.json")
+    (alarm,) = record["alarms"]
+    assert alarm["robot"] == "charlie" and alarm["reassignments"] == []
+    assert alarm["outcome"] == "confirmed"
+    etas = {c["robot"]: c["eta_s"] for c in alarm["chosen"]["candidates"]}
+    assert etas["charlie"] < min(etas["alpha"], etas["bravo"])
+    assert all(c["planned"] for c in alarm["chosen"]["candidates"])  # the backends' planner
+    runs = [(r["robot"], r["mission"], r["status"]) for r in record["runs"]]
+    for robot in ("alpha", "bravo", "charlie"):
+        assert (robot, "patrol", "SUCCESS") in runs
+    truth = read_json(report / "sim_truth.json")
+    assert truth["robot_collisions"] == []
+    assert set(truth["robots"]) == {"alpha", "bravo", "charlie"}
