@@ -178,3 +178,25 @@ def test_soak_benchmark_smoke() -> None:
     assert figures["alarms_answered"] == figures["alarms_raised"] >= 1
     assert all(s <= 180 for s in figures["dock_after_lockdown_s"])
     assert "journal events lost" in soak.tables(figures)["day"]
+
+
+def test_fleet_alarms_benchmark_smoke() -> None:
+    from benchmarks import fleet_alarms
+
+    # 50 detectors through a real router; every stepped detector alarms, none is lost
+    figures = fleet_alarms.run(smoke=True)
+    assert figures["received"] == figures["published"] > 0
+    assert figures["alarms"] == figures["alarms_expected"] > 0
+    assert 0 < figures["latency_ms"]["p50"] <= figures["latency_ms"]["max"]
+    assert "alarms raised / expected" in fleet_alarms.tables(figures)["latency"]
+    assert fleet_alarms.summary(figures)[0][2] in ("yes", "no")
+
+
+def test_fleet_response_benchmark_smoke() -> None:
+    from benchmarks import fleet_response
+
+    figures = fleet_response.run(smoke=True)  # one trial on the generated deck
+    (trial,) = figures["trials"]
+    assert trial.get("robot") in fleet_response.ROBOTS, trial
+    assert figures["robot_collisions"] == 0
+    assert "planned ETA" in fleet_response.tables(figures)["trials"]
