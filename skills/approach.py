@@ -14,6 +14,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 from skills.photograph import RETRY_REASONS, request_view_poses, target_of
 
@@ -48,7 +49,7 @@ class Approach(ActionSkill):
             return Status.RUNNING if status is None else status
         return self.fail(reason)
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         self.output({"pose": result.get("pose")})
         self.ctx.record("approached", self.name, target=list(self.xy), pose=result.get("pose"))
         return Status.SUCCESS

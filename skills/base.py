@@ -19,12 +19,14 @@ which goes to the report's events and to the blackboard as ``<node>.reason`` and
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from collections.abc import Mapping
+from typing import Any, ClassVar, cast
 
 import py_trees
 from py_trees.common import Status
 
 from eva_missions import protocol
+from eva_missions.backend import Backend
 from eva_missions.context import RESERVED_NAMES, MissionContext
 from eva_missions.language.values import ResolveError, resolve
 from eva_missions.manifest import Manifest, check_value
@@ -45,6 +47,7 @@ class Skill(py_trees.behaviour.Behaviour):
         self._ctx: MissionContext | None = None  # set by setup(context=...)
         self.started_at = 0.0
         self.reason: str | None = None
+        self._invalid: str | None = None  # why the resolved arguments do not fit
 
     @property
     def ctx(self) -> MissionContext:
@@ -163,7 +166,7 @@ class Skill(py_trees.behaviour.Behaviour):
         return self.ctx.now() - self.started_at
 
     @property
-    def backend(self):
+    def backend(self) -> Backend:
         if self.ctx.backend is None:
             raise TransportError("no backend is connected")
         return self.ctx.backend
@@ -214,21 +217,23 @@ class ActionSkill(Skill):
             goal = self.make_goal()
             if goal is None:
                 return self.on_no_goal()
-            status = self.send(goal)
-            if status is not None:
-                return status
-        status = self.backend.goal_status(self.goal_id)
-        if status is None:
-            status = self._fetch_result()
-        state = status.get("status")
+            refused = self.send(goal)
+            if refused is not None:
+                return refused
+        assert self.goal_id is not None  # send() accepted it
+        # the snapshot's record of the goal, else action/<name>/result's answer
+        record: Mapping[str, Any] | None = self.backend.goal_status(self.goal_id)
+        if record is None:
+            record = self._fetch_result()
+        state = record.get("status")
         if state in (protocol.ACCEPTED, protocol.EXECUTING):
             limit = self.timeout()
             if limit is not None and self.elapsed() > limit:
                 self.cancel_goal()
                 return self.on_timeout()
-            return self.on_wait_for_result(status.get("feedback", {}))
+            return self.on_wait_for_result(record.get("feedback", {}))
         self.goal_id = None
-        result = status.get("result", {}) or {}
+        result: protocol.GoalResult = record.get("result", {}) or {}
         if state == protocol.CANCELED and result.get("reason") == "executive_lost":
             # The backend's dead-man stopped the robot while our link was down; the link
             # is back (we are ticking): go on from where the mission was.
@@ -267,23 +272,24 @@ class ActionSkill(Skill):
                 pass  # the backend is gone: nothing left to stop
         self.goal_id = None
 
-    def _fetch_result(self) -> dict[str, Any]:
+    def _fetch_result(self) -> protocol.GoalReply:
         """The goal fell out of the snapshot window: ask the backend directly."""
         backend = self.backend
         key = backend.keys.action(self.goal_action, "result")
-        return backend.rpc.call(key, {"goal_id": self.goal_id})
+        reply = backend.rpc.call(key, {"goal_id": self.goal_id})
+        return cast(protocol.GoalReply, reply)  # action/<name>/result's answer
 
     def on_no_goal(self) -> Status:
         """``make_goal`` returned None: nothing (more) to do, or it failed."""
         return Status.FAILURE if self.reason else Status.SUCCESS
 
     # hooks (Nav2's on_wait_for_result / on_success / on_aborted / on_cancelled / on_timeout)
-    def on_wait_for_result(self, feedback: dict[str, Any]) -> Status:
+    def on_wait_for_result(self, feedback: protocol.GoalFeedback) -> Status:
         if feedback:
             self.feedback(**feedback)
         return Status.RUNNING
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: protocol.GoalResult) -> Status:
         return Status.SUCCESS
 
     def on_aborted(self, reason: str) -> Status:

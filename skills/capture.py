@@ -16,6 +16,7 @@ is not on the map can still hide the target.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from py_trees.common import Status
 from eva_missions.geometry import heading_to, wrap_angle
 from eva_missions.gridmap import GridMap, MapError
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from eva_missions.report.paths import UnsafePath, report_path, safe_stem
 from skills.base import ActionSkill
 from skills.photograph import target_name, target_of
@@ -33,7 +35,7 @@ TURN_SPEED = 1.0  # rad/s: the rotate goal's speed (the simulator's limit is abo
 _MAPS: dict[int, tuple[Any, GridMap]] = {}  # backend info id -> decoded map (decoded once)
 
 
-def map_of(info: dict[str, Any]) -> GridMap | None:
+def map_of(info: Mapping[str, Any]) -> GridMap | None:
     """The backend's map from its world info, decoded once per info record."""
     cached = _MAPS.get(id(info))
     if cached is not None and cached[0] is info:
@@ -108,7 +110,7 @@ class Capture(ActionSkill):
     def on_no_goal(self) -> Status:
         return Status.FAILURE if self.reason else self._take()
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         return self._take()
 
     def _take(self) -> Status:

@@ -24,6 +24,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 from skills.photograph import RETRY_REASONS, target_of
 
@@ -76,7 +77,7 @@ class CircleObstacle(ActionSkill):
             return Status.RUNNING if status is None else status
         return self.fail(reason)
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         if self.phase == "approach":
             self.phase = "circle"
             goal = {
@@ -88,7 +89,7 @@ class CircleObstacle(ActionSkill):
             return Status.RUNNING if status is None else status
         return self._finish(result)
 
-    def _finish(self, result: dict[str, Any]) -> Status:
+    def _finish(self, result: GoalResult) -> Status:
         side = 2.0 * float(self.args["radius"])
         answer = self.backend.call(
             "perception", {"op": "outline", "center": list(self.xy), "side": side}

@@ -8,6 +8,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 
 DOCK_RADIUS_M = 0.3  # where the dock charges (the backend's own radius)
@@ -19,7 +20,7 @@ class Dock(ActionSkill):
     def make_goal(self) -> dict[str, Any] | None:
         return {"until": float(self.args["until"])}
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         self.ctx.record("charged", self.name, battery=result.get("battery"))
         return Status.SUCCESS
 
@@ -40,7 +41,7 @@ class ReturnToDock(ActionSkill):
             return None
         return {"pose": [float(v) for v in dock], "tolerance": 0.1}
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         if self.phase == "drive" and not self._on_dock():
             # the drive said it arrived; the robot is home only where the backend puts it
             return self.fail("not_at_dock", "the drive ended away from the dock")

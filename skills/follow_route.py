@@ -15,6 +15,7 @@ from py_trees.common import Status
 
 from eva_missions.geometry import heading_to
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalFeedback, GoalResult
 from skills.base import ActionSkill
 
 SKIPPABLE = ("unreachable", "blocked", "invalid_goal", "timeout")
@@ -80,7 +81,7 @@ class FollowRoute(ActionSkill):
             return self._finish()
         return super().on_tick()
 
-    def on_wait_for_result(self, feedback: dict[str, Any]) -> Status:
+    def on_wait_for_result(self, feedback: GoalFeedback) -> Status:
         index = self.progress["index"]
         self.feedback(
             checkpoint=f"{index + 1}/{len(self.points)}",
@@ -93,7 +94,7 @@ class FollowRoute(ActionSkill):
             return self._skip_or_fail("timeout")
         return Status.RUNNING
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         index = self.progress["index"]
         self.progress["visited"].append({"index": index, "point": self.points[index][:2]})
         self.ctx.record("checkpoint_reached", self.name, index=index)

@@ -8,6 +8,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 
 
@@ -37,7 +38,7 @@ class GasCheck(ActionSkill):
             return super().on_tick()
         return self._sample()
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         self.driving = False
         self.started_at = self.ctx.now()
         return Status.RUNNING

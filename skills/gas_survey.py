@@ -31,7 +31,7 @@ class RecordGas(Skill):
     needs = ("gas",)
 
     def on_start(self) -> None:
-        self.last_t = None
+        self.last_t: float | None = None
         self.readings = gas_section(self.ctx).setdefault("readings", [])
 
     def on_tick(self) -> Status:

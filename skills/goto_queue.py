@@ -7,6 +7,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 
 QUEUE = "goto_goals"  # the blackboard list the executive appends ``eva goto`` goals to
@@ -62,7 +63,7 @@ class GotoQueue(ActionSkill):
         self.feedback(waiting_s=round(self.ctx.now() - self.idle_since, 1))
         return Status.RUNNING
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         self.ctx.record("goto_reached", self.name, goal=self.current)
         self.idle_since = self.ctx.now()
         return Status.RUNNING

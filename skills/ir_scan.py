@@ -12,6 +12,7 @@ from py_trees.common import Status
 from eva_missions.geometry import wrap_angle
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.perception.ir import detect_cold_region
+from eva_missions.protocol import GoalResult
 from eva_missions.transport.errors import RemoteError
 from skills.base import ActionSkill
 
@@ -45,7 +46,7 @@ class IrScan(ActionSkill):
     def on_no_goal(self) -> Status:
         return self._finish()
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         goal = self.make_goal()
         if goal is None:
             return self._finish()

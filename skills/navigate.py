@@ -7,6 +7,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 
 
@@ -19,7 +20,7 @@ class Navigate(ActionSkill):
             "tolerance": float(self.args["tolerance"]),
         }
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         self.output({"pose": result.get("pose")})
         return Status.SUCCESS
 

@@ -17,6 +17,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from eva_missions.report.paths import UnsafePath, report_path, safe_stem
 from skills.base import ActionSkill
 
@@ -91,7 +92,7 @@ class Photograph(ActionSkill):
             return Status.RUNNING if status is None else status
         return self.fail(reason)
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         camera = str(self.args["camera"])
         png, meta = self.backend.call_raw(f"camera/{camera}")
         stem = target_name(self.xy, self.target_id)

@@ -7,6 +7,7 @@ from typing import Any
 from py_trees.common import Status
 
 from eva_missions.manifest import Arg, Manifest
+from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
 
 AUTO_ROUND = ("clear_costmap", "spin", "wait", "back_up")
@@ -47,7 +48,7 @@ class Recovery(ActionSkill):
         status = self.send(goal)
         return Status.RUNNING if status is None else status
 
-    def on_success(self, result: dict[str, Any]) -> Status:
+    def on_success(self, result: GoalResult) -> Status:
         self.succeeded += 1
         self.ctx.record("recovery_done", self.name, behaviour=self.plan[self.step_index])
         return self._advance()
