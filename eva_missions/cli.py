@@ -9,10 +9,13 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.registry import PluginError
+
+if TYPE_CHECKING:
+    from datetime import datetime
 
 
 class UsageError(Exception):
@@ -327,7 +330,7 @@ def _add_unattended_arguments(watch: argparse.ArgumentParser) -> None:
     )
 
 
-def _clock_start(text: str):
+def _clock_start(text: str) -> datetime:
     from eva_missions.schedule import parse_time
 
     try:
@@ -380,7 +383,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command in ("ros1-bridge", "ros1-sim"):
         from eva_ros1 import bridge, sim_node
 
-        return (bridge if args.command == "ros1-bridge" else sim_node).run(args)
+        if args.command == "ros1-bridge":
+            return bridge.run(args)
+        return sim_node.run(args)
     if args.command in ("validate", "show", "skills", "schema"):
         from eva_missions.language import commands
 
