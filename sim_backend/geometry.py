@@ -220,6 +220,10 @@ class ObstacleSet:
         self._bound_list = self.bounds.tolist()
         self.reflectivity = np.array([ob.reflectivity for ob in self.obstacles])
         self.shiny = np.array([ob.material == "shiny" for ob in self.obstacles], dtype=bool)
+        # Per obstacle, for the incidence of hits (indexed by obstacle, not by ray).
+        self._yaw = np.array([ob.yaw for ob in self.obstacles], dtype=float)
+        self._is_box = np.array([ob.shape == "box" for ob in self.obstacles], dtype=bool)
+        self._half = np.array([ob.size for ob in self.obstacles], dtype=float).reshape(-1, 2) / 2
 
     def __len__(self) -> int:
         return len(self.obstacles)
@@ -298,16 +302,12 @@ class ObstacleSet:
         ``index``: radial for a cylinder, the face's for a box (the face whose slab the
         hit point is nearest the edge of)."""
         hx, hy = ox + dist * dx, oy + dist * dy
-        params = [self.obstacles[i] for i in index.tolist()]
-        cx = np.array([p.center[0] for p in params])
-        cy = np.array([p.center[1] for p in params])
-        yaw = np.array([p.yaw for p in params])
-        is_box = np.array([p.shape == "box" for p in params])
+        cx, cy = self.centers[index, 0], self.centers[index, 1]
+        yaw, is_box = self._yaw[index], self._is_box[index]
         px, py = hx - cx, hy - cy
         c, s = np.cos(yaw), np.sin(yaw)
         lx, ly = c * px + s * py, -s * px + c * py
-        half_x = np.array([p.size[0] / 2 for p in params])
-        half_y = np.array([p.size[1] / 2 for p in params])
+        half_x, half_y = self._half[index, 0], self._half[index, 1]
         x_face = (half_x - np.abs(lx)) <= (half_y - np.abs(ly))
         # Box normal in map coordinates: the box's local x or y axis.
         bnx, bny = np.where(x_face, c, -s), np.where(x_face, s, c)

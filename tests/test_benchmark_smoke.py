@@ -200,3 +200,17 @@ def test_fleet_response_benchmark_smoke() -> None:
     assert trial.get("robot") in fleet_response.ROBOTS, trial
     assert figures["robot_collisions"] == 0
     assert "planned ETA" in fleet_response.tables(figures)["trials"]
+
+
+def test_fleet_sim_benchmark_smoke() -> None:
+    from benchmarks import fleet_sim
+
+    figures = fleet_sim.run(smoke=True)  # 5 sim s of three robots, and of alpha alone
+    three, one = figures["three"], figures["one"]
+    assert three["robots"] == 3 and one["robots"] == 1
+    assert three["sim_time_s"] == one["sim_time_s"] == 5.0
+    assert three["real_time_factor"] > 0 and three["distance_m"] > 0.5
+    assert three["robot_collisions"] == 0 and figures["served"]["sim_time_s"] > 0
+    assert abs(sum(figures["profile"]["shares"].values()) - 1.0) < 0.01
+    assert "three robots" in fleet_sim.tables(figures)["rtf"]
+    assert fleet_sim.summary(figures)[0][2] in ("yes", "no", "per CPU second only")
