@@ -16,7 +16,12 @@ from typing import TYPE_CHECKING, Any
 from eva_missions.protocol import Keys
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.rpc import RpcClient
-from eva_missions.transport.session import open_session, validate_endpoint
+from eva_missions.transport.session import (
+    access_hint,
+    link_failure,
+    open_session,
+    validate_endpoint,
+)
 
 if TYPE_CHECKING:
     import zenoh
@@ -57,14 +62,19 @@ def remote_command(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"eva {args.command}: {exc}", file=sys.stderr)
         return 2
-    with open_session(connect=[args.connect]) as session:
+    try:
+        session = open_session(connect=[args.connect])
+    except Exception as exc:  # noqa: BLE001 - zenoh's ZError: a client (--zenoh-config) refused
+        print(f"eva {args.command}: {link_failure(exc, [args.connect])}", file=sys.stderr)
+        return 1
+    with session:
         _wait_for_executive(session, keys, min(args.timeout, 2.0))
         if getattr(args, "all", False):
             return _publish_site(session, args.command, request)
         try:
             answer = RpcClient(session, args.timeout).call(key, request)
         except TransportError as exc:
-            print(f"eva {args.command}: {exc}", file=sys.stderr)
+            print(f"eva {args.command}: {exc}{access_hint()}", file=sys.stderr)
             return 1
     if args.command in ("status", "alerts") and "acknowledged" not in answer:
         print(json.dumps(answer))
