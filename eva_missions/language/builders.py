@@ -49,13 +49,16 @@ def _children(compiler: Compiler, body: Node, kind: str) -> list[Behaviour] | No
         compiler.error(body, f"'{kind}' needs a non-empty list of child nodes")
         return None
     built = [compiler.build(child) for child in body]
-    return None if any(b is None for b in built) else built  # type: ignore[return-value]
+    children = [b for b in built if b is not None]
+    return children if len(children) == len(built) else None
 
 
 def _decorated(compiler: Compiler, body: Node) -> Behaviour | None:
     """``invert: NODE`` or ``invert: {do: NODE}``."""
     if isinstance(body, MapNode) and body.keys() == ["do"]:
-        body = body.get("do")  # type: ignore[assignment]
+        inner = body.get("do")
+        assert inner is not None  # its one key
+        body = inner
     return compiler.build(body)
 
 
@@ -182,7 +185,8 @@ def _state(
         return child, None
     targets = [*names, DONE, ABORT]
     for outcome, target in (on_node.items() if on_node is not None else []):
-        key = on_node.key_node(outcome)  # type: ignore[union-attr]
+        assert on_node is not None  # there are items
+        key = on_node.key_node(outcome)
         if outcome not in ("success", "failure") and "*" not in written \
                 and outcome not in written:
             compiler.error(key, f"unknown outcome '{outcome}' in state '{state}': its node never "
@@ -365,7 +369,7 @@ def build_log(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
     template, bindings = compiler.expression(message, "log message", template=True)
     if template is None:
         return None
-    return leaves.Log(name, template, level, bindings)  # type: ignore[arg-type]
+    return leaves.Log(name, template, level, bindings)
 
 
 def build_set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
@@ -410,7 +414,7 @@ def build_check(compiler: Compiler, body: Node, kind: str, name: str) -> Behavio
     expression, bindings = compiler.expression(body, "check")
     if expression is None:
         return None
-    return leaves.Check(name, expression, bindings)  # type: ignore[arg-type]
+    return leaves.Check(name, expression, bindings)
 
 
 # --------------------------------------------------------------------------- use / include

@@ -23,7 +23,7 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import py_trees
 import yaml
@@ -778,6 +778,16 @@ class Compiler:
         except ResolveError as exc:
             self.error(node, str(exc))
             return None
+
+    @overload
+    def expression(
+        self, node: Node, what: str, template: Literal[False] = False
+    ) -> tuple[Expression | None, dict[str, Any]]: ...
+
+    @overload
+    def expression(
+        self, node: Node, what: str, template: Literal[True]
+    ) -> tuple[Template | None, dict[str, Any]]: ...
 
     def expression(
         self, node: Node, what: str, template: bool = False

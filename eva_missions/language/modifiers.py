@@ -82,6 +82,6 @@ def build_guards(
         child = compiler.build(do)
         if expression is None or child is None:
             continue
-        guards.append(Guard(expression, child, bindings))  # type: ignore[arg-type]
+        guards.append(Guard(expression, child, bindings))
         records.append({"when": expression.source, "do": do.to_python()})
     return guards, records
