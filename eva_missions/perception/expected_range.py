@@ -408,12 +408,10 @@ class ExpectedRangeDetector:
         if p.split_touching and len(pts) >= 2 * p.min_points:
             mask = split_circle(pts[:, :2], pts[:, 2:4], p.shape)
             if mask is not None:
-                parts = [
-                    self._obstacle(pts[mask], cells, circle=True),
-                    self._obstacle(pts[~mask], cells),
-                ]
-                if all(part is not None for part in parts):
-                    return parts  # type: ignore[return-value]
+                circle = self._obstacle(pts[mask], cells, circle=True)
+                other = self._obstacle(pts[~mask], cells)
+                if circle is not None and other is not None:
+                    return [circle, other]
         single = self._obstacle(pts, cells)
         return [single] if single is not None else []
 
