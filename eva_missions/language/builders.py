@@ -475,7 +475,9 @@ def _build_subtree(
         compiler.define(remap[output])
     if built is None:
         return None
-    return SubtreeScope(compiler.unique_name(name), built, remap, frozenset(_ref_names(params)))
+    imports = frozenset().union(*(_ref_names(v) for v in params.values()
+                                  if compiler.has_ref(v)))  # memoised: big literals once
+    return SubtreeScope(compiler.unique_name(name), built, remap, imports)
 
 
 def _output_map(
