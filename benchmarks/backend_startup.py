@@ -50,7 +50,8 @@ def time_to_alive(timeout_s: float = 30.0) -> float:
         started = time.monotonic()
         child = subprocess.Popen(
             [sys.executable, "-m", "sim_backend", "--listen", endpoint, "--speed", "max"],
-            cwd=ROOT, stderr=subprocess.DEVNULL,
+            cwd=ROOT,
+            stderr=subprocess.DEVNULL,
         )
         try:
             if not watch.wait_alive(timeout_s):
@@ -68,10 +69,14 @@ def protocol_import() -> dict[str, Any]:
         "d = time.perf_counter() - t; "
         "print(d, 'py_trees' in sys.modules, 'eva_missions.language.compiler' in sys.modules)"
     )
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                         text=True, check=True).stdout.split()
-    return {"import_ms": round(float(out[0]) * 1000, 1), "loads_py_trees": out[1] == "True",
-            "loads_compiler": out[2] == "True"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    return {
+        "import_ms": round(float(out[0]) * 1000, 1),
+        "loads_py_trees": out[1] == "True",
+        "loads_compiler": out[2] == "True",
+    }
 
 
 def run(smoke: bool = False) -> dict[str, Any]:
@@ -89,23 +94,30 @@ def run(smoke: bool = False) -> dict[str, Any]:
 def tables(figures: dict[str, Any]) -> dict[str, str]:
     p = figures["protocol"]
     return {
-        "startup": "\n".join([
-            "| figure | value |",
-            "|---|---|",
-            f"| simulator process, start to alive, median of {figures['starts']} | "
-            f"{figures['alive_median_s']:.3f} s |",
-            f"| worst start | {figures['alive_max_s']:.3f} s |",
-            f"| `import eva_missions.protocol` | {p['import_ms']:.1f} ms |",
-            f"| ... loads py_trees / the compiler | {p['loads_py_trees']} / "
-            f"{p['loads_compiler']} |",
-        ]),
+        "startup": "\n".join(
+            [
+                "| figure | value |",
+                "|---|---|",
+                f"| simulator process, start to alive, median of {figures['starts']} | "
+                f"{figures['alive_median_s']:.3f} s |",
+                f"| worst start | {figures['alive_max_s']:.3f} s |",
+                f"| `import eva_missions.protocol` | {p['import_ms']:.1f} ms |",
+                f"| ... loads py_trees / the compiler | {p['loads_py_trees']} / "
+                f"{p['loads_compiler']} |",
+            ]
+        ),
     }
 
 
 def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
     met = figures["alive_median_s"] <= TARGET_S
-    return [(f"simulator backend alive within {TARGET_S} s of its start",
-             f"{figures['alive_median_s']:.3f} s median", "yes" if met else "no")]
+    return [
+        (
+            f"simulator backend alive within {TARGET_S} s of its start",
+            f"{figures['alive_median_s']:.3f} s median",
+            "yes" if met else "no",
+        )
+    ]
 
 
 def main() -> None:

@@ -93,9 +93,11 @@ session.close()
 def run(smoke: bool = False) -> dict[str, Any]:
     count, duration, rising = (50, 14.0, 2) if smoke else (1000, 40.0, 8)
     endpoint = free_loopback_endpoint()
-    router = subprocess.Popen([sys.executable, "-c", ROUTER.format(root=str(ROOT),
-                                                                   endpoint=endpoint)],
-                              stdout=subprocess.PIPE, text=True)
+    router = subprocess.Popen(
+        [sys.executable, "-c", ROUTER.format(root=str(ROOT), endpoint=endpoint)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert router.stdout is not None and router.stdout.readline().strip() == "ready"
         return _measure(endpoint, count, duration, rising)
@@ -106,8 +108,9 @@ def run(smoke: bool = False) -> dict[str, Any]:
 
 def _measure(endpoint: str, count: int, duration: float, rising: int) -> dict[str, Any]:
     samples: queue.Queue[tuple[dict[str, Any], float]] = queue.Queue()
-    watch = DetectorWatch(triggers_of([{"gas_alarm": {"detectors": ["*"],
-                                                      "threshold": THRESHOLD}}]))
+    watch = DetectorWatch(
+        triggers_of([{"gas_alarm": {"detectors": ["*"], "threshold": THRESHOLD}}])
+    )
     latencies: list[float] = []
     received = 0
     with open_session(connect=[endpoint], mode="client") as session:
@@ -116,10 +119,16 @@ def _measure(endpoint: str, count: int, duration: float, rising: int) -> dict[st
             lambda s: samples.put((protocol.decode(s.payload.to_bytes()), time.time())),
         )
         publisher = subprocess.Popen(
-            [sys.executable, "-c", PUBLISHER.format(root=str(ROOT), endpoint=endpoint,
-                                                    count=count, duration=duration,
-                                                    rising=rising)],
-            stdout=subprocess.PIPE, text=True)
+            [
+                sys.executable,
+                "-c",
+                PUBLISHER.format(
+                    root=str(ROOT), endpoint=endpoint, count=count, duration=duration, rising=rising
+                ),
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         cpu_start = resource.getrusage(resource.RUSAGE_SELF)
         wall_start = time.monotonic()
         try:
@@ -131,8 +140,12 @@ def _measure(endpoint: str, count: int, duration: float, rising: int) -> dict[st
                     except queue.Empty:
                         break
                     received += 1
-                    alarms = watch.sample(str(sample["id"]), list(sample["position"]),
-                                          float(sample["t"]), float(sample["level"]))
+                    alarms = watch.sample(
+                        str(sample["id"]),
+                        list(sample["position"]),
+                        float(sample["t"]),
+                        float(sample["level"]),
+                    )
                     for _alarm in alarms:
                         latencies.append((time.time() - float(sample["sent"])) * 1000.0)
         finally:
@@ -181,11 +194,16 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
 
 def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
     p99 = figures["latency_ms"]["p99"]
-    met = p99 is not None and p99 <= TARGET_P99_MS and figures["alarms"] == figures[
-        "alarms_expected"]
-    return [(f"1000 detectors at 1 Hz through one router: alarm latency p99 <= "
-             f"{TARGET_P99_MS:g} ms", f"p99 {p99} ms ({figures['alarms']} alarms)",
-             "yes" if met else "no")]
+    met = (
+        p99 is not None and p99 <= TARGET_P99_MS and figures["alarms"] == figures["alarms_expected"]
+    )
+    return [
+        (
+            f"1000 detectors at 1 Hz through one router: alarm latency p99 <= {TARGET_P99_MS:g} ms",
+            f"p99 {p99} ms ({figures['alarms']} alarms)",
+            "yes" if met else "no",
+        )
+    ]
 
 
 def main() -> None:

@@ -46,8 +46,11 @@ ROBOTS = {
 # Equipment: a grid of 2 m x 1.5 m blocks with 2 m and 3 m aisles between them, as
 # crowded as a process deck (the datasheet LiDAR reaches 3.5 m: in an empty hall of
 # this size the robots could not localise).
-BLOCKS = [(float(x), float(y), 2.0, 1.5) for x in np.arange(3.0, 46.0, 4.0)
-          for y in np.arange(3.0, 27.1, 4.5)]
+BLOCKS = [
+    (float(x), float(y), 2.0, 1.5)
+    for x in np.arange(3.0, 46.0, 4.0)
+    for y in np.arange(3.0, 27.1, 4.5)
+]
 
 
 def write_deck(folder: Path) -> None:
@@ -63,25 +66,31 @@ def write_deck(folder: Path) -> None:
     cv2.imwrite(str(folder / "map.pgm"), image)
     (folder / "map.yaml").write_text(
         "image: map.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
-        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
 
 
 def free_point(rng: random.Random) -> tuple[float, float]:
     """A point of the deck at least 0.7 m from the walls and the equipment."""
     while True:
         x, y = rng.uniform(1.0, WIDTH_M - 1.0), rng.uniform(1.0, HEIGHT_M - 1.0)
-        if all(not (bx - 0.7 < x < bx + w + 0.7 and by - 0.7 < y < by + h + 0.7)
-               for bx, by, w, h in BLOCKS):
+        if all(
+            not (bx - 0.7 < x < bx + w + 0.7 and by - 0.7 < y < by + h + 0.7)
+            for bx, by, w, h in BLOCKS
+        ):
             return round(x, 2), round(y, 2)
 
 
 def world_text(leak: tuple[float, float]) -> str:
-    robots = "\n".join(f"  - {{name: {name}, start: [{s[0]}, {s[1]}, 0.0]}}"
-                       for name, (s, _) in ROBOTS.items())
+    robots = "\n".join(
+        f"  - {{name: {name}, start: [{s[0]}, {s[1]}, 0.0]}}" for name, (s, _) in ROBOTS.items()
+    )
     detector = (leak[0] + 0.6, leak[1])
-    return (f"version: 1\nname: deck\nmap: map.yaml\nrobots:\n{robots}\n"
-            f"gas_leaks: [{{center: [{leak[0]}, {leak[1]}], spread: 2.0, noise: 0.5}}]\n"
-            f"gas_detectors: [{{id: gd-1, position: [{detector[0]}, {detector[1]}]}}]\n")
+    return (
+        f"version: 1\nname: deck\nmap: map.yaml\nrobots:\n{robots}\n"
+        f"gas_leaks: [{{center: [{leak[0]}, {leak[1]}], spread: 2.0, noise: 0.5}}]\n"
+        f"gas_detectors: [{{id: gd-1, position: [{detector[0]}, {detector[1]}]}}]\n"
+    )
 
 
 def run_trial(leak: tuple[float, float], duration: float) -> dict[str, Any]:
@@ -90,13 +99,34 @@ def run_trial(leak: tuple[float, float], duration: float) -> dict[str, Any]:
         write_deck(folder)
         (folder / "world.yaml").write_text(world_text(leak))
         report = folder / "report"
-        params = [arg for name, (_, route) in ROBOTS.items()
-                  for arg in ("--param", f"{name}:route={json.dumps(route)}")]
-        cmd = [sys.executable, "-m", "eva_missions.cli", "watch", "missions/patrol.yaml",
-               "missions/gas_alarm_response.yaml", "--robots", ",".join(ROBOTS),
-               "--world", str(folder / "world.yaml"), "--speed", SPEED, "--param", "laps=-1",
-               *params, "--duration", str(duration), "--report", str(report),
-               "--control", free_loopback_endpoint()]
+        params = [
+            arg
+            for name, (_, route) in ROBOTS.items()
+            for arg in ("--param", f"{name}:route={json.dumps(route)}")
+        ]
+        cmd = [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "watch",
+            "missions/patrol.yaml",
+            "missions/gas_alarm_response.yaml",
+            "--robots",
+            ",".join(ROBOTS),
+            "--world",
+            str(folder / "world.yaml"),
+            "--speed",
+            SPEED,
+            "--param",
+            "laps=-1",
+            *params,
+            "--duration",
+            str(duration),
+            "--report",
+            str(report),
+            "--control",
+            free_loopback_endpoint(),
+        ]
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
         path = report / "watch.json"
         if not path.exists():
@@ -105,8 +135,9 @@ def run_trial(leak: tuple[float, float], duration: float) -> dict[str, Any]:
         truth = json.loads((report / "sim_truth.json").read_text())
     alarm = record["alarms"][0] if record["alarms"] else {}
     chosen = alarm.get("chosen") or {}
-    eta = next((c["eta_s"] for c in chosen.get("candidates", [])
-                if c["robot"] == alarm.get("robot")), None)
+    eta = next(
+        (c["eta_s"] for c in chosen.get("candidates", []) if c["robot"] == alarm.get("robot")), None
+    )
     return {
         "leak": leak,
         "robot": alarm.get("robot"),
@@ -140,25 +171,33 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
     rows = ["| leak at | robot | planned ETA | response | outcome |", "|---|---|---|---|---|"]
     for trial in figures["trials"]:
         leak = trial["leak"]
-        rows.append(f"| ({leak[0]:.1f}, {leak[1]:.1f}) | {trial.get('robot') or '-'} | "
-                    f"{trial.get('eta_s') or '-'} s | {trial.get('response_s') or '-'} s | "
-                    f"{trial.get('outcome') or trial.get('error') or '-'} |")
+        rows.append(
+            f"| ({leak[0]:.1f}, {leak[1]:.1f}) | {trial.get('robot') or '-'} | "
+            f"{trial.get('eta_s') or '-'} s | {trial.get('response_s') or '-'} s | "
+            f"{trial.get('outcome') or trial.get('error') or '-'} |"
+        )
     response = figures["response_s"]
     rows.append("")
-    rows.append(f"Answered {figures['answered']} of {len(figures['trials'])}; response mean "
-                f"{response['mean']} s, max {response['max']} s; "
-                f"{figures['within_target']} within {TARGET_S:g} s; collisions between "
-                f"robots: {figures['robot_collisions']}.")
+    rows.append(
+        f"Answered {figures['answered']} of {len(figures['trials'])}; response mean "
+        f"{response['mean']} s, max {response['max']} s; "
+        f"{figures['within_target']} within {TARGET_S:g} s; collisions between "
+        f"robots: {figures['robot_collisions']}."
+    )
     return {"trials": "\n".join(rows)}
 
 
 def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
     worst = figures["response_s"]["max"]
-    met = (worst is not None and worst <= TARGET_S
-           and figures["answered"] == len(figures["trials"]))
-    return [("Fleet: alarm to first sample <= 60 s anywhere on 50 m x 30 m, three robots",
-             f"max {worst} s, mean {figures['response_s']['mean']} s over "
-             f"{len(figures['trials'])} leaks", "yes" if met else "no")]
+    met = worst is not None and worst <= TARGET_S and figures["answered"] == len(figures["trials"])
+    return [
+        (
+            "Fleet: alarm to first sample <= 60 s anywhere on 50 m x 30 m, three robots",
+            f"max {worst} s, mean {figures['response_s']['mean']} s over "
+            f"{len(figures['trials'])} leaks",
+            "yes" if met else "no",
+        )
+    ]
 
 
 def main() -> None:

@@ -107,8 +107,12 @@ class GoalTable:
             progress = active.runner.poll()
         except Exception as exc:  # a driver bug must not kill the server: end the goal
             active.runner.cancel()
-            self._finish(active.record, now, ABORTED,
-                         {"reason": Reason.DRIVER_ERROR, "message": str(exc)[:200]})
+            self._finish(
+                active.record,
+                now,
+                ABORTED,
+                {"reason": Reason.DRIVER_ERROR, "message": str(exc)[:200]},
+            )
             return
         feedback = progress.feedback
         if "plan" in feedback:  # kept on the record, decimated (eva_backend.plans)

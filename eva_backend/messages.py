@@ -35,10 +35,31 @@ from eva_missions.protocol import (
 )
 
 __all__ = [
-    "ABORTED", "ACCEPTED", "CANCELED", "EXECUTING", "SUCCEEDED", "TERMINAL_STATES",
-    "BatteryState", "Detector", "Frame", "GasReading", "GoalFeedback", "GoalRecord",
-    "GoalReply", "GoalResult", "GoalState", "Localisation", "MapMessage", "PlanLength", "Pose",
-    "Progress", "Reason", "RobotInfo", "Scan", "SiteGas", "Twist",
+    "ABORTED",
+    "ACCEPTED",
+    "CANCELED",
+    "EXECUTING",
+    "SUCCEEDED",
+    "TERMINAL_STATES",
+    "BatteryState",
+    "Detector",
+    "Frame",
+    "GasReading",
+    "GoalFeedback",
+    "GoalRecord",
+    "GoalReply",
+    "GoalResult",
+    "GoalState",
+    "Localisation",
+    "MapMessage",
+    "PlanLength",
+    "Pose",
+    "Progress",
+    "Reason",
+    "RobotInfo",
+    "Scan",
+    "SiteGas",
+    "Twist",
 ]
 
 
@@ -86,7 +107,10 @@ class Pose:
 
     def to_wire(self) -> PoseWire:
         return {
-            "t": _r(self.t, 6), "x": _r(self.x), "y": _r(self.y), "yaw": _r(self.yaw),
+            "t": _r(self.t, 6),
+            "x": _r(self.x),
+            "y": _r(self.y),
+            "yaw": _r(self.yaw),
             "cov": [_r(c, 6) for c in self.cov],
         }
 
@@ -159,8 +183,13 @@ class GasReading:
     unit: str = "%LEL"
 
     def to_wire(self) -> dict[str, Any]:
-        return {"t": _r(self.t, 6), "level": _r(self.level, 3), "x": _r(self.x), "y": _r(self.y),
-                "unit": self.unit}
+        return {
+            "t": _r(self.t, 6),
+            "level": _r(self.level, 3),
+            "x": _r(self.x),
+            "y": _r(self.y),
+            "unit": self.unit,
+        }
 
 
 @dataclass(frozen=True)
@@ -183,8 +212,12 @@ class SiteGas:
     level: float
 
     def to_wire(self) -> dict[str, Any]:
-        return {"t": _r(self.t, 6), "id": self.id, "position": list(self.position),
-                "level": _r(self.level, 3)}
+        return {
+            "t": _r(self.t, 6),
+            "id": self.id,
+            "position": list(self.position),
+            "level": _r(self.level, 3),
+        }
 
 
 @dataclass(frozen=True)
@@ -199,8 +232,13 @@ class Frame:
     pose: tuple[float, float, float]
 
     def meta(self) -> dict[str, Any]:
-        return {"t": _r(self.t, 6), "pose": [_r(v) for v in self.pose], "width": self.width,
-                "height": self.height, "hfov_deg": self.hfov_deg}
+        return {
+            "t": _r(self.t, 6),
+            "pose": [_r(v) for v in self.pose],
+            "width": self.width,
+            "height": self.height,
+            "hfov_deg": self.hfov_deg,
+        }
 
 
 @dataclass(frozen=True)
@@ -216,8 +254,11 @@ class MapMessage:
 
     def to_wire(self) -> MapWire:
         return {
-            "resolution": self.resolution, "origin": list(self.origin), "width": self.width,
-            "height": self.height, "encoding": "png",
+            "resolution": self.resolution,
+            "origin": list(self.origin),
+            "width": self.width,
+            "height": self.height,
+            "encoding": "png",
             "data": base64.b64encode(self.png).decode("ascii"),
         }
 
@@ -301,5 +342,9 @@ class GoalRecord:
             feedback["plan_rev"] = self.plan_rev
             if plan:
                 feedback["plan"] = self.plan
-        return {"action": self.action, "status": self.status, "feedback": feedback,
-                "result": self.result}
+        return {
+            "action": self.action,
+            "status": self.status,
+            "feedback": feedback,
+            "result": self.result,
+        }

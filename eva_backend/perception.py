@@ -25,8 +25,13 @@ class PerceptionService:
     def on_scan(self, scan: Scan) -> None:
         if self.mapping and self.detector is not None:
             self.detector.integrate(
-                scan.pose, scan.ranges, scan.angle_min, scan.angle_increment, scan.range_max,
-                pose_std=scan.pose_std, angular_speed=scan.angular_speed,
+                scan.pose,
+                scan.ranges,
+                scan.angle_min,
+                scan.angle_increment,
+                scan.range_max,
+                pose_std=scan.pose_std,
+                angular_speed=scan.angular_speed,
             )
 
     def handle(self, request: dict[str, Any]) -> dict[str, Any]:
@@ -63,7 +68,9 @@ class PerceptionService:
         if not isinstance(center, (list, tuple)) or len(center) != 2:
             raise ValueError("'center' must be [x, y]")
         outline = refine_outline(
-            self.detector.grid, self._grid_map(), (float(center[0]), float(center[1])),
+            self.detector.grid,
+            self._grid_map(),
+            (float(center[0]), float(center[1])),
             float(request.get("side", 0.6)),
         )
         return {"ok": True, "outline": [[round(x, 3), round(y, 3)] for x, y in outline]}

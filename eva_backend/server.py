@@ -53,7 +53,14 @@ POSE_PERIOD_S = 0.05
 GAS_PERIOD_S = 0.5
 BATTERY_PERIOD_S = 1.0
 SERVICES = (
-    "state", "step", "world_info", "camera/rgb", "camera/ir", "perception", "view_poses", "plan",
+    "state",
+    "step",
+    "world_info",
+    "camera/rgb",
+    "camera/ir",
+    "perception",
+    "view_poses",
+    "plan",
 )
 
 
@@ -108,8 +115,13 @@ class BackendServer:
         self.inbox.listen("cmd_vel", k.cmd_vel)
         self.inbox.listen("takeover", k.teleop_takeover)
         for name, key in (
-            ("pose", k.pose), ("odom", k.odom), ("scan", k.scan), ("gas", k.gas),
-            ("battery", k.battery), ("clock", k.clock), ("result", k.key("action", "status")),
+            ("pose", k.pose),
+            ("odom", k.odom),
+            ("scan", k.scan),
+            ("gas", k.gas),
+            ("battery", k.battery),
+            ("clock", k.clock),
+            ("result", k.key("action", "status")),
         ):
             self._publishers[name] = self.session.declare_publisher(key)
         self.deadman.start()
@@ -276,8 +288,11 @@ class BackendServer:
             owner = request.get("owner")
             self.deadman.heard(owner)
             reason = self.send_goal(goal_id, action, goal, str(owner) if owner else None)
-            answer = {"goal_id": goal_id, "accepted": reason is None,
-                      "reason": None if reason is None else str(reason)}
+            answer = {
+                "goal_id": goal_id,
+                "accepted": reason is None,
+                "reason": None if reason is None else str(reason),
+            }
             message = getattr(reason, "message", None)
             if message:
                 answer["message"] = message
@@ -340,12 +355,22 @@ class BackendServer:
             for record in owned:
                 self.goals.cancel(record.goal_id, now, Reason.EXECUTIVE_LOST)
             self.driver.stop()
-        event = {"t": now, "event": "executive_lost", "owner": owner, "why": why,
-                 "policy": self.driver.deadman_policy,
-                 "goals": [r.goal_id for r in owned], "stopped": stopped}
+        event = {
+            "t": now,
+            "event": "executive_lost",
+            "owner": owner,
+            "why": why,
+            "policy": self.driver.deadman_policy,
+            "goals": [r.goal_id for r in owned],
+            "stopped": stopped,
+        }
         self.events.append(event)
-        log.warning("executive %s lost (%s): %s", owner, why,
-                    "goals canceled, robot stopped" if stopped else "letting the goal finish")
+        log.warning(
+            "executive %s lost (%s): %s",
+            owner,
+            why,
+            "goals canceled, robot stopped" if stopped else "letting the goal finish",
+        )
 
     def plan(self, request: dict[str, Any]) -> PlanLength:
         """``srv/plan`` ``{goal: [x, y]}``: the driver's planned path length from the
@@ -359,8 +384,12 @@ class BackendServer:
         ):
             raise ValueError("'goal' must be [x, y], two finite numbers")
         if "plan" not in self.driver.capabilities:
-            return PlanLength(False, None, Reason.UNSUPPORTED,
-                              "this robot's planner cannot be asked for a path length")
+            return PlanLength(
+                False,
+                None,
+                Reason.UNSUPPORTED,
+                "this robot's planner cannot be asked for a path length",
+            )
         try:
             return self.driver.plan_length((float(goal[0]), float(goal[1])))
         except Unsupported as exc:
@@ -427,8 +456,9 @@ class BackendServer:
             "map": self.map_wire(),
             "start": list(info.start) if info.start else None,
             "dock": list(info.dock) if info.dock else None,
-            "gas_detectors": [{"id": g.id, "position": list(g.position)}
-                              for g in info.gas_detectors],
+            "gas_detectors": [
+                {"id": g.id, "position": list(g.position)} for g in info.gas_detectors
+            ],
             "capabilities": sorted(self.capabilities),
             "lockstep": self.speed is None,
             "t": self.driver.now(),
@@ -547,5 +577,7 @@ def encode_map(grid_map: Any) -> MapMessage:
     return MapMessage(
         resolution=float(grid_map.resolution),
         origin=(float(grid_map.origin[0]), float(grid_map.origin[1]), 0.0),
-        width=int(grid_map.width), height=int(grid_map.height), png=grid_map.to_png(),
+        width=int(grid_map.width),
+        height=int(grid_map.height),
+        png=grid_map.to_png(),
     )

@@ -75,8 +75,13 @@ class RecoveryGoal(MotionGoal):
 
         self._server = server
         driver = server.driver
-        self._behaviour = Behaviour(kind, driver.pose().xyyaw, driver.now(), server.costmap(),
-                                    getattr(driver, "nav_params", None) or NavParams())
+        self._behaviour = Behaviour(
+            kind,
+            driver.pose().xyyaw,
+            driver.now(),
+            server.costmap(),
+            getattr(driver, "nav_params", None) or NavParams(),
+        )
         self._kind = kind
         self._last_t = driver.now()
 

@@ -40,7 +40,13 @@ def view_poses_reply(server: BackendServer, request: dict[str, Any]) -> dict[str
         return plan(costmap, start, goal, params)
 
     found = view_candidates(
-        costmap, plan_fn, server.driver.pose().xyyaw, xy, radius, n,
-        target_size=size, tangent=heading == "tangent",
+        costmap,
+        plan_fn,
+        server.driver.pose().xyyaw,
+        xy,
+        radius,
+        n,
+        target_size=size,
+        tangent=heading == "tangent",
     )
     return {"candidates": found}

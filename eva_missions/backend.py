@@ -34,6 +34,7 @@ class Rejected(str):
         obj.message = " ".join(str(message).split())[:300] if message else ""
         return obj
 
+
 # A hung backend must be noticed within 1.5 s. Its liveliness token goes when Zenoh's 1 s
 # link lease expires; before that, a stopped clock or a state/step call over budget
 # counts too.
@@ -189,8 +190,7 @@ class Backend:
                 except (BackendMissing, CallTimeout):
                     time.sleep(POLL_S)
                     continue
-                self._link("link_restored",
-                           {"after_s": round(time.monotonic() - lost_at, 3)})
+                self._link("link_restored", {"after_s": round(time.monotonic() - lost_at, 3)})
                 return
         raise BackendLost(f"backend of robot '{self.keys.robot}' stopped answering ({cause})")
 
@@ -254,8 +254,7 @@ class Backend:
         pose = self.snapshot.get("pose")
         if pose is None:
             return (0.0, 0.0, 0.0)
-        return (float(pose.get("x", 0.0)), float(pose.get("y", 0.0)),
-                float(pose.get("yaw", 0.0)))
+        return (float(pose.get("x", 0.0)), float(pose.get("y", 0.0)), float(pose.get("yaw", 0.0)))
 
 
 def _snapshot(message: dict[str, Any]) -> Snapshot:

@@ -162,9 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print the compiled tree")
     show.add_argument("file")
     show.add_argument("--dot", action="store_true", help="Graphviz DOT text instead")
-    show.add_argument(
-        "--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable"
-    )
+    show.add_argument("--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable")
 
     sub.add_parser("schema", help="print the JSON Schema of the mission language (for editors)")
 
@@ -234,11 +232,13 @@ def build_parser() -> argparse.ArgumentParser:
             remote.add_argument("y", type=float, nargs="?", default=None)
             remote.add_argument("yaw", type=float, nargs="?", default=None)
             remote.add_argument(
-                "--replace", action="store_true",
+                "--replace",
+                action="store_true",
                 help="withdraw the goals sent before (the one being driven stops) first",
             )
             remote.add_argument(
-                "--cancel", action="store_true",
+                "--cancel",
+                action="store_true",
                 help="withdraw every goto goal, the one being driven too (no X Y)",
             )
         if name in ("lockdown", "release"):

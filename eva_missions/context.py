@@ -35,8 +35,14 @@ CLOSING_EVENTS = frozenset(
 """Events still recorded once the journal budget is spent: how the run ended."""
 RESERVED_NAMES = frozenset(
     {
-        "robot", "battery", "time", "comms_age", "goto_goals", "goto_epoch",
-        "capture_requests", "frames_saved",
+        "robot",
+        "battery",
+        "time",
+        "comms_age",
+        "goto_goals",
+        "goto_epoch",
+        "capture_requests",
+        "frames_saved",
     }
 )
 """Blackboard names a mission may read but never write (``set``, a skill's ``output``,

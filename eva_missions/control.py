@@ -90,7 +90,11 @@ class ControlServer:
     def close(self) -> None:
         self.inbox.close()
         entities: tuple[Declared, ...] = (
-            self._event_matching, self._tree, self._status, self._question, self._event,
+            self._event_matching,
+            self._tree,
+            self._status,
+            self._question,
+            self._event,
             self._token,
         )
         for entity in entities:

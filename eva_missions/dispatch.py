@@ -100,16 +100,20 @@ def choose(level: float, candidates: list[Candidate]) -> Choice | None:
     lower = [c for c in reachable if c.handling_level is not None and c.handling_level < level]
     if lower:
         best = min(lower, key=lambda c: (c.eta_s, c.robot))
-        why = (f"every robot is answering an alarm; {best.robot}'s is of a lower level "
-               f"({best.handling_level:g} < {level:g}) and it is {best.eta_s:.0f} s away")
+        why = (
+            f"every robot is answering an alarm; {best.robot}'s is of a lower level "
+            f"({best.handling_level:g} < {level:g}) and it is {best.eta_s:.0f} s away"
+        )
         return Choice(best.robot, True, why, tuple(candidates))
     unplanned = [c for c in candidates if c.state != "responding" and not c.reachable]
     if not reachable and unplanned:
         # No planner found a way (a map that is out of date, a detector deep in plant):
         # the response mission still tries, from the robot nearest in a straight line.
         best = min(unplanned, key=lambda c: (c.state != "idle", c.straight_m, c.robot))
-        why = (f"no robot's planner found a path; {best.robot} is the nearest in a straight "
-               f"line ({best.straight_m:.1f} m)")
+        why = (
+            f"no robot's planner found a path; {best.robot} is the nearest in a straight "
+            f"line ({best.straight_m:.1f} m)"
+        )
         return Choice(best.robot, False, why, tuple(candidates))
     return None
 
@@ -141,8 +145,10 @@ def plan_length(backend: Any, target: list[float]) -> tuple[float | None, bool]:
     length, planned = _plan(backend, target)
     if length is not None or not planned:
         return length, planned
-    ring = [[target[0] + STANDOFF_M * math.cos(a), target[1] + STANDOFF_M * math.sin(a)]
-            for a in (k * math.pi / 4 for k in range(8))]
+    ring = [
+        [target[0] + STANDOFF_M * math.cos(a), target[1] + STANDOFF_M * math.sin(a)]
+        for a in (k * math.pi / 4 for k in range(8))
+    ]
     lengths = [found for point in ring if (found := _plan(backend, point)[0]) is not None]
     return (min(lengths) + STANDOFF_M if lengths else None), True
 
@@ -151,8 +157,9 @@ def _plan(backend: Any, target: list[float]) -> tuple[float | None, bool]:
     from eva_missions.transport.errors import RemoteError, TransportError
 
     try:
-        answer = backend.call("plan", {"goal": [float(target[0]), float(target[1])]},
-                              PLAN_TIMEOUT_S)
+        answer = backend.call(
+            "plan", {"goal": [float(target[0]), float(target[1])]}, PLAN_TIMEOUT_S
+        )
     except (RemoteError, TransportError):
         return None, False
     if not answer.get("reachable"):

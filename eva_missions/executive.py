@@ -54,8 +54,7 @@ class RunResult:
         if self.reason and self.status != SUCCESS:
             detail = (self.cause or {}).get("detail") or ""
             parts.append(f"{self.reason}: {detail}" if detail else self.reason)
-        words = {"skipped": "skipped", "default_answers": "default answer",
-                 "retries": "retry"}
+        words = {"skipped": "skipped", "default_answers": "default answer", "retries": "retry"}
         for key, word in words.items():
             count = self.handled.get(key, 0)
             if count:
@@ -200,7 +199,9 @@ class Executive:
         if self.ctx.operator_seen is None:
             self.ctx.operator_seen = self.started_t  # comms_age counts from the start
         self.ctx.record(
-            "mission_start", self.compiled.mission.name, params=self.compiled.mission.params,
+            "mission_start",
+            self.compiled.mission.name,
+            params=self.compiled.mission.params,
             file=str(self.compiled.mission.path),
         )
         self._sample_path(force=True)
@@ -210,8 +211,14 @@ class Executive:
         cause = self.ctx.blackboard.get("last_failure") if status == FAILURE else None
         cause = dict(cause) if isinstance(cause, dict) else None
         handled = self._handled()
-        self.ctx.record("mission_end", self.compiled.mission.name, status=status, reason=reason,
-                        **({"cause": cause} if cause else {}), handled=handled)
+        self.ctx.record(
+            "mission_end",
+            self.compiled.mission.name,
+            status=status,
+            reason=reason,
+            **({"cause": cause} if cause else {}),
+            handled=handled,
+        )
         return RunResult(
             status,
             round(self.backend.time - self.started_t, 3),
@@ -375,14 +382,21 @@ class Executive:
                 # Taken now, it would only be seen when the node runs again (after a guard's
                 # whole return to the dock, say): refuse it, saying why, rather than apply
                 # it silently minutes later.
-                raise LookupError(f"question {target.qid} cannot be answered now: "
-                                  f"{held or 'its node is not running'}; answer again when "
-                                  "the mission resumes")
+                raise LookupError(
+                    f"question {target.qid} cannot be answered now: "
+                    f"{held or 'its node is not running'}; answer again when "
+                    "the mission resumes"
+                )
             question = operator.answer(target.qid, str(request.get("text", "")))
         except (KeyError, ValueError, LookupError) as exc:
             why = str(exc).strip("'\"")
-            self.ctx.record("operator_answer_refused", None, qid=request.get("qid"),
-                            text=str(request.get("text", ""))[:80], message=why)
+            self.ctx.record(
+                "operator_answer_refused",
+                None,
+                qid=request.get("qid"),
+                text=str(request.get("text", ""))[:80],
+                message=why,
+            )
             self.control.refuse(query, f"mission {self.compiled.mission.name}: {why}")
             return
         self.ctx.record("operator_answer", None, qid=question.qid, text=request.get("text"))

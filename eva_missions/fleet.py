@@ -105,15 +105,18 @@ class FleetWatcher:
         self.session = session
         self.report_dir = report_dir
         self.background_missions = background
-        self.slots = {name: RobotSlot(name, backend, ControlServer(session, name))
-                      for name, backend in backends.items()}
+        self.slots = {
+            name: RobotSlot(name, backend, ControlServer(session, name))
+            for name, backend in backends.items()
+        }
         self.alarm_queue = AlarmQueue()
         self.watches = [DetectorWatch(triggers_of(t.compiled.mission.triggers)) for t in triggered]
         self.record = FleetRecord()
         self._samples: queue.Queue[dict[str, Any]] = queue.Queue()
         self._cancel = threading.Event()
-        self._publishers = {name: session.declare_publisher(b.keys.mission("alarm"))
-                            for name, b in backends.items()}
+        self._publishers = {
+            name: session.declare_publisher(b.keys.mission("alarm")) for name, b in backends.items()
+        }
         self._subscriber = session.declare_subscriber(
             protocol.SITE_GAS_ALL,
             lambda s: self._samples.put(protocol.decode(s.payload.to_bytes())),
@@ -169,9 +172,10 @@ class FleetWatcher:
         return status
 
     def _finished(self) -> bool:
-        return (all(s.lost or (s.background_done or s.background is None) and s.active is None
-                    for s in self.slots.values())
-                and not len(self.alarm_queue))
+        return all(
+            s.lost or (s.background_done or s.background is None) and s.active is None
+            for s in self.slots.values()
+        ) and not len(self.alarm_queue)
 
     def _advance(self) -> None:
         """Let one tick of backend time pass on every live robot (they share one clock
@@ -194,8 +198,9 @@ class FleetWatcher:
             slot.background.executive.tick()
             done = slot.background.executive.outcome()
             if done is not None:
-                self.record.runs.append(end_run(slot.background, *done, slot.backend,
-                                                self.report_dir, robot=slot.name))
+                self.record.runs.append(
+                    end_run(slot.background, *done, slot.backend, self.report_dir, robot=slot.name)
+                )
                 slot.background_done = True
 
     # -- operator commands ----------------------------------------------------------------------
@@ -210,8 +215,10 @@ class FleetWatcher:
                 elif slot.state == "patrolling" and slot.background is not None:
                     slot.background.executive.handle_command(name, query, request)
                 elif name != "heartbeat":
-                    slot.control.refuse(query, f"eva watch: '{name}' is not possible for "
-                                               f"{slot.name} now ({slot.state})")
+                    slot.control.refuse(
+                        query,
+                        f"eva watch: '{name}' is not possible for {slot.name} now ({slot.state})",
+                    )
 
     def status_record(self, slot: RobotSlot) -> dict[str, Any]:
         background = slot.background.executive.status_record() if slot.background else None
@@ -260,11 +267,18 @@ class FleetWatcher:
         if not accepted:
             return
         alarm.record = {
-            "detector": alarm.detector, "position": alarm.position,
-            "raised_at": alarm.raised_at, "level": round(alarm.level, 3),
-            "robot": None, "chosen": None, "reassignments": [],
-            "outcome": None, "measured_level": None, "response_time_s": None,
-            "report": None, "mission": self.triggered[alarm.trigger].path,
+            "detector": alarm.detector,
+            "position": alarm.position,
+            "raised_at": alarm.raised_at,
+            "level": round(alarm.level, 3),
+            "robot": None,
+            "chosen": None,
+            "reassignments": [],
+            "outcome": None,
+            "measured_level": None,
+            "response_time_s": None,
+            "report": None,
+            "mission": self.triggered[alarm.trigger].path,
         }
         self.record.alarms.append(alarm.record)
         self._publish(alarm.record, "queued")
@@ -296,24 +310,33 @@ class FleetWatcher:
             pose = slot.backend.pose
             length, planned = plan_length(slot.backend, alarm.position)
             handling = slot.active.alarm.level if slot.active and slot.active.alarm else None
-            found.append(Candidate(slot.name, slot.state,
-                                   straight_distance(pose, alarm.position), length, planned,
-                                   handling))
+            found.append(
+                Candidate(
+                    slot.name,
+                    slot.state,
+                    straight_distance(pose, alarm.position),
+                    length,
+                    planned,
+                    handling,
+                )
+            )
         return found
 
     def _assign(self, alarm: Alarm, choice: Choice) -> None:
         slot = self.slots[choice.robot]
         if choice.preempts and slot.active is not None:
-            self._withdraw(slot, f"preempted by the alarm of {alarm.detector} "
-                                 f"(level {alarm.level:g})")
+            self._withdraw(
+                slot, f"preempted by the alarm of {alarm.detector} (level {alarm.level:g})"
+            )
         mission = self.triggered[alarm.trigger]
         params = {**self._own_params(slot, mission), "alarm": alarm.params()}
         try:
             compiled = compile_mission(mission.path, params)
         except MissionError as exc:
             alarm.record["outcome"] = "failed"
-            self._event("alarm_failed", slot.name, detector=alarm.detector,
-                        message=str(exc).splitlines()[0])
+            self._event(
+                "alarm_failed", slot.name, detector=alarm.detector, message=str(exc).splitlines()[0]
+            )
             self.alarm_queue.done(alarm)
             return
         if slot.state == "patrolling" and slot.background is not None:
@@ -321,7 +344,8 @@ class FleetWatcher:
             # over the motion, so the fleet loop does not wait for the robot to stop.
             suspend_tree(slot.background.executive.tree.root)
             slot.background.executive.ctx.record(
-                "preempted", None, by=compiled.mission.name, detector=alarm.detector)
+                "preempted", None, by=compiled.mission.name, detector=alarm.detector
+            )
         alarm.record["robot"] = slot.name
         if alarm.record["chosen"] is None:
             alarm.record["chosen"] = {"t": round(self.time, 3), **choice.record()}
@@ -335,19 +359,27 @@ class FleetWatcher:
 
     def _own_params(self, slot: RobotSlot, mission: TriggeredMission) -> dict[str, Any]:
         declared = mission.compiled.mission.params
-        return {k: v for k, v in self.params.get(slot.name, {}).items()
-                if k in declared and k != "alarm"}
+        return {
+            k: v
+            for k, v in self.params.get(slot.name, {}).items()
+            if k in declared and k != "alarm"
+        }
 
     def _finish_alarm(self, slot: RobotSlot) -> None:
         run = slot.active
         assert run is not None and run.alarm is not None
         status, reason = run.executive.outcome() or (FAILURE, None)
-        self.record.runs.append(end_run(run, status, reason, slot.backend, self.report_dir,
-                                        robot=slot.name))
+        self.record.runs.append(
+            end_run(run, status, reason, slot.backend, self.report_dir, robot=slot.name)
+        )
         close_alarm_record(run, status, self.report_dir)
         slot.alarms_answered += 1
-        self._event("alarm_closed", slot.name, detector=run.alarm.detector,
-                    outcome=run.alarm.record["outcome"])
+        self._event(
+            "alarm_closed",
+            slot.name,
+            detector=run.alarm.detector,
+            outcome=run.alarm.record["outcome"],
+        )
         self._publish(run.alarm.record, "closed")
         self.alarm_queue.done(run.alarm)
         slot.active = None
@@ -356,8 +388,9 @@ class FleetWatcher:
     def _resume_background(self, slot: RobotSlot, alarm: Alarm) -> None:
         if slot.background is not None and not slot.background_done:
             resume_tree(slot.background.executive.tree.root)
-            slot.background.executive.ctx.record("resumed_after_alarm", None,
-                                                 detector=alarm.detector)
+            slot.background.executive.ctx.record(
+                "resumed_after_alarm", None, detector=alarm.detector
+            )
 
     def _withdraw(self, slot: RobotSlot, why: str) -> None:
         """Take ``slot`` off its alarm (it goes back to the queue, first of its level)."""
@@ -365,11 +398,19 @@ class FleetWatcher:
         assert run is not None and run.alarm is not None
         if not slot.lost:
             run.executive.halt()
-        self.record.runs.append(end_run(run, CANCELLED if not slot.lost else FAILURE,
-                                        "preempted" if not slot.lost else "backend_lost",
-                                        slot.backend, self.report_dir, robot=slot.name))
+        self.record.runs.append(
+            end_run(
+                run,
+                CANCELLED if not slot.lost else FAILURE,
+                "preempted" if not slot.lost else "backend_lost",
+                slot.backend,
+                self.report_dir,
+                robot=slot.name,
+            )
+        )
         run.alarm.record["reassignments"].append(
-            {"t": round(self.time, 3), "from": slot.name, "to": None, "reason": why})
+            {"t": round(self.time, 3), "from": slot.name, "to": None, "reason": why}
+        )
         self._event("alarm_reassigned", slot.name, detector=run.alarm.detector, reason=why)
         slot.active = None
         self.alarm_queue.requeue(run.alarm, urgent=True)
@@ -383,13 +424,22 @@ class FleetWatcher:
         if slot.active is not None:
             self._withdraw(slot, f"{slot.name}'s backend was lost ({message})")
         if slot.background is not None and not slot.background_done:
-            self.record.runs.append(end_run(slot.background, FAILURE, "backend_lost",
-                                            slot.backend, self.report_dir, robot=slot.name))
+            self.record.runs.append(
+                end_run(
+                    slot.background,
+                    FAILURE,
+                    "backend_lost",
+                    slot.backend,
+                    self.report_dir,
+                    robot=slot.name,
+                )
+            )
             slot.background_done = True
 
     # -- runs -------------------------------------------------------------------------
-    def _start(self, slot: RobotSlot, compiled: CompiledMission, directory: Path,
-               alarm: Alarm | None) -> ActiveRun:
+    def _start(
+        self, slot: RobotSlot, compiled: CompiledMission, directory: Path, alarm: Alarm | None
+    ) -> ActiveRun:
         stack = ExitStack()
         context = new_context(slot.backend, directory, compiled, stack)
         control = slot.control if alarm is None else None
@@ -405,8 +455,16 @@ class FleetWatcher:
                     continue
                 if not slot.lost:
                     run.executive.halt()
-                self.record.runs.append(end_run(run, CANCELLED, "watch_ended", slot.backend,
-                                                self.report_dir, robot=slot.name))
+                self.record.runs.append(
+                    end_run(
+                        run,
+                        CANCELLED,
+                        "watch_ended",
+                        slot.backend,
+                        self.report_dir,
+                        robot=slot.name,
+                    )
+                )
                 if is_alarm and run.alarm is not None:
                     run.alarm.record["outcome"] = run.alarm.record["outcome"] or "failed"
             slot.active = None
@@ -422,17 +480,17 @@ class FleetWatcher:
         return {
             "status": status,
             "sim_time_s": self.time,
-            "robots": {s.name: {"state": s.state, "alarms_answered": s.alarms_answered}
-                       for s in self.slots.values()},
+            "robots": {
+                s.name: {"state": s.state, "alarms_answered": s.alarms_answered}
+                for s in self.slots.values()
+            },
             "alarms": self.record.alarms,
             "runs": self.record.runs,
             "events": self.record.events,
         }
 
 
-def split_params(
-    params: dict[str, Any], robots: list[str]
-) -> dict[str, dict[str, Any]]:
+def split_params(params: dict[str, Any], robots: list[str]) -> dict[str, dict[str, Any]]:
     """``--param NAME=V`` for every robot, ``--param ROBOT:NAME=V`` for one (it wins)."""
     shared = {k: v for k, v in params.items() if ":" not in k}
     own: dict[str, dict[str, Any]] = {robot: dict(shared) for robot in robots}
@@ -440,8 +498,9 @@ def split_params(
         if ":" in key:
             robot, _, name = key.partition(":")
             if robot not in own:
-                raise ValueError(f"--param {key}: '{robot}' is not one of --robots "
-                                 f"{','.join(robots)}")
+                raise ValueError(
+                    f"--param {key}: '{robot}' is not one of --robots {','.join(robots)}"
+                )
             own[robot][name] = value
     return own
 
@@ -459,10 +518,11 @@ def parse_robots(text: str) -> list[str]:
 def fleet_finish_line(watcher: FleetWatcher, status: str) -> str:
     handled = sum(1 for a in watcher.record.alarms if a["outcome"])
     lost = [s.name for s in watcher.slots.values() if s.lost]
-    return (f"watch: {status}, {len(watcher.slots)} robots"
-            + (f" ({', '.join(lost)} lost)" if lost else "")
-            + f", {len(watcher.record.alarms)} alarm(s), {handled} handled")
-
+    return (
+        f"watch: {status}, {len(watcher.slots)} robots"
+        + (f" ({', '.join(lost)} lost)" if lost else "")
+        + f", {len(watcher.record.alarms)} alarm(s), {handled} handled"
+    )
 
 
 def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
@@ -474,8 +534,9 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     try:
         robots = parse_robots(args.robots)
         if getattr(args, "schedule", None):
-            raise InputError("eva watch: --robots does not go with --schedule (one robot "
-                             "runs a schedule)")
+            raise InputError(
+                "eva watch: --robots does not go with --schedule (one robot runs a schedule)"
+            )
         per_robot = split_params(params, robots)
         background, triggered = _load_fleet(args.files, per_robot)
         endpoints = _endpoints(args)
@@ -483,14 +544,19 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         report_dir = Path(args.report)
         prepare_report_dir(report_dir, "watch")
     except (MissionError, InputError, TriggerError, ValueError) as exc:
-        print(str(exc) if not isinstance(exc, ValueError) or isinstance(exc, InputError)
-              else f"eva watch: {exc}", file=sys.stderr)
+        print(
+            str(exc)
+            if not isinstance(exc, ValueError) or isinstance(exc, InputError)
+            else f"eva watch: {exc}",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     try:
         with ExitStack() as stack:
             session, backends = connect_fleet(args, robots, endpoints, report_dir, stack)
-            watcher = FleetWatcher(args, per_robot, background, triggered, session, backends,
-                                   report_dir)
+            watcher = FleetWatcher(
+                args, per_robot, background, triggered, session, backends, report_dir
+            )
             stack.callback(watcher.close)
             previous = cancel_on_signals(watcher.request_cancel)
             try:
@@ -498,12 +564,14 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
             finally:
                 restore_signals(previous)
             (report_dir / "watch.json").write_text(
-                json.dumps(watcher.watch_record(status), indent=1, default=str))
+                json.dumps(watcher.watch_record(status), indent=1, default=str)
+            )
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
-    finish_line(sys.stderr, fleet_finish_line(watcher, status)
-                + f", report in {report_dir}/watch.json")
+    finish_line(
+        sys.stderr, fleet_finish_line(watcher, status) + f", report in {report_dir}/watch.json"
+    )
     if status == CANCELLED:
         return EXIT_INTERRUPTED
     return EXIT_OK if status != FAILURE else EXIT_FAILURE
@@ -542,7 +610,10 @@ def _endpoints(args: argparse.Namespace) -> list[str]:
 
 
 def connect_fleet(
-    args: argparse.Namespace, robots: list[str], endpoints: list[str], report_dir: Path,
+    args: argparse.Namespace,
+    robots: list[str],
+    endpoints: list[str],
+    report_dir: Path,
     stack: ExitStack,
 ) -> tuple[Any, dict[str, Backend]]:
     """One session for the fleet: the embedded fleet simulator unless ``endpoints`` (a
@@ -559,12 +630,15 @@ def connect_fleet(
     sim = None
     if not endpoints:
         if args.world is None:
-            raise InputError("eva watch: --robots needs --world (a world with those robots: "
-                             "'robots:' in it) or --connect")
+            raise InputError(
+                "eva watch: --robots needs --world (a world with those robots: "
+                "'robots:' in it) or --connect"
+            )
         report_dir.mkdir(parents=True, exist_ok=True)
         speed = FLEET_SPEED if args.speed is None else args.speed
-        sim = spawn_embedded_sim(args.world, robots, speed, args.seed,
-                                 report_dir / "sim_truth.json")
+        sim = spawn_embedded_sim(
+            args.world, robots, speed, args.seed, report_dir / "sim_truth.json"
+        )
         stack.callback(sim.stop)
         endpoints = [sim.endpoint]
     session = open_executive_session(endpoints, args.control, "watch")

@@ -47,17 +47,26 @@ class Question:
         """What an operator needs to answer it: the question, options, default, deadline."""
         remaining = None if self.deadline_t is None else max(self.deadline_t - now, 0.0)
         return {
-            "qid": self.qid, "question": self.question, "options": list(self.options),
-            "default": self.default, "node": self.node, "timeout_s": self.timeout,
+            "qid": self.qid,
+            "question": self.question,
+            "options": list(self.options),
+            "default": self.default,
+            "node": self.node,
+            "timeout_s": self.timeout,
             "deadline_t": None if self.deadline_t is None else round(self.deadline_t, 3),
             "remaining_s": None if remaining is None else round(remaining, 1),
         }
 
     def to_record(self) -> dict[str, Any]:
         return {
-            "qid": self.qid, "question": self.question, "options": list(self.options),
-            "timeout": self.timeout, "default": self.default, "node": self.node,
-            "answer": self.answer, "how": self.how,
+            "qid": self.qid,
+            "question": self.question,
+            "options": list(self.options),
+            "timeout": self.timeout,
+            "default": self.default,
+            "node": self.node,
+            "answer": self.answer,
+            "how": self.how,
         }
 
 
@@ -71,8 +80,12 @@ class OperatorChannel:
         self.listeners: list[Callable[[Question], None]] = []  # called on ask and on close
 
     def ask(
-        self, question: str, options: tuple[str, ...] | list[str] = ANSWERS,
-        timeout: float | None = None, default: str = "abort", node: str = "",
+        self,
+        question: str,
+        options: tuple[str, ...] | list[str] = ANSWERS,
+        timeout: float | None = None,
+        default: str = "abort",
+        node: str = "",
     ) -> str:
         """Open a question; returns its id."""
         with self._lock:
@@ -107,9 +120,7 @@ class OperatorChannel:
             record.answer, record.how = answer, how
         self._notify(record)
 
-    def poll(
-        self, qid: str, now: float | None = None, deadline: float | None = None
-    ) -> str | None:
+    def poll(self, qid: str, now: float | None = None, deadline: float | None = None) -> str | None:
         """The answer to ``qid`` once given (by the operator or by ``close``), else None.
 
         ``now`` (sim time) marks the question as listened to; ``deadline``: when its

@@ -64,9 +64,7 @@ def finish_line(stream: IO[str], message: str, clear: IO[str] | None = None) -> 
     stream.flush()
 
 
-def log_printer(
-    stream: IO[str], clear: IO[str] | None, start_t: Callable[[], float]
-) -> LogSink:
+def log_printer(stream: IO[str], clear: IO[str] | None, start_t: Callable[[], float]) -> LogSink:
     """A ``ctx.log_sink`` that prints a mission's ``log`` lines on ``stream`` as
     ``[t=  12.3 s] warn  NODE: message`` (escaped), wiping the progress line on ``clear``.
     ``start_t()``: the sim time the mission started (times are shown from it)."""

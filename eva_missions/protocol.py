@@ -22,9 +22,7 @@ _ROBOT_NAME = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 # Long-running backend actions (ROS 2 action shape: send_goal, feedback, result, cancel).
 ACTIONS = ("navigate", "rotate", "recovery", "dock", "circle")
 # Request/response services.
-SERVICES = (
-    "state", "step", "world_info", "camera/rgb", "camera/ir", "perception", "view_poses"
-)
+SERVICES = ("state", "step", "world_info", "camera/rgb", "camera/ir", "perception", "view_poses")
 
 # Action states, as in ROS 2's action_msgs/GoalStatus.
 ACCEPTED, EXECUTING, SUCCEEDED, ABORTED, CANCELED = (

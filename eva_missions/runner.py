@@ -120,9 +120,7 @@ def open_executive_session(
     backends = [backend_endpoint] if isinstance(backend_endpoint, str) else backend_endpoint
     if control_endpoint:
         try:
-            return open_session(
-                listen=[control_endpoint], connect=backends, mode="router"
-            )
+            return open_session(listen=[control_endpoint], connect=backends, mode="router")
         except Exception as exc:  # noqa: BLE001 - zenoh raises ZError when the port is taken
             raise InputError(
                 f"eva {command}: --control {control_endpoint}: cannot listen there "
@@ -336,6 +334,7 @@ def _execute(
     executive.setup()
     if log_lines_wanted():
         context.log_sink = log_printer(sys.stdout, sys.stderr, lambda: executive.started_t)
+
     def on_link(event: str, detail: dict[str, Any]) -> None:
         context.record(event, None, **detail)
 

@@ -344,7 +344,11 @@ class Watcher:
 
 
 def end_run(
-    run: ActiveRun, status: str, reason: str | None, backend: Backend, report_dir: Path,
+    run: ActiveRun,
+    status: str,
+    reason: str | None,
+    backend: Backend,
+    report_dir: Path,
     robot: str | None = None,
 ) -> dict[str, Any]:
     """Finish a run, write its report (with its alarm's record), and say what it was."""

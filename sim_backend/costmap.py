@@ -131,9 +131,7 @@ class Costmap:
         """True when the robot's centre may stand here: on the map and not lethal."""
         return self.cost_at(x, y) < LETHAL
 
-    def footprint_collides(
-        self, pose: Pose, padding: float = 0.0, dynamic: bool = True
-    ) -> bool:
+    def footprint_collides(self, pose: Pose, padding: float = 0.0, dynamic: bool = True) -> bool:
         """True when the robot rectangle at ``pose`` overlaps an obstacle cell.
 
         Exact rectangle/square overlap (separating axis test) against every obstacle
@@ -286,7 +284,12 @@ class Costmap:
         return (slice(max(iy0, 0), min(iy1 + 1, ny)), slice(max(ix0, 0), min(ix1 + 1, nx)))
 
     def _clear_beams(
-        self, x: float, y: float, yaw: float, angle_min: float, increment: float,
+        self,
+        x: float,
+        y: float,
+        yaw: float,
+        angle_min: float,
+        increment: float,
         free_len: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Clear the dynamic cells some beam's free stretch passes through.
@@ -344,11 +347,15 @@ class Costmap:
         m = self._cap_cells
         a = (slice(max(r0 - m, 0), min(r1 + m, ny)), slice(max(c0 - m, 0), min(c1 + m, nx)))
         # Obstacles up to one cap beyond the affected window can still be nearest to it.
-        b = (slice(max(r0 - 2 * m, 0), min(r1 + 2 * m, ny)),
-             slice(max(c0 - 2 * m, 0), min(c1 + 2 * m, nx)))
+        b = (
+            slice(max(r0 - 2 * m, 0), min(r1 + 2 * m, ny)),
+            slice(max(c0 - 2 * m, 0), min(c1 + 2 * m, nx)),
+        )
         dyn = _edge_distance(self.dynamic[b], self.resolution, pad=False)
-        inner = (slice(a[0].start - b[0].start, a[0].stop - b[0].start),
-                 slice(a[1].start - b[1].start, a[1].stop - b[1].start))
+        inner = (
+            slice(a[0].start - b[0].start, a[0].stop - b[0].start),
+            slice(a[1].start - b[1].start, a[1].stop - b[1].start),
+        )
         dist = np.minimum(self.static_distance[a], dyn[inner])
         self.distance[a] = dist
         self.cost[a] = self._cost_of(dist, self.unknown[a])
@@ -361,8 +368,10 @@ def _box_of(mask: np.ndarray) -> tuple[slice, slice]:
     if iy.size == 0:
         return (slice(0, 0), slice(0, 0))
     ny, nx = mask.shape
-    return (slice(max(iy.min() - 1, 0), min(iy.max() + 2, ny)),
-            slice(max(ix.min() - 1, 0), min(ix.max() + 2, nx)))
+    return (
+        slice(max(iy.min() - 1, 0), min(iy.max() + 2, ny)),
+        slice(max(ix.min() - 1, 0), min(ix.max() + 2, nx)),
+    )
 
 
 def _edge_distance(obstacle: np.ndarray, resolution: float, pad: bool) -> np.ndarray:

@@ -141,8 +141,11 @@ class SimDriver(Driver):
             if kind == "scan":
                 self._scans.append(_scan_of(message))
             elif kind.startswith("site:"):
-                self._site.append(SiteGas(message["t"], message["id"],
-                                          tuple(message["position"]), message["level"]))
+                self._site.append(
+                    SiteGas(
+                        message["t"], message["id"], tuple(message["position"]), message["level"]
+                    )
+                )
             elif kind == "odom":
                 self._odom = message
         self.sim.outbox.clear()
@@ -168,8 +171,14 @@ class SimDriver(Driver):
             )
         else:
             raise Unsupported(f"camera/{kind}: no such camera")
-        return Frame(sim.t, camera.encode_png(image), int(image.shape[1]), int(image.shape[0]),
-                     sim.spec.camera_hfov_deg, sim.estimated_pose)
+        return Frame(
+            sim.t,
+            camera.encode_png(image),
+            int(image.shape[1]),
+            int(image.shape[0]),
+            sim.spec.camera_hfov_deg,
+            sim.estimated_pose,
+        )
 
     def plan_length(self, goal: tuple[float, float]) -> PlanLength:
         """The navigator's own planner on its costmap (map + what the LiDAR saw) from the
@@ -187,8 +196,12 @@ class SimDriver(Driver):
         static = plan(nav.costmap, (x, y), goal, nav.params.planner, dynamic=False)
         if static is None:
             return PlanLength(False, None, Reason.UNREACHABLE, "no route to it on the map")
-        return PlanLength(True, path_length(static), Reason.BLOCKED,
-                          "obstacles the robot sees block every route now; length on the map")
+        return PlanLength(
+            True,
+            path_length(static),
+            Reason.BLOCKED,
+            "obstacles the robot sees block every route now; length on the map",
+        )
 
     # -- commands -------------------------------------------------------------------------
     def start_goal(self, action: str, goal: dict[str, Any]) -> MotionGoal | str:
@@ -239,10 +252,13 @@ class SimDriver(Driver):
 
 def _scan_of(message: dict[str, Any]) -> Scan:
     return Scan(
-        t=message["t"], angle_min=message["angle_min"],
-        angle_increment=message["angle_increment"], range_min=message["range_min"],
-        range_max=message["range_max"], ranges=np.asarray(message["ranges"], dtype=float),
-        pose=tuple(message["pose"]), pose_std=float(message.get("pose_std", 0.0)),
+        t=message["t"],
+        angle_min=message["angle_min"],
+        angle_increment=message["angle_increment"],
+        range_min=message["range_min"],
+        range_max=message["range_max"],
+        ranges=np.asarray(message["ranges"], dtype=float),
+        pose=tuple(message["pose"]),
+        pose_std=float(message.get("pose_std", 0.0)),
         angular_speed=float(message.get("angular_speed", 0.0)),
     )
-

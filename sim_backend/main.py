@@ -170,7 +170,10 @@ def _fleet_names(args: argparse.Namespace, world: World) -> list[str] | None:
 
 
 def _run_fleet(
-    args: argparse.Namespace, world: World, names: list[str], listen: list[str],
+    args: argparse.Namespace,
+    world: World,
+    names: list[str],
+    listen: list[str],
     connect: list[str],
 ) -> int:
     """Every robot of ``names`` in one world, each its own backend (sim_backend.fleet)."""

@@ -87,7 +87,10 @@ class Simulation:
         solid = rasterise(world.grid, world.obstacles, min_height=0.0)
         self.body = Body(world.start, solid, world.grid, world.obstacles, self.spec)
         self.lidar = Lidar(
-            world.grid, world.obstacles, world.lidar, self.rng,
+            world.grid,
+            world.obstacles,
+            world.lidar,
+            self.rng,
             wall_reflectivity=world.wall_reflectivity,
         )
         self.odometry = Odometry.from_spec(world.start, world.odometry, self.rng)
@@ -273,8 +276,15 @@ class Simulation:
             listener(pose, scan, std, abs(self.body.state.w))
         # ranges stay a numpy array here; the server converts them only for subscribers
         self.outbox.append(
-            ("scan", {**scan, "pose": list(pose), "pose_std": std,
-                      "angular_speed": abs(self.body.state.w)})
+            (
+                "scan",
+                {
+                    **scan,
+                    "pose": list(pose),
+                    "pose_std": std,
+                    "angular_speed": abs(self.body.state.w),
+                },
+            )
         )
 
     def _site_detectors(self) -> None:

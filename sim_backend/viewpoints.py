@@ -47,13 +47,19 @@ def candidate_poses(
     angles = np.arange(n) * (2.0 * math.pi / n)
     yaw = angles + (0.5 * math.pi if tangent else -math.pi)
     yaw = wrap_angles(yaw)
-    return np.column_stack([
-        target_xy[0] + radius * np.cos(angles), target_xy[1] + radius * np.sin(angles), yaw,
-    ])
+    return np.column_stack(
+        [
+            target_xy[0] + radius * np.cos(angles),
+            target_xy[1] + radius * np.sin(angles),
+            yaw,
+        ]
+    )
 
 
 def footprints_fit(
-    costmap: Costmap, poses: np.ndarray, padding: float = 0.02,
+    costmap: Costmap,
+    poses: np.ndarray,
+    padding: float = 0.02,
     obstacles_grid: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per pose: the padded footprint lies in known free space (see the module docstring).
@@ -73,8 +79,11 @@ def footprints_fit(
 
 
 def line_of_sight(
-    costmap: Costmap, origin_xy: Sequence[float], target_xy: Sequence[float],
-    clearance: float, obstacles_grid: np.ndarray | None = None,
+    costmap: Costmap,
+    origin_xy: Sequence[float],
+    target_xy: Sequence[float],
+    clearance: float,
+    obstacles_grid: np.ndarray | None = None,
 ) -> bool:
     """True when no obstacle cell lies on the segment, up to ``clearance`` from the target.
 
@@ -126,19 +135,23 @@ def view_candidates(
     for pose, ok in zip(poses, fits, strict=True):
         sight = line_of_sight(costmap, pose[:2], target_xy, clearance, obstacles_grid)
         length = _path_length(plan_fn(start, (float(pose[0]), float(pose[1])))) if ok else None
-        out.append({
-            "pose": [round(float(v), 4) for v in pose],
-            "path_length": None if length is None else round(length, 3),
-            "line_of_sight": sight,
-            "fits": bool(ok),
-        })
+        out.append(
+            {
+                "pose": [round(float(v), 4) for v in pose],
+                "path_length": None if length is None else round(length, 3),
+                "line_of_sight": sight,
+                "fits": bool(ok),
+            }
+        )
     return sorted(out, key=_rank)
 
 
 def qualifies(candidate: Candidate, need_sight: bool = True) -> bool:
     """Fits, is reachable and (when ``need_sight``) sees the target."""
-    return bool(candidate["fits"]) and candidate["path_length"] is not None and (
-        bool(candidate["line_of_sight"]) or not need_sight
+    return (
+        bool(candidate["fits"])
+        and candidate["path_length"] is not None
+        and (bool(candidate["line_of_sight"]) or not need_sight)
     )
 
 

@@ -102,9 +102,7 @@ class World:
         if robot is None:
             known = ", ".join(self.robot_names) or "none: a single-robot world"
             raise WorldError(f"{self.path}: no robot '{name}' in this world (robots: {known})")
-        return replace(
-            self, start=robot.start, dock=robot.dock or self.dock, battery=robot.battery
-        )
+        return replace(self, start=robot.start, dock=robot.dock or self.dock, battery=robot.battery)
 
     def describe(self) -> dict[str, Any]:
         """What a backend may tell the executive: no hidden objects, no leaks."""

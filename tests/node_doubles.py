@@ -47,8 +47,9 @@ class FakeRoute(Skill):
             self.ctx.blackboard[key] = progress
         self.progress = progress
         self.count = 0
-        self.ctx.blackboard[f"{self.name}.goals"] = self.ctx.blackboard.get(
-            f"{self.name}.goals", 0) + 1
+        self.ctx.blackboard[f"{self.name}.goals"] = (
+            self.ctx.blackboard.get(f"{self.name}.goals", 0) + 1
+        )
         self.ctx.record("goal_sent", self.name, checkpoint=progress["index"])
 
     def on_tick(self) -> Status:
@@ -89,17 +90,29 @@ class FakeAction(Skill):
 
 
 FAKE_MANIFESTS = (
-    Manifest("fake_route", "test: checkpoints with progress on the blackboard", (
-        Arg("points", "int", 3, "checkpoints", None, 1, 100),
-        Arg("ticks", "int", 2, "ticks per checkpoint", None, 1, 100),
-    ), factory=FakeRoute),
-    Manifest("fake_action", "test: runs N ticks then succeeds or fails", (
-        Arg("ticks", "int", 1, "ticks until done", None, 1, 1000),
-        Arg("result", "enum", "success", "outcome", choices=("success", "failure")),
-        Arg("reason", "str", "failed", "failure reason"),
-        Arg("value", "any", None, "output value"),
-        Arg("output", "str", "", "blackboard variable"),
-    ), outputs=("value",), failure_reasons=("failed",), factory=FakeAction),
+    Manifest(
+        "fake_route",
+        "test: checkpoints with progress on the blackboard",
+        (
+            Arg("points", "int", 3, "checkpoints", None, 1, 100),
+            Arg("ticks", "int", 2, "ticks per checkpoint", None, 1, 100),
+        ),
+        factory=FakeRoute,
+    ),
+    Manifest(
+        "fake_action",
+        "test: runs N ticks then succeeds or fails",
+        (
+            Arg("ticks", "int", 1, "ticks until done", None, 1, 1000),
+            Arg("result", "enum", "success", "outcome", choices=("success", "failure")),
+            Arg("reason", "str", "failed", "failure reason"),
+            Arg("value", "any", None, "output value"),
+            Arg("output", "str", "", "blackboard variable"),
+        ),
+        outputs=("value",),
+        failure_reasons=("failed",),
+        factory=FakeAction,
+    ),
 )
 
 
@@ -117,8 +130,9 @@ def fake_skills() -> Iterator[None]:
             skills.pop(manifest.name, None)
 
 
-def compile_text(directory: Path, text: str, params: dict[str, Any] | None = None,
-                 name: str = "mission.yaml") -> CompiledMission:
+def compile_text(
+    directory: Path, text: str, params: dict[str, Any] | None = None, name: str = "mission.yaml"
+) -> CompiledMission:
     path = directory / name
     path.write_text(text)
     return compile_mission(path, params)
@@ -127,8 +141,12 @@ def compile_text(directory: Path, text: str, params: dict[str, Any] | None = Non
 class Runner:
     """A compiled mission bound to a fresh context and fake backend; ``tick()`` once."""
 
-    def __init__(self, compiled: CompiledMission | py_trees.behaviour.Behaviour,
-                 dt: float = 0.1, battery: float = 1.0) -> None:
+    def __init__(
+        self,
+        compiled: CompiledMission | py_trees.behaviour.Behaviour,
+        dt: float = 0.1,
+        battery: float = 1.0,
+    ) -> None:
         self.root = compiled.root if isinstance(compiled, CompiledMission) else compiled
         self.backend = FakeBackend(battery)
         params = compiled.mission.params if isinstance(compiled, CompiledMission) else {}

@@ -489,8 +489,8 @@ def test_a_second_click_replaces_the_first_goal_and_the_plan_is_drawn(
     start = pose(browser)
     click_world(browser, *first)
     # the plan of the navigate goal is drawn, and leads to the click
-    assert wait_until(lambda: page_value(browser, "evaConsole.drawn().plan") >= 2, 10), (
-        page_value(browser, "evaConsole.state().plan")
+    assert wait_until(lambda: page_value(browser, "evaConsole.drawn().plan") >= 2, 10), page_value(
+        browser, "evaConsole.state().plan"
     )
     plan = page_value(browser, "evaConsole.state().plan.points")
     assert math.dist(plan[-1], first) < 0.2, plan
@@ -539,8 +539,14 @@ def test_route_checkpoints_are_drawn_and_esc_stops_a_click_goal(
     mission.write_text(ROUTE_MISSION)
     sim = sim_process(VG12, SPEED, ("--truth", str(tmp_path / "truth.json")))
     page, run = console_then_run(
-        console, eva_run, monkeypatch, str(mission), "--connect", sim.endpoint,
-        report=tmp_path / "r", speed=SPEED,
+        console,
+        eva_run,
+        monkeypatch,
+        str(mission),
+        "--connect",
+        sim.endpoint,
+        report=tmp_path / "r",
+        speed=SPEED,
     )
     open_page(browser, page.url)
     # checkpoints: numbered, current while driven to, then visited; the one off the map
@@ -553,12 +559,15 @@ def test_route_checkpoints_are_drawn_and_esc_stops_a_click_goal(
         return drawn.get("visited", 0) == 2 and drawn.get("skipped", 0) == 1
 
     assert wait_until(route_done, 30), (
-        seen, page_value(browser, "[...evaConsole.state().checkpoints.values()]")
+        seen,
+        page_value(browser, "[...evaConsole.state().checkpoints.values()]"),
     )
     assert "current" in seen, seen
     shown = page_value(browser, "[...evaConsole.state().checkpoints.values()]")
     assert [(c["index"], c["state"]) for c in shown] == [
-        (0, "visited"), (1, "skipped"), (2, "visited"),
+        (0, "visited"),
+        (1, "skipped"),
+        (2, "visited"),
     ]
     assert shown[1]["reason"] == "invalid_goal"
     assert wait_until(lambda: "GotoQueue) RUNNING" in text_of(browser, "tree"), 15)

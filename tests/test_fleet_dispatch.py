@@ -11,14 +11,21 @@ from eva_missions.dispatch import DETOUR_FACTOR, ROBOT_SPEED_M_S, Candidate, cho
 from eva_missions.fleet import parse_robots, split_params
 
 
-def _c(robot: str, state: str, length: float | None, straight: float = 1.0,
-       planned: bool = True, handling: float | None = None) -> Candidate:
+def _c(
+    robot: str,
+    state: str,
+    length: float | None,
+    straight: float = 1.0,
+    planned: bool = True,
+    handling: float | None = None,
+) -> Candidate:
     return Candidate(robot, state, straight, length, planned, handling)
 
 
 def test_the_soonest_free_robot_answers() -> None:
-    choice = choose(25.0, [_c("a", "patrolling", 12.0), _c("b", "patrolling", 4.0),
-                           _c("c", "patrolling", 9.0)])
+    choice = choose(
+        25.0, [_c("a", "patrolling", 12.0), _c("b", "patrolling", 4.0), _c("c", "patrolling", 9.0)]
+    )
     assert choice is not None and choice.robot == "b" and not choice.preempts
     assert "4.0 m by planned path" in choice.why and "the next, c" in choice.why
 
@@ -84,7 +91,8 @@ def test_robot_names_and_per_robot_params() -> None:
 
 
 def test_when_no_planner_finds_a_way_the_nearest_in_a_straight_line_goes() -> None:
-    choice = choose(25.0, [_c("a", "patrolling", None, straight=6.0),
-                           _c("b", "patrolling", None, straight=2.0)])
+    choice = choose(
+        25.0, [_c("a", "patrolling", None, straight=6.0), _c("b", "patrolling", None, straight=2.0)]
+    )
     assert choice is not None and choice.robot == "b"
     assert "no robot's planner found a path" in choice.why

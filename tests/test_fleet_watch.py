@@ -40,10 +40,26 @@ def _fleet(tmp_path: Path, starts: dict[str, str]) -> dict[str, SimProcess]:
 def _watch(report: Path, sims: dict[str, SimProcess], *extra: str) -> subprocess.Popen[str]:
     connect = ",".join(sim.endpoint for sim in sims.values())
     return subprocess.Popen(
-        [sys.executable, "-m", "eva_missions.cli", "watch",
-         "missions/gas_alarm_response.yaml", "--robots", ",".join(sims), "--connect",
-         connect, "--report", str(report), "--control", free_loopback_endpoint(), *extra],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "watch",
+            "missions/gas_alarm_response.yaml",
+            "--robots",
+            ",".join(sims),
+            "--connect",
+            connect,
+            "--report",
+            str(report),
+            "--control",
+            free_loopback_endpoint(),
+            *extra,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
@@ -100,9 +116,20 @@ def test_bad_fleet_arguments_are_one_line(tmp_path: Path) -> None:
         (("--robots", "a", "--connect", "tcp/127.0.0.1:1,nonsense"), "--connect"),
     ):
         result = subprocess.run(
-            [sys.executable, "-m", "eva_missions.cli", "watch",
-             "missions/gas_alarm_response.yaml", *extra, "--report", str(tmp_path / "r")],
-            cwd=ROOT, capture_output=True, text=True, timeout=60,
+            [
+                sys.executable,
+                "-m",
+                "eva_missions.cli",
+                "watch",
+                "missions/gas_alarm_response.yaml",
+                *extra,
+                "--report",
+                str(tmp_path / "r"),
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
         )
         assert result.returncode == 2, result.stderr
         (line,) = result.stderr.strip().splitlines()
@@ -114,20 +141,49 @@ def test_three_robots_in_one_world_the_nearest_answers_and_none_collide(tmp_path
     # south-west detector: charlie, patrolling nearby, answers; the others go on.
     fleet = (ROOT / "worlds" / "vg12_fleet" / "world.yaml").read_text()
     body = fleet.replace("map: ../vg12/map.yaml", "map: map.yaml").split("gas_leaks:")[0]
-    world = write_world(tmp_path / "world", body
-                        + "gas_leaks: [{center: [1.9, -1.5], spread: 1.5, noise: 0.5}]\n"
-                        + "gas_detectors: [{id: gd-sw, position: [1.6, -1.7]}]\n")
+    world = write_world(
+        tmp_path / "world",
+        body
+        + "gas_leaks: [{center: [1.9, -1.5], spread: 1.5, noise: 0.5}]\n"
+        + "gas_detectors: [{id: gd-sw, position: [1.6, -1.7]}]\n",
+    )
     report = tmp_path / "report"
-    routes = {"alpha": "[[-0.5, 1.2], [0.2, 0.4]]", "bravo": "[[4.2, -0.4], [4.6, -1.0]]",
-              "charlie": "[[1.0, -1.9], [1.2, -2.2]]"}
-    params = [arg for robot, route in routes.items()
-              for arg in ("--param", f"{robot}:route={route}")]
+    routes = {
+        "alpha": "[[-0.5, 1.2], [0.2, 0.4]]",
+        "bravo": "[[4.2, -0.4], [4.6, -1.0]]",
+        "charlie": "[[1.0, -1.9], [1.2, -2.2]]",
+    }
+    params = [
+        arg for robot, route in routes.items() for arg in ("--param", f"{robot}:route={route}")
+    ]
     result = subprocess.run(
-        [sys.executable, "-m", "eva_missions.cli", "watch", "missions/patrol.yaml",
-         "missions/gas_alarm_response.yaml", "--robots", "alpha,bravo,charlie", "--world",
-         str(world), "--speed", "3", "--param", "laps=1", *params, "--duration", "110",
-         "--report", str(report), "--control", free_loopback_endpoint()],
-        cwd=ROOT, capture_output=True, text=True, timeout=240,
+        [
+            sys.executable,
+            "-m",
+            "eva_missions.cli",
+            "watch",
+            "missions/patrol.yaml",
+            "missions/gas_alarm_response.yaml",
+            "--robots",
+            "alpha,bravo,charlie",
+            "--world",
+            str(world),
+            "--speed",
+            "3",
+            "--param",
+            "laps=1",
+            *params,
+            "--duration",
+            "110",
+            "--report",
+            str(report),
+            "--control",
+            free_loopback_endpoint(),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
     )
     assert result.returncode == 0, result.stderr
     record = read_json(report / "watch.json")

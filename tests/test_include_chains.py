@@ -27,9 +27,11 @@ def _errors(path: Path) -> list[str]:
 
 
 def test_include_cycle_starts_in_the_named_file(tmp_path: Path) -> None:
-    _write(tmp_path,
-           a="mission: a\nroot:\n  sequence:\n    - include: b.yaml\n",
-           b="mission: b\nroot:\n  sequence:\n    - succeed: {}\n    - include: a.yaml\n")
+    _write(
+        tmp_path,
+        a="mission: a\nroot:\n  sequence:\n    - include: b.yaml\n",
+        b="mission: b\nroot:\n  sequence:\n    - succeed: {}\n    - include: a.yaml\n",
+    )
     a = tmp_path / "a.yaml"
     (line,) = _errors(a)
     assert line.startswith(f"{a}:4:16: {HERE}")
@@ -37,10 +39,12 @@ def test_include_cycle_starts_in_the_named_file(tmp_path: Path) -> None:
 
 
 def test_two_levels_of_includes_show_both_sites(tmp_path: Path) -> None:
-    _write(tmp_path,
-           a="mission: a\nroot:\n  include: b.yaml\n",
-           b="mission: b\nroot:\n  sequence:\n    - include: c.yaml\n",
-           c="mission: c\nroot:\n  sequence:\n    - bogus_skill: {}\n")
+    _write(
+        tmp_path,
+        a="mission: a\nroot:\n  include: b.yaml\n",
+        b="mission: b\nroot:\n  sequence:\n    - include: c.yaml\n",
+        c="mission: c\nroot:\n  sequence:\n    - bogus_skill: {}\n",
+    )
     a = tmp_path / "a.yaml"
     (line,) = _errors(a)
     b, c = tmp_path / "b.yaml", tmp_path / "c.yaml"
@@ -50,21 +54,22 @@ def test_two_levels_of_includes_show_both_sites(tmp_path: Path) -> None:
 def test_problems_found_after_the_include_keep_its_chain(tmp_path: Path) -> None:
     # Undefined names are checked once the whole mission is built, after the include
     # has closed; the chain is the one open where the name was used.
-    _write(tmp_path,
-           a="mission: a\nroot:\n  sequence:\n    - log: '{undefined_a}'\n    - include: b.yaml\n",
-           b="mission: b\nroot: {log: '{undefined_b}'}\n")
+    _write(
+        tmp_path,
+        a="mission: a\nroot:\n  sequence:\n    - log: '{undefined_a}'\n    - include: b.yaml\n",
+        b="mission: b\nroot: {log: '{undefined_b}'}\n",
+    )
     a = tmp_path / "a.yaml"
     lines = _errors(a)
     assert len(lines) == 2
     assert lines[0].startswith(f"{a}:4:14: unknown name 'undefined_a'")  # no chain: own file
-    assert lines[1].startswith(f"{a}:5:16: {HERE}{tmp_path / 'b.yaml'}:2:15: unknown name "
-                               "'undefined_b'")
+    assert lines[1].startswith(
+        f"{a}:5:16: {HERE}{tmp_path / 'b.yaml'}:2:15: unknown name 'undefined_b'"
+    )
 
 
 def test_a_yaml_error_in_an_included_file_has_the_chain(tmp_path: Path) -> None:
-    _write(tmp_path,
-           a="mission: a\nroot:\n  include: b.yaml\n",
-           b="mission: b\nroot: [unclosed\n")
+    _write(tmp_path, a="mission: a\nroot:\n  include: b.yaml\n", b="mission: b\nroot: [unclosed\n")
     a = tmp_path / "a.yaml"
     (line,) = _errors(a)
     assert line.startswith(f"{a}:3:12: {HERE}")
@@ -72,8 +77,7 @@ def test_a_yaml_error_in_an_included_file_has_the_chain(tmp_path: Path) -> None:
 
 
 def test_the_diagnostic_keeps_both_places(tmp_path: Path) -> None:
-    _write(tmp_path, a="mission: a\nroot:\n  include: b.yaml\n",
-           b="mission: b\nroot: {nope: {}}\n")
+    _write(tmp_path, a="mission: a\nroot:\n  include: b.yaml\n", b="mission: b\nroot: {nope: {}}\n")
     with pytest.raises(MissionError) as caught:
         compile_mission(tmp_path / "a.yaml")
     (diagnostic,) = caught.value.diagnostics
@@ -82,12 +86,17 @@ def test_the_diagnostic_keeps_both_places(tmp_path: Path) -> None:
 
 
 def test_eva_validate_prints_the_chain_on_one_line(tmp_path: Path) -> None:
-    _write(tmp_path,
-           a="mission: a\nroot:\n  sequence:\n    - include: b.yaml\n",
-           b="mission: b\nroot:\n  sequence:\n    - include: a.yaml\n")
+    _write(
+        tmp_path,
+        a="mission: a\nroot:\n  sequence:\n    - include: b.yaml\n",
+        b="mission: b\nroot:\n  sequence:\n    - include: a.yaml\n",
+    )
     result = subprocess.run(
         [sys.executable, "-m", "eva_missions.cli", "validate", "a.yaml"],
-        cwd=tmp_path, capture_output=True, text=True, timeout=60,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert result.returncode == 2
     (line,) = result.stderr.strip().splitlines()

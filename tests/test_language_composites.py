@@ -18,13 +18,16 @@ def _fakes():
 
 
 def test_sequence_with_memory_does_not_retick_finished_children(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: s
 root:
   sequence:
     - fake_action: {ticks: 1}
     - fake_action: {ticks: 3}
-""")
+""",
+    )
     r = Runner(m)
     assert r.run() == Status.SUCCESS
     assert r.ctx.blackboard["fake_action.starts"] == 1
@@ -32,7 +35,9 @@ root:
 
 
 def test_reactive_sequence_rechecks_earlier_children_every_tick(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: s
 root:
   sequence:
@@ -40,7 +45,8 @@ root:
     - reactive_sequence:
         - check: "ok"
         - fake_action: {ticks: 5}
-""")
+""",
+    )
     r = Runner(m)
     r.tick(3)
     assert r.root.status == Status.RUNNING
@@ -50,18 +56,23 @@ root:
 
 
 def test_fallback_tries_next_child_on_failure(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: f
 root:
   fallback:
     - fake_action: {result: failure}
     - fake_action: {ticks: 2}
-""")
+""",
+    )
     assert Runner(m).run() == Status.SUCCESS
 
 
 def test_reactive_fallback_returns_to_higher_priority_child(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: f
 root:
   sequence:
@@ -69,7 +80,8 @@ root:
     - reactive_fallback:
         - check: "go"
         - fake_action: {ticks: 50}
-""")
+""",
+    )
     r = Runner(m)
     r.tick(3)
     r.ctx.blackboard["go"] = True
@@ -77,11 +89,18 @@ root:
     assert r.events("goal_cancelled")
 
 
-@pytest.mark.parametrize("policy, expected, ticks", [
-    ("all", Status.SUCCESS, 5), ("one", Status.SUCCESS, 1), ("{n: 2}", Status.SUCCESS, 3),
-])
+@pytest.mark.parametrize(
+    "policy, expected, ticks",
+    [
+        ("all", Status.SUCCESS, 5),
+        ("one", Status.SUCCESS, 1),
+        ("{n: 2}", Status.SUCCESS, 3),
+    ],
+)
 def test_parallel_policies(tmp_path: Path, policy: str, expected: Status, ticks: int) -> None:
-    m = compile_text(tmp_path, f"""
+    m = compile_text(
+        tmp_path,
+        f"""
 mission: p
 root:
   parallel:
@@ -90,7 +109,8 @@ root:
       - fake_action: {{ticks: 1}}
       - fake_action: {{ticks: 3}}
       - fake_action: {{ticks: 5}}
-""")
+""",
+    )
     r = Runner(m)
     status = r.run()
     assert status == expected
@@ -98,7 +118,9 @@ root:
 
 
 def test_parallel_fails_when_success_becomes_impossible(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: p
 root:
   parallel:
@@ -107,7 +129,8 @@ root:
       - fake_action: {result: failure}
       - fake_action: {result: failure, ticks: 2}
       - fake_action: {ticks: 50}
-""")
+""",
+    )
     r = Runner(m)
     assert r.run() == Status.FAILURE
     assert r.backend.time == pytest.approx(0.2)
@@ -116,12 +139,17 @@ root:
 
 def test_parallel_n_out_of_range_is_a_validation_error(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match="from 1 to 2"):
-        compile_text(tmp_path, "mission: p\nroot:\n  parallel:\n    policy: {n: 3}\n"
-                               "    children: [{succeed: {}}, {succeed: {}}]\n")
+        compile_text(
+            tmp_path,
+            "mission: p\nroot:\n  parallel:\n    policy: {n: 3}\n"
+            "    children: [{succeed: {}}, {succeed: {}}]\n",
+        )
 
 
 def test_every_node_gets_a_unique_readable_name(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: n
 root:
   sequence:
@@ -129,6 +157,7 @@ root:
     - fake_action: {}
     - name: photo
       fake_action: {}
-""")
+""",
+    )
     names = [n.name for n in m.root.iterate()]
     assert sorted(names) == ["fake_action", "fake_action_2", "photo", "sequence"]

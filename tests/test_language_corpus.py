@@ -46,11 +46,20 @@ def test_validate_reports_every_file_with_exit_2(capsys: pytest.CaptureFixture[s
 
 
 def test_validate_in_a_child_process_never_tracebacks() -> None:
-    code = ("import sys; from eva_missions.language.commands import validate_command; "
-            "sys.exit(validate_command(sys.argv[1:]))")
-    files = [str(CORPUS / "bad" / f"{n}.yaml") for n in ("binary_garbage", "alias_bomb",
-                                                            "deep_nesting", "tag")]
-    result = subprocess.run([sys.executable, "-c", code, *files], capture_output=True,
-                            text=True, timeout=60, cwd=CORPUS.parent.parent)
+    code = (
+        "import sys; from eva_missions.language.commands import validate_command; "
+        "sys.exit(validate_command(sys.argv[1:]))"
+    )
+    files = [
+        str(CORPUS / "bad" / f"{n}.yaml")
+        for n in ("binary_garbage", "alias_bomb", "deep_nesting", "tag")
+    ]
+    result = subprocess.run(
+        [sys.executable, "-c", code, *files],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=CORPUS.parent.parent,
+    )
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 4

@@ -54,12 +54,16 @@ def test_timeout_does_not_count_suspended_time(tmp_path: Path) -> None:
     assert r.run() == Status.SUCCESS
 
 
-@pytest.mark.parametrize("kind, child, expected", [
-    ("invert", "{succeed: {}}", Status.FAILURE), ("invert", "{fail: {}}", Status.SUCCESS),
-    ("force_success", "{fail: {}}", Status.SUCCESS),
-    ("force_failure", "{succeed: {}}", Status.FAILURE),
-    ("invert", "{do: {fail: {}}}", Status.SUCCESS),
-])
+@pytest.mark.parametrize(
+    "kind, child, expected",
+    [
+        ("invert", "{succeed: {}}", Status.FAILURE),
+        ("invert", "{fail: {}}", Status.SUCCESS),
+        ("force_success", "{fail: {}}", Status.SUCCESS),
+        ("force_failure", "{succeed: {}}", Status.FAILURE),
+        ("invert", "{do: {fail: {}}}", Status.SUCCESS),
+    ],
+)
 def test_status_decorators(tmp_path: Path, kind: str, child: str, expected: Status) -> None:
     assert _run(tmp_path, f"  {kind}: {child}\n").root.status == expected
 
@@ -71,8 +75,11 @@ def test_once_runs_its_child_only_once(tmp_path: Path) -> None:
 
 
 def test_delay_waits_before_the_child_starts(tmp_path: Path) -> None:
-    r = Runner(compile_text(tmp_path, "mission: d\nroot:\n"
-                                      "  delay: {seconds: 0.5, do: {fake_action: {}}}\n"))
+    r = Runner(
+        compile_text(
+            tmp_path, "mission: d\nroot:\n  delay: {seconds: 0.5, do: {fake_action: {}}}\n"
+        )
+    )
     r.tick(4)
     assert "fake_action.starts" not in r.ctx.blackboard
     assert r.run() == Status.SUCCESS
@@ -85,13 +92,16 @@ def test_rate_ticks_child_at_most_once_per_period(tmp_path: Path) -> None:
     assert r.backend.time == pytest.approx(1.1)  # child ticks at 0.1, 0.6, 1.1
 
 
-@pytest.mark.parametrize("root, message", [
-    ("  retry: {do: {succeed: {}}}\n", "needs 'times'"),
-    ("  retry: {times: -1, do: {succeed: {}}}\n", "must be >= 0"),
-    ("  timeout: {seconds: fast, do: {succeed: {}}}\n", "must be a number"),
-    ("  timeout: {seconds: 1}\n", "needs 'do'"),
-    ("  repeat: {times: 0, do: {succeed: {}}}\n", "at least 1"),
-])
+@pytest.mark.parametrize(
+    "root, message",
+    [
+        ("  retry: {do: {succeed: {}}}\n", "needs 'times'"),
+        ("  retry: {times: -1, do: {succeed: {}}}\n", "must be >= 0"),
+        ("  timeout: {seconds: fast, do: {succeed: {}}}\n", "must be a number"),
+        ("  timeout: {seconds: 1}\n", "needs 'do'"),
+        ("  repeat: {times: 0, do: {succeed: {}}}\n", "at least 1"),
+    ],
+)
 def test_bad_decorators(tmp_path: Path, root: str, message: str) -> None:
     with pytest.raises(MissionError, match=message):
         compile_text(tmp_path, f"mission: d\nroot:\n{root}")

@@ -53,5 +53,6 @@ def test_not_a_list_at_run_time_fails(tmp_path: Path) -> None:
 
 def test_undefined_items_variable_is_a_validation_error(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match=r"'\$nothing' is not defined"):
-        compile_text(tmp_path, "mission: x\nroot:\n  for_each: {items: $nothing, as: i, "
-                               "do: {succeed: {}}}\n")
+        compile_text(
+            tmp_path, "mission: x\nroot:\n  for_each: {items: $nothing, as: i, do: {succeed: {}}}\n"
+        )

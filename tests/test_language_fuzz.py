@@ -41,11 +41,41 @@ root:
           a: {do: {check: "len(obstacles) >= 0"}, on: {success: b, failure: abort}}
           b: {do: {timeout: {seconds: 5, do: {wait: 1}}}, on: {success: done}}
 """
-WORDS = ["sequence", "fallback", "state_machine", "for_each", "use", "include", "check",
-         "navigate", "$route", "$o", "{", "}", "[", "]", ":", "-", "&a", "*a", "!!str", "\t",
-         "__class__", "retry", "on", "do", "initial", "states", "\n", "  ", "'", '"']
-SETTINGS = settings(max_examples=100, deadline=None, derandomize=True,
-                    suppress_health_check=list(HealthCheck))
+WORDS = [
+    "sequence",
+    "fallback",
+    "state_machine",
+    "for_each",
+    "use",
+    "include",
+    "check",
+    "navigate",
+    "$route",
+    "$o",
+    "{",
+    "}",
+    "[",
+    "]",
+    ":",
+    "-",
+    "&a",
+    "*a",
+    "!!str",
+    "\t",
+    "__class__",
+    "retry",
+    "on",
+    "do",
+    "initial",
+    "states",
+    "\n",
+    "  ",
+    "'",
+    '"',
+]
+SETTINGS = settings(
+    max_examples=100, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck)
+)
 _DIR = Path(tempfile.mkdtemp(prefix="eva-fuzz-"))
 
 
@@ -73,13 +103,20 @@ def test_random_bytes(data: bytes) -> None:
     _check(data)
 
 
-scalars = st.one_of(st.none(), st.booleans(), st.integers(-10, 10), st.floats(-5, 5),
-                    st.sampled_from(WORDS), st.text(max_size=8))
+scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-10, 10),
+    st.floats(-5, 5),
+    st.sampled_from(WORDS),
+    st.text(max_size=8),
+)
 documents = st.recursive(
     scalars,
-    lambda inner: st.one_of(st.lists(inner, max_size=4),
-                            st.dictionaries(st.sampled_from(WORDS + ["mission", "root"]), inner,
-                                            max_size=4)),
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4),
+        st.dictionaries(st.sampled_from(WORDS + ["mission", "root"]), inner, max_size=4),
+    ),
     max_leaves=30,
 )
 
@@ -91,12 +128,17 @@ def test_random_yaml_documents(doc: Any) -> None:
 
 
 @SETTINGS
-@given(st.lists(st.tuples(st.integers(0, len(VALID)), st.integers(0, 6),
-                          st.sampled_from(WORDS)), min_size=1, max_size=5))
+@given(
+    st.lists(
+        st.tuples(st.integers(0, len(VALID)), st.integers(0, 6), st.sampled_from(WORDS)),
+        min_size=1,
+        max_size=5,
+    )
+)
 def test_random_text_mutations_of_a_valid_mission(edits: list[tuple[int, int, str]]) -> None:
     text = VALID
     for position, cut, insert in edits:
-        text = text[:position] + insert + text[position + cut:]
+        text = text[:position] + insert + text[position + cut :]
     _check(text)
 
 

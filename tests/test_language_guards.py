@@ -64,16 +64,24 @@ def test_guard_that_still_holds_runs_again(tmp_path: Path) -> None:
 
 
 def test_failing_guard_fails_the_mission(tmp_path: Path) -> None:
-    r = Runner(compile_text(tmp_path, """
+    r = Runner(
+        compile_text(
+            tmp_path,
+            """
 mission: g
 guards: [{when: "battery < 0.2", do: {fail: dock_lost}}]
 root: {running: {}}
-"""), battery=0.1)
+""",
+        ),
+        battery=0.1,
+    )
     assert r.run() == Status.FAILURE
     assert r.ctx.blackboard["last_failure"]["reason"] == "guard_failed"
 
 
 def test_guard_condition_errors_are_validation_errors(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match="unknown name 'nope'"):
-        compile_text(tmp_path, "mission: g\nguards: [{when: 'nope > 1', do: {succeed: {}}}]\n"
-                               "root: {succeed: {}}\n")
+        compile_text(
+            tmp_path,
+            "mission: g\nguards: [{when: 'nope > 1', do: {succeed: {}}}]\nroot: {succeed: {}}\n",
+        )

@@ -30,9 +30,12 @@ def test_running_never_finishes_and_fail_sets_reason(tmp_path: Path) -> None:
 
 
 def test_log_renders_templates_with_params_and_blackboard(tmp_path: Path) -> None:
-    r = _runner(tmp_path, "  sequence:\n    - set: {obstacle: {id: 7}}\n"
-                          "    - log: 'obstacle {obstacle.id} at radius {radius}'\n",
-                params="params:\n  radius: {type: float, default: 1.5}\n")
+    r = _runner(
+        tmp_path,
+        "  sequence:\n    - set: {obstacle: {id: 7}}\n"
+        "    - log: 'obstacle {obstacle.id} at radius {radius}'\n",
+        params="params:\n  radius: {type: float, default: 1.5}\n",
+    )
     assert r.run() == Status.SUCCESS
     assert r.events("log")[0]["detail"]["message"] == "obstacle 7 at radius 1.5"
 
@@ -45,8 +48,12 @@ def test_set_writes_resolved_values(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("battery, expected", [(0.9, Status.SUCCESS), (0.1, Status.FAILURE)])
 def test_check_evaluates_expressions(tmp_path: Path, battery: float, expected: Status) -> None:
-    r = Runner(compile_text(tmp_path, "mission: c\nroot:\n  check: 'battery > 0.5 and "
-                                      "robot.battery == battery'\n"), battery=battery)
+    r = Runner(
+        compile_text(
+            tmp_path, "mission: c\nroot:\n  check: 'battery > 0.5 and robot.battery == battery'\n"
+        ),
+        battery=battery,
+    )
     assert r.run() == expected
 
 

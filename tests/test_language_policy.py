@@ -20,14 +20,19 @@ def _fakes():
 
 
 def _runner(tmp_path: Path, policy: str) -> Runner:
-    return Runner(compile_text(tmp_path, f"""
+    return Runner(
+        compile_text(
+            tmp_path,
+            f"""
 mission: p
 root:
   sequence:
     - fake_action: {{result: failure}}
       on_failure: {policy}
     - set: {{after: true}}
-"""))
+""",
+        )
+    )
 
 
 def test_retry_then_skip(tmp_path: Path) -> None:
@@ -43,9 +48,13 @@ def test_abort(tmp_path: Path) -> None:
     assert "after" not in r.ctx.blackboard
 
 
-@pytest.mark.parametrize("answer, expected, starts", [
-    ("skip", Status.SUCCESS, 1), ("abort", Status.FAILURE, 1),
-])
+@pytest.mark.parametrize(
+    "answer, expected, starts",
+    [
+        ("skip", Status.SUCCESS, 1),
+        ("abort", Status.FAILURE, 1),
+    ],
+)
 def test_ask_operator_answers(tmp_path: Path, answer: str, expected: Status, starts: int) -> None:
     r = _runner(tmp_path, "{then: ask_operator, question: 'skip it?', timeout: 60}")
     r.tick(3)

@@ -18,22 +18,28 @@ def _fakes():
 
 
 def _machine(tmp_path: Path, states: str, initial: str = "a"):
-    return compile_text(tmp_path, f"""
+    return compile_text(
+        tmp_path,
+        f"""
 mission: sm
 root:
   state_machine:
     initial: {initial}
     states:
 {states}
-""")
+""",
+    )
 
 
 def test_transitions_follow_outcomes_to_done(tmp_path: Path) -> None:
-    m = _machine(tmp_path, """
+    m = _machine(
+        tmp_path,
+        """
       a: {do: {fake_action: {result: failure}}, on: {success: c, failure: b}}
       b: {do: {fake_action: {}}, on: {success: c}}
       c: {do: {succeed: {}}, on: {success: done}}
-""")
+""",
+    )
     r = Runner(m)
     assert r.run() == Status.SUCCESS
     assert [e["detail"]["state"] for e in r.events("state_enter")] == ["a", "b", "c"]
@@ -45,27 +51,35 @@ def test_abort_is_failure_and_unmapped_failure_aborts(tmp_path: Path) -> None:
 
 
 def test_custom_outcome_written_by_set_picks_the_transition(tmp_path: Path) -> None:
-    m = _machine(tmp_path, """
+    m = _machine(
+        tmp_path,
+        """
       a: {do: {set: {outcome: blocked}}, on: {blocked: b, success: done}}
       b: {do: {set: {seen_b: true}}, on: {success: done}}
-""")
+""",
+    )
     r = Runner(m)
     assert r.run() == Status.SUCCESS
     assert r.ctx.blackboard["seen_b"] is True
 
 
 def test_one_transition_per_tick(tmp_path: Path) -> None:
-    m = _machine(tmp_path, """
+    m = _machine(
+        tmp_path,
+        """
       a: {do: {succeed: {}}, on: {success: b}}
       b: {do: {succeed: {}}, on: {success: done}}
-""")
+""",
+    )
     r = Runner(m)
     assert r.tick() == Status.RUNNING
     assert r.tick() == Status.SUCCESS
 
 
 def test_state_loops_rerun_the_state_node_afresh(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, """
+    m = compile_text(
+        tmp_path,
+        """
 mission: sm
 root:
   sequence:
@@ -75,7 +89,8 @@ root:
         states:
           a: {do: {fake_action: {}}, on: {success: b}}
           b: {do: {check: "go"}, on: {success: done, failure: a}}
-""")
+""",
+    )
     r = Runner(m)
     r.tick(8)  # set, then a, b, a, b, ... one state per tick
     assert r.ctx.blackboard["fake_action.starts"] >= 3
@@ -83,13 +98,19 @@ root:
     assert r.run() == Status.SUCCESS
 
 
-@pytest.mark.parametrize("states, initial, message", [
-    ("      a: {do: {succeed: {}}, on: {success: nowhere}}\n", "a", "unknown state 'nowhere'"),
-    ("      a: {do: {succeed: {}}, on: {success: done}}\n      b: {do: {succeed: {}}}\n", "a",
-     "state 'b' is unreachable"),
-    ("      a: {do: {succeed: {}}, on: {success: done}}\n", "zz", "initial state 'zz' is not"),
-    ("      a: {do: {succeed: {}}, on: {jammed: done}}\n", "a", "unknown outcome 'jammed'"),
-])
+@pytest.mark.parametrize(
+    "states, initial, message",
+    [
+        ("      a: {do: {succeed: {}}, on: {success: nowhere}}\n", "a", "unknown state 'nowhere'"),
+        (
+            "      a: {do: {succeed: {}}, on: {success: done}}\n      b: {do: {succeed: {}}}\n",
+            "a",
+            "state 'b' is unreachable",
+        ),
+        ("      a: {do: {succeed: {}}, on: {success: done}}\n", "zz", "initial state 'zz' is not"),
+        ("      a: {do: {succeed: {}}, on: {jammed: done}}\n", "a", "unknown outcome 'jammed'"),
+    ],
+)
 def test_bad_machines_are_validation_errors(
     tmp_path: Path, states: str, initial: str, message: str
 ) -> None:
@@ -99,5 +120,7 @@ def test_bad_machines_are_validation_errors(
 
 def test_missing_initial_is_reported(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match="needs 'initial'"):
-        compile_text(tmp_path, "mission: x\nroot:\n  state_machine:\n    states:\n"
-                               "      a: {do: {succeed: {}}}\n")
+        compile_text(
+            tmp_path,
+            "mission: x\nroot:\n  state_machine:\n    states:\n      a: {do: {succeed: {}}}\n",
+        )

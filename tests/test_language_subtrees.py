@@ -44,12 +44,18 @@ def test_subtree_params_shadow_mission_params_and_bind_blackboard_refs(tmp_path:
     assert r.ctx.blackboard["last"] == 2
 
 
-@pytest.mark.parametrize("change, message", [
-    ("with: {target: $obstacle}", "with: {target: $obstacle, colour: red}",
-     ), ("with: {target: $obstacle}", "with: {target: 3}"),
-    ("with: {target: $obstacle}", ""),
-    ("use: snap", "use: snip"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (
+            "with: {target: $obstacle}",
+            "with: {target: $obstacle, colour: red}",
+        ),
+        ("with: {target: $obstacle}", "with: {target: 3}"),
+        ("with: {target: $obstacle}", ""),
+        ("use: snap", "use: snip"),
+    ],
+)
 def test_bad_uses(tmp_path: Path, change: str, message: str) -> None:
     expected = {
         "with: {target: $obstacle, colour: red}": "has no parameter 'colour'",
@@ -63,8 +69,10 @@ def test_bad_uses(tmp_path: Path, change: str, message: str) -> None:
 
 def test_subtree_cycle_is_rejected(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match="subtree cycle: a -> b -> a"):
-        compile_text(tmp_path, "mission: c\nsubtrees:\n  a: {root: {use: b}}\n"
-                               "  b: {root: {use: a}}\nroot: {use: a}\n")
+        compile_text(
+            tmp_path,
+            "mission: c\nsubtrees:\n  a: {root: {use: b}}\n  b: {root: {use: a}}\nroot: {use: a}\n",
+        )
 
 
 def test_include_uses_the_other_files_root_with_params(tmp_path: Path) -> None:
@@ -72,10 +80,16 @@ def test_include_uses_the_other_files_root_with_params(tmp_path: Path) -> None:
     (tmp_path / "lib" / "part.yaml").write_text(
         "mission: part\nparams: {n: {type: int, default: 1}}\n"
         "subtrees:\n  hello: {root: {log: 'hello {n}'}}\n"
-        "root: {repeat: {times: $n, do: {fake_action: {}}}}\n")
-    r = Runner(compile_text(tmp_path, "mission: m\nroot:\n  sequence:\n"
-                                      "    - include: lib/part.yaml\n      with: {n: 3}\n"
-                                      "    - include: {file: lib/part.yaml, subtree: hello}\n"))
+        "root: {repeat: {times: $n, do: {fake_action: {}}}}\n"
+    )
+    r = Runner(
+        compile_text(
+            tmp_path,
+            "mission: m\nroot:\n  sequence:\n"
+            "    - include: lib/part.yaml\n      with: {n: 3}\n"
+            "    - include: {file: lib/part.yaml, subtree: hello}\n",
+        )
+    )
     assert r.run() == Status.SUCCESS
     assert r.ctx.blackboard["fake_action.starts"] == 3
     assert r.events("log")[0]["detail"]["message"] == "hello 1"

@@ -16,8 +16,9 @@ def _fakes():
 
 
 def test_takeover_pauses_and_release_resumes(tmp_path: Path) -> None:
-    m = compile_text(tmp_path, "mission: t\nteleop_override: true\nroot:\n"
-                               "  fake_route: {points: 3, ticks: 4}\n")
+    m = compile_text(
+        tmp_path, "mission: t\nteleop_override: true\nroot:\n  fake_route: {points: 3, ticks: 4}\n"
+    )
     assert m.mission.teleop_override is True
     r = Runner(m)
     r.tick(5)

@@ -54,8 +54,11 @@ class NavBackend(FakeBackend):
     def send_goal(self, action: str, goal: dict[str, Any]) -> tuple[str, str | None]:
         goal_id = f"{action}-{next(self._ids)}"
         with self.lock:
-            self.goals[goal_id] = {"pose": goal["pose"], "t0": self.time,
-                                   "status": protocol.EXECUTING}
+            self.goals[goal_id] = {
+                "pose": goal["pose"],
+                "t0": self.time,
+                "status": protocol.EXECUTING,
+            }
         return goal_id, None
 
     def goal_status(self, goal_id: str) -> dict[str, Any]:
@@ -84,8 +87,9 @@ class Plane:
         self.session = open_session(listen=[endpoint])
         self.control = ControlServer(self.session, ROBOT)
         self.context = MissionContext(backend, tmp)
-        self.executive = Executive(compile_mission(path), backend, self.context, 0.1,
-                                   control=self.control)
+        self.executive = Executive(
+            compile_mission(path), backend, self.context, 0.1, control=self.control
+        )
         self.executive.setup()
         self.tool = open_session(connect=[endpoint])
         self.received: list[dict[str, Any]] = []

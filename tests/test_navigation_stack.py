@@ -23,8 +23,16 @@ from sim_backend.navigation import Navigator, NavParams, NavStep
 from sim_backend.planner import check_goal, path_length, plan
 
 VG12 = Path(__file__).resolve().parents[1] / "worlds" / "vg12" / "map.yaml"
-ROUTE = [(1.0, -2.3), (2.75, -0.8), (0.0, 0.0), (3.5, 0.25), (4.0, -2.35), (4.8, -1.0),
-         (-0.5, 2.4), (0.0, 0.0)]
+ROUTE = [
+    (1.0, -2.3),
+    (2.75, -0.8),
+    (0.0, 0.0),
+    (3.5, 0.25),
+    (4.0, -2.35),
+    (4.8, -1.0),
+    (-0.5, 2.4),
+    (0.0, 0.0),
+]
 DT = 0.05
 SCAN_EVERY = 4  # 5 Hz LiDAR at 20 Hz control
 
@@ -51,8 +59,11 @@ def with_box(grid_map: GridMap, centre: tuple[float, float], size: tuple[float, 
 
 
 def cast_scan(
-    world: GridMap, pose: tuple[float, float, float], rng: np.random.Generator | None = None,
-    noise: float = 0.0, range_max: float = 3.5,
+    world: GridMap,
+    pose: tuple[float, float, float],
+    rng: np.random.Generator | None = None,
+    noise: float = 0.0,
+    range_max: float = 3.5,
 ) -> tuple[np.ndarray, float, float, float]:
     """A 360-beam LiDAR scan of a grid world (every non-FREE cell solid); inf = no return."""
     s = np.arange(0.01, range_max, 0.01, dtype=np.float32)
@@ -91,9 +102,14 @@ def integrate(pose: Pose, cmd: tuple[float, float]) -> Pose:
 
 
 def drive(
-    nav: Navigator, truth: Costmap, pose: tuple[float, float, float], t: float = 0.0,
-    world: GridMap | None = None, rng: np.random.Generator | None = None,
-    t_max: float = 120.0, moves: bool = True,
+    nav: Navigator,
+    truth: Costmap,
+    pose: tuple[float, float, float],
+    t: float = 0.0,
+    world: GridMap | None = None,
+    rng: np.random.Generator | None = None,
+    t_max: float = 120.0,
+    moves: bool = True,
 ) -> Run:
     """Step an already started navigator until it ends; count true footprint collisions.
 
@@ -415,7 +431,8 @@ def test_recovery_actions(vg12: GridMap) -> None:
     back = drive(nav, truth, run.pose, run.t)
     assert back.final.status == "succeeded"
     assert math.hypot(back.pose[0] - run.pose[0], back.pose[1] - run.pose[1]) == pytest.approx(
-        0.2, abs=0.02)
+        0.2, abs=0.02
+    )
     assert back.pose[1] < run.pose[1]  # facing +y, so backing up goes to -y
     nav.recovery("wait", back.pose, back.t)
     wait = drive(nav, truth, back.pose, back.t)

@@ -28,7 +28,10 @@ pytestmark = pytest.mark.xdist_group("plugin_venv")
 def _run(python: Path | str, *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [str(python), "-m", "eva_missions.cli", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT_S,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
     )
 
 
@@ -41,7 +44,10 @@ def plugin_env(tmp_path_factory: pytest.TempPathFactory) -> Path:
     python = env / "bin" / "python"
     purelib = subprocess.run(
         [str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        capture_output=True, text=True, check=True, timeout=TIMEOUT_S,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=TIMEOUT_S,
     ).stdout.strip()
     ours = sysconfig.get_paths()["purelib"]
     # addsitedir (not a bare path line) so that the .pth files there (Eva's editable
@@ -49,11 +55,27 @@ def plugin_env(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (Path(purelib) / "eva_project.pth").write_text(f"import site; site.addsitedir({ours!r})\n")
     build = env / "build"
     install = subprocess.run(
-        [str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-         "--no-index", str(PLUGIN)],
-        capture_output=True, text=True, timeout=TIMEOUT_S, cwd=env,
-        env={"PATH": "/usr/bin:/bin", "HOME": str(env), "TMPDIR": str(env),
-             "PIP_CACHE_DIR": str(build)},
+        [
+            str(python),
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            str(PLUGIN),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        cwd=env,
+        env={
+            "PATH": "/usr/bin:/bin",
+            "HOME": str(env),
+            "TMPDIR": str(env),
+            "PIP_CACHE_DIR": str(build),
+        },
     )
     assert install.returncode == 0, install.stderr
     return python
@@ -105,10 +127,12 @@ def test_plugin_skill_and_node_run_in_a_mission(plugin_env: Path, tmp_path: Path
 
 def test_plugin_skill_fails_with_its_own_reason(plugin_env: Path, tmp_path: Path) -> None:
     dark = tmp_path / "dark.yaml"
-    dark.write_text(textwrap.dedent("""\
+    dark.write_text(
+        textwrap.dedent("""\
         mission: dark
         root: {check_lighting: {min_brightness: 254}}
-    """))
+    """)
+    )
     report = tmp_path / "report"
     result = _run(plugin_env, "run", str(dark), "--report", str(report), cwd=tmp_path)
     assert result.returncode == 1
@@ -121,10 +145,12 @@ def test_plugin_skill_fails_with_its_own_reason(plugin_env: Path, tmp_path: Path
 
 def _points(**groups: list[tuple[str, str]]):  # type: ignore[no-untyped-def]
     made = {
-        SKILL_GROUP: [importlib.metadata.EntryPoint(n, v, SKILL_GROUP)
-                      for n, v in groups.get("skills", [])],
-        NODE_GROUP: [importlib.metadata.EntryPoint(n, v, NODE_GROUP)
-                     for n, v in groups.get("nodes", [])],
+        SKILL_GROUP: [
+            importlib.metadata.EntryPoint(n, v, SKILL_GROUP) for n, v in groups.get("skills", [])
+        ],
+        NODE_GROUP: [
+            importlib.metadata.EntryPoint(n, v, NODE_GROUP) for n, v in groups.get("nodes", [])
+        ],
     }
     return lambda group: made[group]
 

@@ -22,22 +22,34 @@ WINDOW = (1400, 3000)
 def _chromium() -> str:
     path = shutil.which("chromium")
     if path is None:
-        pytest.fail("chromium is not installed: the report browser test needs it "
-                    "(apt-get install -y chromium)")
+        pytest.fail(
+            "chromium is not installed: the report browser test needs it "
+            "(apt-get install -y chromium)"
+        )
     return path
 
 
 def _browse(page: Path, profile: Path, *mode: str) -> subprocess.CompletedProcess[str]:
     """Headless Chromium on the page with every network path shut (the page is local)."""
     args = [
-        _chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-        "--no-first-run", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--host-resolver-rules=MAP * ~NOTFOUND",
-        f"--user-data-dir={profile}", f"--window-size={WINDOW[0]},{WINDOW[1]}", *mode,
+        _chromium(),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--host-resolver-rules=MAP * ~NOTFOUND",
+        f"--user-data-dir={profile}",
+        f"--window-size={WINDOW[0]},{WINDOW[1]}",
+        *mode,
         page.resolve().as_uri(),
     ]
-    return subprocess.run(args, capture_output=True, text=True, timeout=BROWSER_TIMEOUT_S,
-                          check=False)
+    return subprocess.run(
+        args, capture_output=True, text=True, timeout=BROWSER_TIMEOUT_S, check=False
+    )
 
 
 @pytest.fixture(scope="module")

@@ -55,8 +55,9 @@ def _gas(directory: Path) -> dict[str, Any]:
     xs, ys = np.meshgrid(np.arange(-1.4, 1.6, 0.1), np.arange(-0.4, 2.8, 0.4))
     xy = np.column_stack([xs.ravel(), ys.ravel()])
     d = np.hypot(xy[:, 0] - LEAK[0], xy[:, 1] - LEAK[1])
-    values = np.clip(np.where(d <= 2.0, 50.0 * (2.0 - d), 0.0) + rng.normal(0, 0.5, len(d)), 0,
-                     None)
+    values = np.clip(
+        np.where(d <= 2.0, 50.0 * (2.0 - d), 0.0) + rng.normal(0, 0.5, len(d)), 0, None
+    )
     dmv = KernelDMV((-1.7, 5.55, -2.85, 3.0), GasMapParams(kernel_width=0.3))
     dmv.add_many(xy, values)
     gas_map = dmv.compute()
@@ -65,24 +66,40 @@ def _gas(directory: Path) -> dict[str, Any]:
     record["heatmap"] = "heatmap_data.npy"
     return {
         "map": record,
-        "readings": [[float(x), float(y), float(v)] for (x, y), v in zip(xy, values,
-                                                                          strict=True)],
+        "readings": [[float(x), float(y), float(v)] for (x, y), v in zip(xy, values, strict=True)],
         "ir_leak": {"x": -1.3, "y": 1.25, "cov": [[0.02, 0.005], [0.005, 0.01]], "n": 2},
         "detectors": [{"id": "gd-1", "position": [0.15, 0.84], "level": 17.4}],
     }
 
 
 def _events() -> list[dict[str, Any]]:
-    events = [{"t": 0.0, "type": "mission_start", "node": "mission", "detail": {}},
-              {"t": 0.1, "type": "skill_start", "node": "route", "detail": {"n": 3}}]
-    events += [{"t": 1.0 + i, "type": "status", "node": "route",
-                "detail": {"checkpoint": i % 3, "pose": [0.1 * i, 0.0]}} for i in range(20)]
+    events = [
+        {"t": 0.0, "type": "mission_start", "node": "mission", "detail": {}},
+        {"t": 0.1, "type": "skill_start", "node": "route", "detail": {"n": 3}},
+    ]
+    events += [
+        {
+            "t": 1.0 + i,
+            "type": "status",
+            "node": "route",
+            "detail": {"checkpoint": i % 3, "pose": [0.1 * i, 0.0]},
+        }
+        for i in range(20)
+    ]
     events += [
         {"t": 21.0, "type": "alarm", "node": "gas", "detail": {"detector": "gd-1"}},
-        {"t": 30.5, "type": "skill_failure", "node": "route",
-         "detail": {"reason": "checkpoint (4.00, -2.35) blocked by obs-2"}},
-        {"t": 30.6, "type": "skill_end", "node": "route",
-         "detail": {"outcome": "FAILURE", "reason": "1 checkpoint skipped"}},
+        {
+            "t": 30.5,
+            "type": "skill_failure",
+            "node": "route",
+            "detail": {"reason": "checkpoint (4.00, -2.35) blocked by obs-2"},
+        },
+        {
+            "t": 30.6,
+            "type": "skill_end",
+            "node": "route",
+            "detail": {"outcome": "FAILURE", "reason": "1 checkpoint skipped"},
+        },
         {"t": 31.0, "type": "mission_end", "node": "mission", "detail": {"status": "FAILURE"}},
     ]
     return events
@@ -100,24 +117,52 @@ def synthetic_report(directory: Path) -> dict[str, Any]:
         h = size / 2
         outline = [[ox - h, oy - h], [ox + h, oy - h], [ox + h, oy + h], [ox - h, oy + h]]
         _photo(directory / "photos" / f"{ident}.png", (40 * i, 60, 200))
-        obstacles.append({"id": ident, "x": ox, "y": oy, "size": size, "outline": outline,
-                          "photo": f"photos/{ident}.png", "scans": 12 + i, "confidence": 0.9})
+        obstacles.append(
+            {
+                "id": ident,
+                "x": ox,
+                "y": oy,
+                "size": size,
+                "outline": outline,
+                "photo": f"photos/{ident}.png",
+                "scans": 12 + i,
+                "confidence": 0.9,
+            }
+        )
     return {
-        "version": 1, "mission": f"inspect {INJECTED}", "status": "FAILURE",
-        "reason": "route: 1 checkpoint skipped", "sim_time_s": 31.0, "wall_time_s": 4.2,
+        "version": 1,
+        "mission": f"inspect {INJECTED}",
+        "status": "FAILURE",
+        "reason": "route: 1 checkpoint skipped",
+        "sim_time_s": 31.0,
+        "wall_time_s": 4.2,
         "distance_m": round(math.hypot(0.5, 1.0) + math.hypot(2.25, 0.2), 3),
         "final_pose": [2.75, -0.8, yaw],
         "path": [[float(a), float(b), float(c), yaw] for a, b, c in zip(t, x, y, strict=True)],
-        "world": {"world": "vg12", "map": str(VG12_MAP), "start": [0.0, 0.0, 0.0],
-                  "dock": [-0.5, 2.4, 0.0],
-                  "gas_detectors": [{"id": "gd-1", "position": [0.15, 0.84]}]},
+        "world": {
+            "world": "vg12",
+            "map": str(VG12_MAP),
+            "start": [0.0, 0.0, 0.0],
+            "dock": [-0.5, 2.4, 0.0],
+            "gas_detectors": [{"id": "gd-1", "position": [0.15, 0.84]}],
+        },
         "events": _events(),
         "obstacles": obstacles,
-        "checkpoints": {"visited": [[1.0, -2.3], [2.75, -0.8]],
-                        "skipped": [{"point": [4.0, -2.35], "reason": "blocked by obs-2"}]},
+        "checkpoints": {
+            "visited": [[1.0, -2.3], [2.75, -0.8]],
+            "skipped": [{"point": [4.0, -2.35], "reason": "blocked by obs-2"}],
+        },
         "gas": _gas(directory),
-        "alarms": [{"detector": "gd-1", "raised_at": 21.0, "level": 17.9,
-                    "outcome": "dismissed", "measured_level": 16.8, "response_time_s": 24.5}],
+        "alarms": [
+            {
+                "detector": "gd-1",
+                "raised_at": 21.0,
+                "level": 17.9,
+                "outcome": "dismissed",
+                "measured_level": 16.8,
+                "response_time_s": 24.5,
+            }
+        ],
     }
 
 
@@ -300,18 +345,36 @@ def test_hostile_text_is_escaped_everywhere(tmp_path: Path) -> None:
     report["obstacles"].append({"id": "x", "x": 1.0, "y": 1.0, "photo": hostile})
     report["logs"] = [{"t": 1.0, "level": hostile, "node": hostile, "message": hostile}]
     report["photos"] = [{"photo": hostile, "target": [1.0, 1.0], "t": 2.0, "node": hostile}]
-    report["gas_readings"] = [{"t": 3.0, "node": hostile, "at": [1.0, 1.0], "mean": 1.0,
-                               "std": 0.1, "n": hostile, "threshold": 2.0, "unit": hostile}]
+    report["gas_readings"] = [
+        {
+            "t": 3.0,
+            "node": hostile,
+            "at": [1.0, 1.0],
+            "mean": 1.0,
+            "std": 0.1,
+            "n": hostile,
+            "threshold": 2.0,
+            "unit": hostile,
+        }
+    ]
     report["alarms"].append({"detector": hostile, "outcome": hostile})
     report["checkpoints"]["skipped"].append({"point": [1.0, 1.0], "reason": hostile})
     report["handled"] = {hostile: 1}
     report["gas"]["map"]["source"]["method"] = hostile
     report["gas"]["detectors"].append({"id": hostile, "position": [0.0, 0.0], "level": 1.0})
     report["events"] += [
-        {"t": 5.0, "type": "operator_question", "node": hostile,
-         "detail": {"qid": "q1", "question": hostile, "options": [hostile]}},
-        {"t": 6.0, "type": "operator_answer", "node": None,
-         "detail": {"qid": "q1", "text": hostile}},
+        {
+            "t": 5.0,
+            "type": "operator_question",
+            "node": hostile,
+            "detail": {"qid": "q1", "question": hostile, "options": [hostile]},
+        },
+        {
+            "t": 6.0,
+            "type": "operator_answer",
+            "node": None,
+            "detail": {"qid": "q1", "text": hostile},
+        },
         {"t": 7.0, "type": hostile, "node": "n", "detail": {hostile: hostile}},
     ]
     text = write_html_report(tmp_path, report).read_text()
@@ -330,7 +393,8 @@ def test_hostile_text_is_escaped_everywhere(tmp_path: Path) -> None:
     ids = [a["data-id"] for _, a in parse_html(text).with_class("obstacle")]
     assert hostile in ids  # an attribute value, decoded back to the same string
     assert [a["class"] for _, a in parse_html(text).with_class("log")] == [
-        "log script-alert-x-script-img-src-x-onerror-alert-1-q-a"]
+        "log script-alert-x-script-img-src-x-onerror-alert-1-q-a"
+    ]
 
 
 def test_photo_outside_directory_is_not_embedded(tmp_path: Path) -> None:
@@ -344,11 +408,17 @@ def test_photo_outside_directory_is_not_embedded(tmp_path: Path) -> None:
 
 
 def test_malformed_report_still_renders(tmp_path: Path) -> None:
-    report = {"mission": 5, "status": None, "path": [[0, "a", 1], "x", [1, 2, 3, 4]],
-              "world": ["not", "a", "dict"], "obstacles": [{"id": "a"}, 3, {"x": 1, "y": "2"},
-                                                          {"id": "b", "x": 1.0, "y": 1.0}],
-              "checkpoints": {"skipped": [{"point": None}]}, "events": [None, {"t": "z"}],
-              "gas": {"map": {"heatmap": "../../etc/passwd"}}, "alarms": "none"}
+    report = {
+        "mission": 5,
+        "status": None,
+        "path": [[0, "a", 1], "x", [1, 2, 3, 4]],
+        "world": ["not", "a", "dict"],
+        "obstacles": [{"id": "a"}, 3, {"x": 1, "y": "2"}, {"id": "b", "x": 1.0, "y": 1.0}],
+        "checkpoints": {"skipped": [{"point": None}]},
+        "events": [None, {"t": "z"}],
+        "gas": {"map": {"heatmap": "../../etc/passwd"}},
+        "alarms": "none",
+    }
     page = write_html_report(tmp_path, report)
     doc = parse_html(page.read_text())
     assert len(doc.with_class("obstacle")) == 4

@@ -43,13 +43,16 @@ CORPUS = ROOT / "tests" / "corpus"
 SCHEMA = mission_schema()
 VALIDATOR = jsonschema.Draft202012Validator(SCHEMA)
 NODE_VALIDATOR = jsonschema.Draft202012Validator(  # one node, as the mission's nodes are
-    {key: SCHEMA[key] for key in ("$schema", "$defs")} | {"$ref": "#/$defs/node"})
+    {key: SCHEMA[key] for key in ("$schema", "$defs")} | {"$ref": "#/$defs/node"}
+)
 
 
 def problems(document: Any, validator: jsonschema.Draft202012Validator = VALIDATOR) -> list[str]:
     """The schema's complaints about ``document``, as ``path: message`` lines."""
-    return [f"{'/'.join(map(str, e.absolute_path)) or '(top)'}: {e.message[:200]}"
-            for e in validator.iter_errors(document)]
+    return [
+        f"{'/'.join(map(str, e.absolute_path)) or '(top)'}: {e.message[:200]}"
+        for e in validator.iter_errors(document)
+    ]
 
 
 def _rel(path: Path) -> str:
@@ -80,6 +83,7 @@ def test_the_mistakes_example_is_rejected() -> None:
 
 
 # --------------------------------------------------------------------------- docs
+
 
 def _doc_blocks() -> list[tuple[str, str]]:
     """(``FILE:LINE``, text) of every ```yaml block in the README and docs/*.md."""
@@ -119,8 +123,7 @@ def test_doc_examples_are_found() -> None:
     assert {"README.md", "docs/missions.md"} <= places
     # a block left out is no part of a mission (no mission-file key at its top)
     others = [d for _, d in DOC_BLOCKS if _classify(d) == "other"]
-    assert others and not any(isinstance(d, dict) and set(d) & set(MISSION_KEYS)
-                              for d in others)
+    assert others and not any(isinstance(d, dict) and set(d) & set(MISSION_KEYS) for d in others)
 
 
 @pytest.mark.parametrize(("where", "data"), DOC_MISSIONS, ids=[w for w, _ in DOC_MISSIONS])
@@ -174,24 +177,40 @@ REJECTED = {
     "hostile/validate/diagnostics_flood.yaml": "3000 unknown node types",
     "hostile/validate/lib/silence_guard.yaml": "set writes the reserved name comms_age",
     "hostile/validate/reserved_names.yaml": "a parameter, a set, a for_each and an output "
-                                            "named after reserved names",
+    "named after reserved names",
     "hostile/validate/shared_checks.yaml": "not_a_node is no node type",
     "hostile/validate/terminal_escape.yaml": "a node type made of escape sequences",
 }
 
 # Broken files the YAML loader refuses before there is a document to check.
 REFUSED_BY_LOADER = {
-    "bad/alias_bomb.yaml", "bad/binary_garbage.yaml", "bad/deep_nesting.yaml",
-    "bad/duplicate_keys.yaml", "bad/empty.yaml", "bad/merge_key.yaml", "bad/tabs.yaml",
-    "bad/tag.yaml", "bad/two_documents.yaml", "bad/yaml_syntax.yaml",
+    "bad/alias_bomb.yaml",
+    "bad/binary_garbage.yaml",
+    "bad/deep_nesting.yaml",
+    "bad/duplicate_keys.yaml",
+    "bad/empty.yaml",
+    "bad/merge_key.yaml",
+    "bad/tabs.yaml",
+    "bad/tag.yaml",
+    "bad/two_documents.yaml",
+    "bad/yaml_syntax.yaml",
 }
 
 # Broken files whose fault the schema cannot see: it must accept them (they are
 # well-formed; the compiler rejects them).
 BEYOND_THE_SCHEMA = {
-    **{f"bad/{name}.yaml": "the expression itself" for name in (
-        "expr_call", "expr_dunder", "expr_eval", "expr_lambda", "expr_syntax",
-        "expr_unknown_name", "guard_bad_expr")},
+    **{
+        f"bad/{name}.yaml": "the expression itself"
+        for name in (
+            "expr_call",
+            "expr_dunder",
+            "expr_eval",
+            "expr_lambda",
+            "expr_syntax",
+            "expr_unknown_name",
+            "guard_bad_expr",
+        )
+    },
     "bad/include_cycle.yaml": "what the included file holds",
     "bad/include_missing.yaml": "whether the included file exists",
     "bad/param_default_range.yaml": "a default against its own min",
@@ -204,8 +223,10 @@ BEYOND_THE_SCHEMA = {
     "bad/timeout_ref.yaml": "whether $later is a parameter (it is a variable)",
     "bad/undefined_ref.yaml": "whether $nowhere is defined",
     "bad/unknown_subtree.yaml": "use against the names of the subtrees",
-    **{f"hostile/include_fanout/inc{i:02d}.yaml": "the include expansions budget"
-       for i in range(16)},
+    **{
+        f"hostile/include_fanout/inc{i:02d}.yaml": "the include expansions budget"
+        for i in range(16)
+    },
     "hostile/validate/include_absolute.yaml": "where an included file is",
     "hostile/validate/include_dotdot.yaml": "where an included file is",
     "hostile/validate/include_missing_outside.yaml": "where an included file is",
@@ -289,8 +310,11 @@ AGREEMENT = [
     ("root: {for_each: {items: $items, as: i, do: {log: '{i}'}}}", True),
     ("root: {for_each: {items: [$n, 3], as: i, do: {succeed: {}}}}", True),
     ("root: {sequence: [{set: {k: 0}}, {set: {k: {expr: 'k + n'}, d: {a: [$n, $k]}}}]}", True),
-    ("subtrees: {t: {params: {p: {type: int}}, root: {wait: $p}}}\n"
-     "root: {use: t, with: {p: $n}}", True),
+    (
+        "subtrees: {t: {params: {p: {type: int}}, root: {wait: $p}}}\n"
+        "root: {use: t, with: {p: $n}}",
+        True,
+    ),
     ("subtrees: {t: {root: {succeed: {}}}}", True),  # a library: subtrees, no root
     ("root: {log: '{{literal}} {n + 1} {len(\"}\")}'}", True),
     ("root: {log: {message: 'n is {n}', level: warn}}", True),
@@ -299,8 +323,11 @@ AGREEMENT = [
     ("root: {parallel: {policy: {n: 1}, children: [{succeed: {}}, {running: {}}]}}", True),
     ("root: {invert: {do: {succeed: {}}}}", True),
     ("root: {fail: 3}", True),
-    ("root: {state_machine: {initial: a, states: {a: {do: {succeed: {}}, on: {success: "
-     "done}}}}}", True),
+    (
+        "root: {state_machine: {initial: a, states: {a: {do: {succeed: {}}, on: {success: "
+        "done}}}}}",
+        True,
+    ),
     # misspelt keys where the language has a closed set
     ("root: {retry: {times: 2, do: {succeed: {}}, tiems: 3}}", False),
     ("root: {log: {message: hi, levle: warn}}", False),
@@ -328,8 +355,11 @@ AGREEMENT = [
     ("root: {use: two words}", False),
     ("root: {follow_route: {waypoints: []}}", False),
     ("root: {photograph: {target: {x: 1}}}", False),
-    ("subtrees: {t: {params: {p: {type: int, default: many}}, root: {succeed: {}}}}\n"
-     "root: {use: t}", False),
+    (
+        "subtrees: {t: {params: {p: {type: int, default: many}}, root: {succeed: {}}}}\n"
+        "root: {use: t}",
+        False,
+    ),
     ("root: {succeed: [1]}", False),
     ("root: {navigate: }", False),  # no body: no goal
     ("root: {return_to_dock: }", True),
@@ -352,11 +382,15 @@ def test_schema_agrees_with_the_compiler(body: str, valid: bool) -> None:
 
 # --------------------------------------------------------------------------- the schema itself
 
+
 def test_node_types_are_the_compilers() -> None:
     """The schema has a body for exactly the language's own node types (those Eva's
     builders build; a plugin may add more)."""
-    own = {kind for kind, builder in default_registry().nodes.items()
-           if builder.__module__.startswith("eva_missions.")}
+    own = {
+        kind
+        for kind, builder in default_registry().nodes.items()
+        if builder.__module__.startswith("eva_missions.")
+    }
     assert own == set(LANGUAGE_NODES)
     assert own <= set(registered()[1])
 
@@ -368,7 +402,8 @@ def test_a_plugins_node_type_takes_any_body_and_its_skill_is_described() -> None
     lux = Arg("lux", "float", REQUIRED, "light level", "lx", 0.0, 1e5)
     registry = registry.with_skills(
         [Manifest("check_lighting", "measure light", (lux,), factory=lambda n, a: None)],
-        "plugin 1.0")
+        "plugin 1.0",
+    )
     validator = jsonschema.Draft202012Validator(mission_schema(registry))
 
     def check(root: Any) -> list[str]:

@@ -83,8 +83,17 @@ def _mission(path: Path, target: tuple[float, float]) -> Path:
 def test_hidden_obstacle_is_photographed_from_a_pose_that_sees_it(tmp_path: Path) -> None:
     world = write_world(tmp_path / "world", WORLD)
     report_dir = tmp_path / "r"
-    result = eva("run", str(_mission(tmp_path / "m.yaml", BOX)), "--world", str(world),
-                 "--report", str(report_dir), "--seed", "1", timeout=60)
+    result = eva(
+        "run",
+        str(_mission(tmp_path / "m.yaml", BOX)),
+        "--world",
+        str(world),
+        "--report",
+        str(report_dir),
+        "--seed",
+        "1",
+        timeout=60,
+    )
     assert result.returncode == 0, result.stderr
     report = read_json(report_dir / "report.json")
     assert report["status"] == "SUCCESS"
@@ -101,8 +110,15 @@ def test_hidden_obstacle_is_photographed_from_a_pose_that_sees_it(tmp_path: Path
 
 def test_target_that_no_candidate_sees_fails_with_no_view(tmp_path: Path) -> None:
     world = write_world(tmp_path / "world", WORLD)
-    result = eva("run", str(_mission(tmp_path / "m.yaml", BEHIND_WEST_WALL)), "--world",
-                 str(world), "--report", str(tmp_path / "r"), timeout=60)
+    result = eva(
+        "run",
+        str(_mission(tmp_path / "m.yaml", BEHIND_WEST_WALL)),
+        "--world",
+        str(world),
+        "--report",
+        str(tmp_path / "r"),
+        timeout=60,
+    )
     assert result.returncode == 1, result.stderr
     report = read_json(tmp_path / "r" / "report.json")
     assert report["reason"] == "no_view"

@@ -63,26 +63,36 @@ root:
     - set: {secret: 42}
     - use: peek
 """
-    with pytest.raises(MissionError, match="name 'secret' in expression is not visible in "
-                                           "subtree 'peek'"):
+    with pytest.raises(
+        MissionError, match="name 'secret' in expression is not visible in subtree 'peek'"
+    ):
         compile_text(tmp_path, text)
 
 
 def test_the_caller_cannot_read_an_undeclared_subtree_variable(tmp_path: Path) -> None:
-    text = MEASURE.replace("    outputs: [result]\n", "").replace(
-        "      outputs: {result: first}\n", "").replace(
-        "      outputs: {result: second}\n", "") + "    - log: '{result}'\n"
-    with pytest.raises(MissionError, match="'result' is written only inside subtree "
-                                           "'measure'.*declare it in the subtree's outputs"):
+    text = (
+        MEASURE.replace("    outputs: [result]\n", "")
+        .replace("      outputs: {result: first}\n", "")
+        .replace("      outputs: {result: second}\n", "")
+        + "    - log: '{result}'\n"
+    )
+    with pytest.raises(
+        MissionError,
+        match="'result' is written only inside subtree "
+        "'measure'.*declare it in the subtree's outputs",
+    ):
         compile_text(tmp_path, text)
 
 
-@pytest.mark.parametrize("change, message", [
-    ("outputs: [result]", "outputs: [result, missing]"),
-    ("outputs: {result: first}", "outputs: {nothing: first}"),
-    ("outputs: [result]", "outputs: [robot]"),
-    ("outputs: [result]", "outputs: result"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ("outputs: [result]", "outputs: [result, missing]"),
+        ("outputs: {result: first}", "outputs: {nothing: first}"),
+        ("outputs: [result]", "outputs: [robot]"),
+        ("outputs: [result]", "outputs: result"),
+    ],
+)
 def test_bad_outputs(tmp_path: Path, change: str, message: str) -> None:
     expected = {
         "outputs: [result, missing]": "declares output 'missing' but never writes it",

@@ -128,8 +128,10 @@ def build_state_machine(compiler: Compiler, body: Node, kind: str, name: str) ->
     compiler._check_keys(body, ("initial", "states"), "'state_machine'")
     states_node = body.get("states")
     if not isinstance(states_node, MapNode) or len(states_node) == 0:
-        compiler.error(states_node or body, "'state_machine' needs 'states': a mapping of "
-                                            "name: {do: NODE, on: {outcome: state}}")
+        compiler.error(
+            states_node or body,
+            "'state_machine' needs 'states': a mapping of name: {do: NODE, on: {outcome: state}}",
+        )
         return None
     names = states_node.keys()
     initial_node = body.get("initial")
@@ -137,8 +139,11 @@ def build_state_machine(compiler: Compiler, body: Node, kind: str, name: str) ->
     if initial_node is None:
         compiler.error(body, "'state_machine' needs 'initial' (the first state)")
     elif not isinstance(initial_node, ScalarNode) or initial_node.value not in names:
-        compiler.error(initial_node, f"initial state {initial_node.to_python()!r} is not a state "
-                                     f"(states: {', '.join(names)})")
+        compiler.error(
+            initial_node,
+            f"initial state {initial_node.to_python()!r} is not a state "
+            f"(states: {', '.join(names)})",
+        )
     else:
         initial = str(initial_node.value)
     built: dict[str, Behaviour] = {}
@@ -146,8 +151,10 @@ def build_state_machine(compiler: Compiler, body: Node, kind: str, name: str) ->
     ok = initial is not None
     for state, state_node in states_node.items():
         if state in (DONE, ABORT) or not NAME_PATTERN.match(state):
-            compiler.error(states_node.key_node(state),
-                           f"state name '{state}' must be an identifier other than done/abort")
+            compiler.error(
+                states_node.key_node(state),
+                f"state name '{state}' must be an identifier other than done/abort",
+            )
             ok = False
         child, on = _state(compiler, state, state_node, names)
         if on is not None:  # its transitions count for reachability even if its node failed
@@ -184,18 +191,23 @@ def _state(
         compiler.error(on_node, f"'on' of state '{state}' must map outcomes to states")
         return child, None
     targets = [*names, DONE, ABORT]
-    for outcome, target in (on_node.items() if on_node is not None else []):
+    for outcome, target in on_node.items() if on_node is not None else []:
         assert on_node is not None  # there are items
         key = on_node.key_node(outcome)
-        if outcome not in ("success", "failure") and "*" not in written \
-                and outcome not in written:
-            compiler.error(key, f"unknown outcome '{outcome}' in state '{state}': its node never "
-                                f"sets it (outcomes: success, failure"
-                                f"{''.join(', ' + w for w in sorted(written))})")
+        if outcome not in ("success", "failure") and "*" not in written and outcome not in written:
+            compiler.error(
+                key,
+                f"unknown outcome '{outcome}' in state '{state}': its node never "
+                f"sets it (outcomes: success, failure"
+                f"{''.join(', ' + w for w in sorted(written))})",
+            )
             continue
         if not isinstance(target, ScalarNode) or target.value not in targets:
-            compiler.error(target, f"unknown state {target.to_python()!r} in 'on' of state "
-                                   f"'{state}' (states: {', '.join(targets)})")
+            compiler.error(
+                target,
+                f"unknown state {target.to_python()!r} in 'on' of state "
+                f"'{state}' (states: {', '.join(targets)})",
+            )
             continue
         on[outcome] = str(target.value)
     return child, on
@@ -213,8 +225,10 @@ def _check_reachable(
                 queue.append(target)
     for state in states.keys():
         if state not in seen:
-            compiler.error(states.key_node(state),
-                           f"state '{state}' is unreachable from initial state '{initial}'")
+            compiler.error(
+                states.key_node(state),
+                f"state '{state}' is unreachable from initial state '{initial}'",
+            )
 
 
 # --------------------------------------------------------------------------- decorators
@@ -269,15 +283,25 @@ def build_simple_decorator(
     child = _decorated(compiler, body)
     if child is None:
         return None
-    make = {"invert": decorators.invert, "force_success": decorators.force_success,
-            "force_failure": decorators.force_failure}[kind]
+    make = {
+        "invert": decorators.invert,
+        "force_success": decorators.force_success,
+        "force_failure": decorators.force_failure,
+    }[kind]
     return make(name, child)
 
 
 def build_once(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
     if isinstance(body, MapNode) and "do" in body:
-        spec = (Arg("until", "enum", "completion", "completion | success",
-                    choices=("completion", "success")),)
+        spec = (
+            Arg(
+                "until",
+                "enum",
+                "completion",
+                "completion | success",
+                choices=("completion", "success"),
+            ),
+        )
         values, child_node = literal_fields(compiler, body, kind, spec)
         child = compiler.build(child_node) if child_node is not None else None
         if values is None or child is None:
@@ -340,8 +364,11 @@ def build_wait(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviou
         value = compiler.value(body)
         if contains_placeholder(value):
             return leaves.Wait(name, 0.0)
-        problem = "'seconds' must be a literal or a parameter" if contains_ref(value) \
+        problem = (
+            "'seconds' must be a literal or a parameter"
+            if contains_ref(value)
             else check_value(arg, value)
+        )
         if problem:
             compiler.error(body, f"'wait': {problem}")
             return None
@@ -445,15 +472,21 @@ def _labelled(built: Behaviour | None, origin: str) -> Behaviour | None:
 
 
 def _build_subtree(
-    compiler: Compiler, unit: Any, name: str, subtree: MapNode, with_node: Node | None,
-    where: Node, outputs_node: Node | None = None,
+    compiler: Compiler,
+    unit: Any,
+    name: str,
+    subtree: MapNode,
+    with_node: Node | None,
+    where: Node,
+    outputs_node: Node | None = None,
 ) -> Behaviour | None:
     """A used subtree: its root built with its parameters, inside its own blackboard
     scope (``eva_missions.nodes.scope``); its declared outputs written to the caller."""
     key = (unit.resolved, name)
     if key in compiler.subtree_stack:
-        chain = " -> ".join(n for _, n in [*compiler.subtree_stack[
-            compiler.subtree_stack.index(key):], key])
+        chain = " -> ".join(
+            n for _, n in [*compiler.subtree_stack[compiler.subtree_stack.index(key) :], key]
+        )
         compiler.error(where, f"subtree cycle: {chain}")
         return None
     compiler.used_subtrees.add(key)
@@ -475,8 +508,9 @@ def _build_subtree(
         compiler.define(remap[output])
     if built is None:
         return None
-    imports = frozenset().union(*(_ref_names(v) for v in params.values()
-                                  if compiler.has_ref(v)))  # memoised: big literals once
+    imports = frozenset().union(
+        *(_ref_names(v) for v in params.values() if compiler.has_ref(v))
+    )  # memoised: big literals once
     return SubtreeScope(compiler.unique_name(name), built, remap, imports)
 
 
@@ -489,15 +523,19 @@ def _output_map(
     if node is None:
         return remap
     if not isinstance(node, MapNode):
-        compiler.error(node, "'outputs' of a 'use' must map the subtree's outputs to "
-                             "variables, e.g. {photo: first_photo}")
+        compiler.error(
+            node,
+            "'outputs' of a 'use' must map the subtree's outputs to "
+            "variables, e.g. {photo: first_photo}",
+        )
         return remap
     for key, value in node.items():
         target = value.value if isinstance(value, ScalarNode) else None
         if key not in declared:
             known = ", ".join(declared) or "none"
-            compiler.error(node.key_node(key), f"subtree '{name}' has no output '{key}' "
-                                               f"(outputs: {known})")
+            compiler.error(
+                node.key_node(key), f"subtree '{name}' has no output '{key}' (outputs: {known})"
+            )
         elif not isinstance(target, str) or not NAME_PATTERN.match(target):
             compiler.error(value, f"output '{key}' must go to a variable name")
         elif compiler.writable(value, target, "output"):
@@ -527,8 +565,11 @@ def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behav
         sub = body.get("subtree")
         if sub is not None:
             subtree_name = str(sub.to_python())
-    if not isinstance(file_node, ScalarNode) or not isinstance(file_node.value, str) \
-            or not file_node.value:
+    if (
+        not isinstance(file_node, ScalarNode)
+        or not isinstance(file_node.value, str)
+        or not file_node.value
+    ):
         compiler.error(file_node or body, "'include' needs a relative file path")
         return None
     unit = compiler.unit
@@ -539,12 +580,15 @@ def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behav
     if path is None:
         return None
     if path in compiler.include_stack:
-        chain = [*compiler.include_stack[compiler.include_stack.index(path):], path]
+        chain = [*compiler.include_stack[compiler.include_stack.index(path) :], path]
         compiler.error(file_node, "include cycle: " + " -> ".join(p.name for p in chain))
         return None
     if len(compiler.include_stack) >= MAX_INCLUDE_DEPTH:
-        compiler.error(file_node, f"includes nested too deeply (more than {MAX_INCLUDE_DEPTH} "
-                                  "files; budget MAX_INCLUDE_DEPTH)")
+        compiler.error(
+            file_node,
+            f"includes nested too deeply (more than {MAX_INCLUDE_DEPTH} "
+            "files; budget MAX_INCLUDE_DEPTH)",
+        )
         return None
     compiler.open_include(Site(file_node.file, file_node.line, file_node.col))
     try:
@@ -559,8 +603,9 @@ def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behav
     compiler.include_stack.append(path)
     compiler.open_include(Site(file_node.file, file_node.line, file_node.col))
     try:
-        built = _build_included(compiler, doc, Path(path), subtree_name, with_node, body,
-                                outputs_node)
+        built = _build_included(
+            compiler, doc, Path(path), subtree_name, with_node, body, outputs_node
+        )
     finally:
         compiler.close_include()
         compiler.include_stack.pop()
@@ -609,14 +654,19 @@ def _load_included(compiler: Compiler, path: Path, file_node: ScalarNode) -> Nod
         return None
     compiler.included[path] = None
     if len(compiler.included) >= MAX_INCLUDED_FILES:
-        compiler.error(file_node, f"too many included files: more than {MAX_INCLUDED_FILES} "
-                                  "(budget MAX_INCLUDED_FILES)")
+        compiler.error(
+            file_node,
+            f"too many included files: more than {MAX_INCLUDED_FILES} (budget MAX_INCLUDED_FILES)",
+        )
         return None
     try:
         size = path.stat().st_size
         if compiler.included_bytes + size > MAX_INCLUDED_BYTES:
-            compiler.error(file_node, f"included files too large: more than "
-                                      f"{MAX_INCLUDED_BYTES} bytes (budget MAX_INCLUDED_BYTES)")
+            compiler.error(
+                file_node,
+                f"included files too large: more than "
+                f"{MAX_INCLUDED_BYTES} bytes (budget MAX_INCLUDED_BYTES)",
+            )
             return None
         doc = load_yaml(path)
     except MissionError as exc:
@@ -640,8 +690,11 @@ def _split_with(
         return None, with_node
     own = subtree.get("params")
     own_names = set(own.keys()) if isinstance(own, MapNode) else set()
-    to_file = [(k, v) for k, v in with_node.pairs
-               if str(k.value) in file_params and str(k.value) not in own_names]
+    to_file = [
+        (k, v)
+        for k, v in with_node.pairs
+        if str(k.value) in file_params and str(k.value) not in own_names
+    ]
     rest = [(k, v) for k, v in with_node.pairs if (k, v) not in to_file]
     file_node = MapNode(with_node.file, with_node.line, with_node.col, tuple(to_file))
     rest_node = MapNode(with_node.file, with_node.line, with_node.col, tuple(rest))
@@ -649,8 +702,13 @@ def _split_with(
 
 
 def _build_included(
-    compiler: Compiler, doc: MapNode, path: Path, subtree_name: str | None,
-    with_node: Node | None, where: Node, outputs_node: Node | None = None,
+    compiler: Compiler,
+    doc: MapNode,
+    path: Path,
+    subtree_name: str | None,
+    with_node: Node | None,
+    where: Node,
+    outputs_node: Node | None = None,
 ) -> Behaviour | None:
     # Only the included file's params, subtrees and root are used (its guards do not run).
     unit = compiler.load_unit(doc, path)
@@ -659,17 +717,22 @@ def _build_included(
         if subtree is None:
             unit.bound = compiler.bind_params(unit.params, None, where, what=f"'{path.name}'")
             known = ", ".join(unit.subtrees) or "none"
-            compiler.error(where, f"'{path.name}' has no subtree '{subtree_name}' "
-                                  f"(subtrees: {known})")
+            compiler.error(
+                where, f"'{path.name}' has no subtree '{subtree_name}' (subtrees: {known})"
+            )
             return None
         file_with, subtree_with = _split_with(with_node, unit.params, subtree)
         unit.bound = compiler.bind_params(unit.params, file_with, where, what=f"'{path.name}'")
-        return _build_subtree(compiler, unit, subtree_name, subtree, subtree_with, where,
-                              outputs_node)
+        return _build_subtree(
+            compiler, unit, subtree_name, subtree, subtree_with, where, outputs_node
+        )
     if outputs_node is not None:
-        compiler.error(outputs_node, "'outputs' goes with an included subtree "
-                                     "(include: {file: F, subtree: S}); a file's root "
-                                     "shares the including mission's variables")
+        compiler.error(
+            outputs_node,
+            "'outputs' goes with an included subtree "
+            "(include: {file: F, subtree: S}); a file's root "
+            "shares the including mission's variables",
+        )
     unit.bound = compiler.bind_params(unit.params, with_node, where, what=f"'{path.name}'")
     root = doc.get("root")
     if root is None:

@@ -55,7 +55,13 @@ from eva_missions.manifest import REQUIRED, Arg, Manifest, check_value
 from eva_missions.registry import Registry, default_registry
 
 MISSION_KEYS = (
-    "mission", "description", "params", "teleop_override", "guards", "triggers", "subtrees",
+    "mission",
+    "description",
+    "params",
+    "teleop_override",
+    "guards",
+    "triggers",
+    "subtrees",
     "root",
 )
 SUBTREE_KEYS = ("params", "outputs", "root", "description")
@@ -142,8 +148,11 @@ class Scope:
 
 class Compiler:
     def __init__(
-        self, path: str | Path, overrides: dict[str, Any] | None = None,
-        library: list[Path] | None = None, text: str | None = None,
+        self,
+        path: str | Path,
+        overrides: dict[str, Any] | None = None,
+        library: list[Path] | None = None,
+        text: str | None = None,
         registry: Registry | None = None,
     ) -> None:
         """``text``: the mission's YAML already in memory (``path`` then only names it in
@@ -208,8 +217,11 @@ class Compiler:
 
             root = Succeed(self.unique_name("library"))
         elif root_node is None:
-            self.error(doc, "missing 'root' (the mission's top node; a library of subtrees "
-                            "has 'subtrees' and no root)")
+            self.error(
+                doc,
+                "missing 'root' (the mission's top node; a library of subtrees "
+                "has 'subtrees' and no root)",
+            )
         else:
             root = self.build(root_node)
         guards, guard_records = build_guards(self, doc.get("guards"))
@@ -224,8 +236,13 @@ class Compiler:
         root = self._wrap(root, guards, teleop)
         description = doc.get("description")
         mission = Mission(
-            name, self.path, str(description.to_python()) if description else "",
-            dict(unit.bound), teleop, guard_records, triggers,
+            name,
+            self.path,
+            str(description.to_python()) if description else "",
+            dict(unit.bound),
+            teleop,
+            guard_records,
+            triggers,
             {k: p.spec.to_record() for k, p in unit.params.items()},
         )
         return CompiledMission(mission, py_trees.trees.BehaviourTree(root), library)
@@ -249,9 +266,7 @@ class Compiler:
         else:
             self.add_diagnostic(node.diagnostic(message))
 
-    def add_diagnostic(
-        self, diagnostic: Diagnostic, sites: tuple[Site, ...] | None = None
-    ) -> None:
+    def add_diagnostic(self, diagnostic: Diagnostic, sites: tuple[Site, ...] | None = None) -> None:
         """Keep ``diagnostic`` unless MAX_DIAGNOSTICS are kept already (then count it).
 
         A problem inside an included file gets the include chain that leads to it
@@ -272,19 +287,33 @@ class Compiler:
         self.include_sites.pop()
 
     def _sorted_diagnostics(self) -> list[Diagnostic]:
-        unique = [replace(d, message=_one_line(_cut(d.message)))
-                  for d in dict.fromkeys(self.diagnostics)]
+        unique = [
+            replace(d, message=_one_line(_cut(d.message))) for d in dict.fromkeys(self.diagnostics)
+        ]
 
         def place(d: Diagnostic) -> tuple[bool, str, int, int, str, int, int]:
             first = d.origin
-            return (first.file != self.file, first.file, first.line, first.col,
-                    d.file, d.line, d.col)
+            return (
+                first.file != self.file,
+                first.file,
+                first.line,
+                first.col,
+                d.file,
+                d.line,
+                d.col,
+            )
 
         ordered = sorted(unique, key=place)
         if self.dropped_diagnostics:
-            ordered.append(Diagnostic(
-                self.file, 1, 1, f"{self.dropped_diagnostics} more problems not shown "
-                f"(budget MAX_DIAGNOSTICS: {budgets.MAX_DIAGNOSTICS})"))
+            ordered.append(
+                Diagnostic(
+                    self.file,
+                    1,
+                    1,
+                    f"{self.dropped_diagnostics} more problems not shown "
+                    f"(budget MAX_DIAGNOSTICS: {budgets.MAX_DIAGNOSTICS})",
+                )
+            )
         return ordered
 
     def _check_keys(self, node: MapNode, allowed: tuple[str, ...], what: str) -> None:
@@ -305,8 +334,11 @@ class Compiler:
             self.error(node, "'mission' must be a non-empty name")
             return self.path.stem
         if len(node.value) > budgets.MAX_NAME_CHARS:
-            self.error(node, f"mission name too long: more than {budgets.MAX_NAME_CHARS} "
-                             "characters (budget MAX_NAME_CHARS)")
+            self.error(
+                node,
+                f"mission name too long: more than {budgets.MAX_NAME_CHARS} "
+                "characters (budget MAX_NAME_CHARS)",
+            )
             return self.path.stem
         return node.value
 
@@ -390,8 +422,12 @@ class Compiler:
         return params
 
     def bind_params(
-        self, params: dict[str, Param], with_node: Node | None, where: Node,
-        overrides: dict[str, Any] | None = None, what: str = "the mission",
+        self,
+        params: dict[str, Param],
+        with_node: Node | None,
+        where: Node,
+        overrides: dict[str, Any] | None = None,
+        what: str = "the mission",
     ) -> dict[str, Any]:
         """Values for ``params``: defaults, then ``with:`` (caller's scope) or overrides."""
         values = {k: p.default for k, p in params.items()}
@@ -399,11 +435,15 @@ class Compiler:
             for key, value in overrides.items():
                 if key not in params:
                     known = ", ".join(params) or "none"
-                    self.error(None, f"--param {key}: the mission has no parameter '{key}' "
-                                     f"(parameters: {known})")
+                    self.error(
+                        None,
+                        f"--param {key}: the mission has no parameter '{key}' "
+                        f"(parameters: {known})",
+                    )
                     continue
-                problem = budgets.value_problem(value, self.sizes) \
-                    or self.check(params[key].spec, value)
+                problem = budgets.value_problem(value, self.sizes) or self.check(
+                    params[key].spec, value
+                )
                 if problem:
                     self.error(None, f"--param {key}: {problem}")
                     continue
@@ -415,8 +455,10 @@ class Compiler:
                 for key, node in with_node.items():
                     if key not in params:
                         known = ", ".join(params) or "none"
-                        self.error(with_node.key_node(key),
-                                   f"{what} has no parameter '{key}' (parameters: {known})")
+                        self.error(
+                            with_node.key_node(key),
+                            f"{what} has no parameter '{key}' (parameters: {known})",
+                        )
                         continue
                     value = self.value(node)
                     if not self.has_ref(value):
@@ -429,8 +471,10 @@ class Compiler:
         for key, value in values.items():
             if value is REQUIRED:
                 how = "--param" if overrides is not None else "'with'"
-                self.error(where if overrides is None else params[key].node,
-                           f"{what} needs parameter '{key}' (give it with {how})")
+                self.error(
+                    where if overrides is None else params[key].node,
+                    f"{what} needs parameter '{key}' (give it with {how})",
+                )
                 values[key] = Ref(key)
         return values
 
@@ -447,14 +491,20 @@ class Compiler:
         self.nodes_built += 1
         if self.nodes_built > budgets.MAX_COMPILED_NODES:
             self._exhausted = True
-            self.error(node, f"mission too large: more than {budgets.MAX_COMPILED_NODES} nodes "
-                             "with subtrees and includes expanded (budget MAX_COMPILED_NODES)")
+            self.error(
+                node,
+                f"mission too large: more than {budgets.MAX_COMPILED_NODES} nodes "
+                "with subtrees and includes expanded (budget MAX_COMPILED_NODES)",
+            )
             return None
         self._depth += 1
         try:
             if self._depth > MAX_NODE_DEPTH:
-                self.error(node, f"nodes nested too deeply (more than {MAX_NODE_DEPTH} levels; "
-                                 "budget MAX_NODE_DEPTH)")
+                self.error(
+                    node,
+                    f"nodes nested too deeply (more than {MAX_NODE_DEPTH} levels; "
+                    "budget MAX_NODE_DEPTH)",
+                )
                 return None
             return self._build(node)
         finally:
@@ -493,13 +543,13 @@ class Compiler:
                 names = self.plugins.names()
                 close = difflib.get_close_matches(kind, names, n=1, cutoff=0.6)
                 hint = f"did you mean '{close[0]}'? " if close else ""
-                self.error(node.key_node(kind),
-                           f"unknown node '{kind}' ({hint}known: {', '.join(names)})")
+                self.error(
+                    node.key_node(kind), f"unknown node '{kind}' ({hint}known: {', '.join(names)})"
+                )
                 return None
             behaviour = self.build_skill(manifest, body, self.unique_name(label or kind))
         policy = node.get("on_failure")
         if policy is not None:
-
             behaviour = wrap_policy(self, policy, behaviour)
         return behaviour
 
@@ -507,8 +557,11 @@ class Compiler:
         label = node.get("name")
         if label is None:
             return None
-        if not isinstance(label, ScalarNode) or not isinstance(label.value, str) \
-                or not NAME_PATTERN.match(label.value):
+        if (
+            not isinstance(label, ScalarNode)
+            or not isinstance(label.value, str)
+            or not NAME_PATTERN.match(label.value)
+        ):
             self.error(label, "'name' must be an identifier (letters, digits, _)")
             return None
         return label.value
@@ -517,20 +570,24 @@ class Compiler:
         """False (and an error) when a mission would write the reserved ``name``."""
         if name not in RESERVED_NAMES:
             return True
-        self.error(where, f"{what} '{name}' is a reserved name: missions may read it but not "
-                          f"write it (reserved: {', '.join(sorted(RESERVED_NAMES))})")
+        self.error(
+            where,
+            f"{what} '{name}' is a reserved name: missions may read it but not "
+            f"write it (reserved: {', '.join(sorted(RESERVED_NAMES))})",
+        )
         return False
 
     def spend(self, kind: str, where: Node) -> bool:
         """Count one ``use`` or ``include`` expansion; False (and an error) past its budget."""
-        limits = {"use": ("MAX_SUBTREE_EXPANSIONS", budgets.MAX_SUBTREE_EXPANSIONS),
-                  "include": ("MAX_INCLUDE_EXPANSIONS", budgets.MAX_INCLUDE_EXPANSIONS)}
+        limits = {
+            "use": ("MAX_SUBTREE_EXPANSIONS", budgets.MAX_SUBTREE_EXPANSIONS),
+            "include": ("MAX_INCLUDE_EXPANSIONS", budgets.MAX_INCLUDE_EXPANSIONS),
+        }
         name, limit = limits[kind]
         self.expansions[kind] += 1
         if self.expansions[kind] == limit + 1:
             self._exhausted = True
-            self.error(where, f"too many '{kind}' expansions: more than {limit} "
-                              f"(budget {name})")
+            self.error(where, f"too many '{kind}' expansions: more than {limit} (budget {name})")
         return self.expansions[kind] <= limit
 
     def take_with(self) -> Node | None:
@@ -568,16 +625,22 @@ class Compiler:
                 continue
             self._scope_reported.add((id(node), name))
             what = f"'${name}'" if how == "ref" else f"name '{name}' in expression"
-            message = (f"{what} is not visible in subtree '{scope.subtree}': a subtree sees "
-                       f"its parameters, the robot's state and what it writes itself (pass "
-                       f"it in: with: {{param: ${name}}})")
-            diagnostic = node.diagnostic(message) if how == "ref" else _at_name(node, name,
-                                                                                message)
+            message = (
+                f"{what} is not visible in subtree '{scope.subtree}': a subtree sees "
+                f"its parameters, the robot's state and what it writes itself (pass "
+                f"it in: with: {{param: ${name}}})"
+            )
+            diagnostic = node.diagnostic(message) if how == "ref" else _at_name(node, name, message)
             self.add_diagnostic(diagnostic, sites)
 
     def build_scoped(
-        self, unit: Unit, name: str, params: dict[str, Any], root: Node,
-        declared: list[str], subtree: MapNode,
+        self,
+        unit: Unit,
+        name: str,
+        params: dict[str, Any],
+        root: Node,
+        declared: list[str],
+        subtree: MapNode,
     ) -> py_trees.behaviour.Behaviour | None:
         """Build a subtree's root in a scope of its own and check what it reads and writes."""
         scope = self.open_scope(name)
@@ -588,8 +651,9 @@ class Compiler:
         outputs_node = subtree.get("outputs")
         for output in declared:
             if output not in scope.defined:
-                self.error(outputs_node, f"subtree '{name}' declares output '{output}' but "
-                                         "never writes it")
+                self.error(
+                    outputs_node, f"subtree '{name}' declares output '{output}' but never writes it"
+                )
         return built
 
     def declared_outputs(self, subtree: MapNode, name: str) -> list[str]:
@@ -720,8 +784,10 @@ class Compiler:
         if problem:
             self.error(node, problem)
             return Placeholder("too_large")
-        pure = all(self._literal.get(id(child), (None, True))[1] and not _is_dollar(child)
-                   for child in _child_nodes(node))
+        pure = all(
+            self._literal.get(id(child), (None, True))[1] and not _is_dollar(child)
+            for child in _child_nodes(node)
+        )
         self._literal[id(node)] = (node, pure, built)
         return built
 
@@ -745,6 +811,7 @@ class Compiler:
     def check(self, arg: Arg | ParamSpec, value: Any) -> str | None:
         """Why ``value`` does not fit ``arg`` (a skill argument or a parameter's spec), or
         None; each (argument, container) pair is checked once."""
+
         def run() -> str | None:
             return arg.check(value) if isinstance(arg, ParamSpec) else check_value(arg, value)
 
@@ -819,17 +886,25 @@ class Compiler:
                 continue
             inside = self.scoped_names.get(name)
             if inside is not None:
-                message = (f"'{name}' is written only inside subtree '{inside}', whose "
-                           f"variables are its own: declare it in the subtree's outputs")
-                self.add_diagnostic(node.diagnostic(message) if how == "ref"
-                                    else _at_name(node, name, message), sites)
+                message = (
+                    f"'{name}' is written only inside subtree '{inside}', whose "
+                    f"variables are its own: declare it in the subtree's outputs"
+                )
+                self.add_diagnostic(
+                    node.diagnostic(message) if how == "ref" else _at_name(node, name, message),
+                    sites,
+                )
             elif how == "ref":
-                message = (f"'${name}' is not defined (not a parameter, subtree parameter, "
-                           "for_each variable, skill output or set variable)")
+                message = (
+                    f"'${name}' is not defined (not a parameter, subtree parameter, "
+                    "for_each variable, skill output or set variable)"
+                )
                 self.add_diagnostic(node.diagnostic(message), sites)
             else:
-                message = (f"unknown name '{name}' in expression (not a parameter, "
-                           "for_each variable, skill output, set variable or built-in)")
+                message = (
+                    f"unknown name '{name}' in expression (not a parameter, "
+                    "for_each variable, skill output, set variable or built-in)"
+                )
                 self.add_diagnostic(_at_name(node, name, message), sites)
 
     # -- subtrees and includes -------------------------------------------------------------------
@@ -850,8 +925,10 @@ class Compiler:
             if (unit.resolved, name) in self.used_subtrees:
                 continue
             specs = self.param_specs(body.get("params"))
-            values = {k: (Placeholder(k) if p.default is REQUIRED else p.default)
-                      for k, p in specs.items()}
+            values = {
+                k: (Placeholder(k) if p.default is REQUIRED else p.default)
+                for k, p in specs.items()
+            }
             root = body.get("root")
             assert root is not None
             self.subtree_stack.append((unit.resolved, name))
@@ -869,8 +946,9 @@ def _child_nodes(node: Node) -> tuple[Node, ...]:
 
 
 def _is_dollar(node: Node) -> bool:
-    return isinstance(node, ScalarNode) and isinstance(node.value, str) \
-        and node.value.startswith("$")
+    return (
+        isinstance(node, ScalarNode) and isinstance(node.value, str) and node.value.startswith("$")
+    )
 
 
 def _cut(message: str) -> str:
@@ -924,7 +1002,9 @@ def _at_name(node: Node, name: str, message: str) -> Diagnostic:
 
 
 def compile_mission(
-    path: str | Path, params: dict[str, Any] | None = None, library: list[Path] | None = None,
+    path: str | Path,
+    params: dict[str, Any] | None = None,
+    library: list[Path] | None = None,
     goal_check: Callable[[Any], str | None] | None = None,
     registry: Registry | None = None,
 ) -> CompiledMission:
@@ -972,4 +1052,3 @@ def compile_document(
         raise MissionError.at(origin_name, 1, 1, "mission nested too deeply") from None
     except MemoryError:
         raise MissionError.at(origin_name, 1, 1, "mission too large to compile") from None
-

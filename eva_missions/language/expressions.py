@@ -218,8 +218,9 @@ def format_value(value: Any) -> str:
         text = f"{value:.3f}".rstrip("0").rstrip(".")
         return "0" if text == "-0" else text
     if isinstance(value, dict):
-        return ", ".join(f"{k}={format_value(v)}" for k, v in value.items()
-                         if v not in (None, "", [], {}))
+        return ", ".join(
+            f"{k}={format_value(v)}" for k, v in value.items() if v not in (None, "", [], {})
+        )
     try:
         return str(value)
     except ValueError as exc:  # e.g. an int with more digits than Python will print
@@ -255,7 +256,8 @@ def _parse(source: str, offset: int) -> Expression:
             column = lead + dollar.start() + 1
             raise ExpressionError(
                 f"syntax error at column {column}: names in expressions are written "
-                f"without '$' (write '{dollar.group(1)}', not '${dollar.group(1)}')", column
+                f"without '$' (write '{dollar.group(1)}', not '${dollar.group(1)}')",
+                column,
             ) from None
         if not exc.offset and reason == "invalid syntax":  # offset 0: ran out of input
             reason = "unexpected end of expression"
@@ -588,8 +590,10 @@ def _arithmetic(op: type[ast.operator], left: Any, right: Any, fail: _Fail) -> A
     if op is ast.Add and _same_sequence_type(left, right):
         if isinstance(left, str):
             if len(left) + len(right) > MAX_STRING_CHARS:
-                raise fail(f"string too long: more than {MAX_STRING_CHARS} characters "
-                           "(budget MAX_STRING_CHARS)")
+                raise fail(
+                    f"string too long: more than {MAX_STRING_CHARS} characters "
+                    "(budget MAX_STRING_CHARS)"
+                )
             return left + right
         return _bounded(left + right, fail)
     if op is ast.Mult and (_is_sequence(left) and _is_int(right)):
@@ -623,8 +627,9 @@ def _bounded(items: _Seq, fail: _Fail) -> _Seq:
     """``items`` (a new list or tuple) unless it holds more than MAX_SEQUENCE_ITEMS items,
     nested ones counted: ``[a, a, a]`` of a large ``a`` is as large as it prints."""
     if _weight(items, MAX_SEQUENCE_ITEMS) > MAX_SEQUENCE_ITEMS:
-        raise fail(f"result too large: more than {MAX_SEQUENCE_ITEMS} items "
-                   "(budget MAX_SEQUENCE_ITEMS)")
+        raise fail(
+            f"result too large: more than {MAX_SEQUENCE_ITEMS} items (budget MAX_SEQUENCE_ITEMS)"
+        )
     return items
 
 

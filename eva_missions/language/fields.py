@@ -57,5 +57,3 @@ def literal_fields(
             compiler.error(body, f"'{kind}' needs '{child_key}' (the node it decorates)")
             ok = False
     return (values if ok else None), child
-
-

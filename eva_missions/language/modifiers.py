@@ -27,8 +27,13 @@ _POLICY_ARGS = (
     Arg("then", "enum", "abort", "skip | abort | ask_operator", choices=_THEN),
     Arg("question", "str", "", "ask_operator: the question"),
     Arg("timeout", "float", None, "ask_operator: take 'default' after this long", "s", 0.0, 1e7),
-    Arg("default", "enum", "abort", "ask_operator: answer on timeout",
-        choices=("skip", "abort", "retry")),
+    Arg(
+        "default",
+        "enum",
+        "abort",
+        "ask_operator: answer on timeout",
+        choices=("skip", "abort", "retry"),
+    ),
 )
 
 
@@ -36,15 +41,19 @@ def wrap_policy(compiler: Compiler, node: Node, child: Behaviour | None) -> Beha
     """``on_failure: skip`` or ``on_failure: {retry, then, question, timeout, default}``."""
     if isinstance(node, ScalarNode):
         if node.value not in _THEN:
-            compiler.error(node, f"on_failure must be one of {', '.join(_THEN)} or a mapping "
-                                 "{retry, then, question, timeout, default}")
+            compiler.error(
+                node,
+                f"on_failure must be one of {', '.join(_THEN)} or a mapping "
+                "{retry, then, question, timeout, default}",
+            )
             return None
         values: dict[str, Any] | None = {a.name: a.default for a in _POLICY_ARGS}
         assert values is not None
         values["then"] = node.value
     else:
-        spec = tuple(a if a.name != "timeout" else Arg("timeout", "any", None) for a in
-                     _POLICY_ARGS)
+        spec = tuple(
+            a if a.name != "timeout" else Arg("timeout", "any", None) for a in _POLICY_ARGS
+        )
         values, _ = literal_fields(compiler, node, "on_failure", spec, None)
         if values is not None and values["timeout"] is not None:
             problem = check_value(_POLICY_ARGS[3], values["timeout"])
@@ -54,13 +63,18 @@ def wrap_policy(compiler: Compiler, node: Node, child: Behaviour | None) -> Beha
     if values is None or child is None:
         return None
     timeout = None if values["timeout"] is None else float(values["timeout"])
-    return OnFailure(f"on_failure({child.name})", child, int(values["retry"]), values["then"],
-                     values["question"], timeout, values["default"])
+    return OnFailure(
+        f"on_failure({child.name})",
+        child,
+        int(values["retry"]),
+        values["then"],
+        values["question"],
+        timeout,
+        values["default"],
+    )
 
 
-def build_guards(
-    compiler: Compiler, node: Node | None
-) -> tuple[list[Guard], list[dict[str, Any]]]:
+def build_guards(compiler: Compiler, node: Node | None) -> tuple[list[Guard], list[dict[str, Any]]]:
     """``guards: [{when: EXPR, do: NODE}, ...]`` -> guards (highest priority first)."""
     if node is None:
         return [], []

@@ -45,9 +45,17 @@ class ParamSpec:
         if self.arg is None:
             return {"name": self.name, "type": "any"}
         a = self.arg
-        return {"name": self.name, "type": a.type, "required": a.required,
-                "default": self.default, "min": a.min, "max": a.max, "unit": a.unit,
-                "doc": a.doc, "choices": list(a.choices)}
+        return {
+            "name": self.name,
+            "type": a.type,
+            "required": a.required,
+            "default": self.default,
+            "min": a.min,
+            "max": a.max,
+            "unit": a.unit,
+            "doc": a.doc,
+            "choices": list(a.choices),
+        }
 
 
 def is_typed(value: Any) -> bool:
@@ -67,7 +75,14 @@ def typed_spec(name: str, entry: dict[str, Any]) -> tuple[ParamSpec | None, str 
     if not isinstance(choices, list | tuple) or not all(isinstance(c, str) for c in choices):
         return None, f"parameter '{name}': 'choices' must be a list of strings"
     unit = entry.get("unit")
-    arg = Arg(name, str(kind), entry.get("default", REQUIRED), str(entry.get("doc") or ""),
-              None if unit is None else str(unit), entry.get("min"), entry.get("max"),
-              tuple(choices))
+    arg = Arg(
+        name,
+        str(kind),
+        entry.get("default", REQUIRED),
+        str(entry.get("doc") or ""),
+        None if unit is None else str(unit),
+        entry.get("min"),
+        entry.get("max"),
+        tuple(choices),
+    )
     return ParamSpec(name, arg), None

@@ -78,12 +78,17 @@ _WITH_DO = {"type": "object", "required": ["do"]}
 
 
 def _obj(props: Mapping[str, Any], required: Collection[str] = ()) -> Schema:
-    return {"type": "object", "properties": dict(props), "required": list(required),
-            "additionalProperties": False}
+    return {
+        "type": "object",
+        "properties": dict(props),
+        "required": list(required),
+        "additionalProperties": False,
+    }
 
 
-def _number(kind: str = "number", minimum: float | None = None,
-            maximum: float | None = None) -> Schema:
+def _number(
+    kind: str = "number", minimum: float | None = None, maximum: float | None = None
+) -> Schema:
     schema: Schema = {"type": kind}
     if minimum is not None:
         schema["minimum"] = minimum
@@ -93,6 +98,7 @@ def _number(kind: str = "number", minimum: float | None = None,
 
 
 # --------------------------------------------------------------------------- values
+
 
 def _point(sizes: tuple[int, int], refs: bool) -> Schema:
     item = _or_ref({"type": "number"}) if refs else {"type": "number"}
@@ -106,14 +112,23 @@ def _typed(kind: str, refs: bool) -> Schema:
     coordinate = _or_ref({"type": "number"}) if refs else {"type": "number"}
     anything = VALUE if refs else {}
     schemas: dict[str, Schema] = {
-        "float": {"type": "number"}, "int": {"type": "integer"}, "bool": {"type": "boolean"},
+        "float": {"type": "number"},
+        "int": {"type": "integer"},
+        "bool": {"type": "boolean"},
         "str": TEXT if refs else {"type": "string"},
         "enum": TEXT if refs else {"type": "string"},
-        "pose": pose, "point": point,
+        "pose": pose,
+        "point": point,
         "route": {"type": "array", "items": _or_ref(pose) if refs else pose, "minItems": 1},
-        "target": _when(OBJECT, {"required": ["x", "y"],
-                                 "properties": {"x": coordinate, "y": coordinate},
-                                 "additionalProperties": anything}, point),
+        "target": _when(
+            OBJECT,
+            {
+                "required": ["x", "y"],
+                "properties": {"x": coordinate, "y": coordinate},
+                "additionalProperties": anything,
+            },
+            point,
+        ),
         "obstacles": {"type": "array", "items": anything},
         "list": {"type": "array", "items": anything},
         "dict": {"type": "object", "additionalProperties": anything},
@@ -153,6 +168,7 @@ def skill_schema(manifest: Manifest) -> Schema:
 
 # --------------------------------------------------------------------------- language nodes
 
+
 def _literal(schema: Schema, what: str) -> Schema:
     """A field read when compiling: a literal, or a ``$parameter`` substituted then."""
     return {**_or_ref(schema), "description": f"{what} (a literal or a $parameter)"}
@@ -160,13 +176,20 @@ def _literal(schema: Schema, what: str) -> Schema:
 
 def _language_nodes() -> dict[str, Schema]:
     """The body of each of the language's own node types (``eva_missions.language.builders``)."""
-    children = {"type": "array", "items": NODE, "minItems": 1,
-                "description": "the child nodes (at least one)"}
+    children = {
+        "type": "array",
+        "items": NODE,
+        "minItems": 1,
+        "description": "the child nodes (at least one)",
+    }
     do = {**NODE, "description": "the child node"}
     decorated = _when(_WITH_DO, _obj({"do": do}, ["do"]), NODE)
     seconds = _literal(_number(minimum=0, maximum=1e7), "sim seconds")
-    empty = {"type": ["object", "null"], "maxProperties": 0,
-             "description": "takes no arguments: write {}"}
+    empty = {
+        "type": ["object", "null"],
+        "maxProperties": 0,
+        "description": "takes no arguments: write {}",
+    }
 
     def field(key: str, schema: Schema) -> Schema:
         return _obj({key: schema, "do": do}, [key, "do"])
@@ -176,63 +199,146 @@ def _language_nodes() -> dict[str, Schema]:
         "fallback": {**children, "description": "the first child that succeeds"},
         "reactive_sequence": {**children, "description": "a sequence re-checked every tick"},
         "reactive_fallback": {**children, "description": "a fallback re-checked every tick"},
-        "parallel": {**_when({"type": "array"}, children, _obj({
-            "policy": _when(OBJECT, _obj({"n": _number("integer", 1)}, ["n"]),
-                            {"enum": ["all", "one"]}),
-            "children": children}, ["children"])),
-            "description": "tick all children; succeed when N succeeded"},
-        "state_machine": {**_obj({
-            "initial": {**_def("name"), "description": "the first state"},
-            "states": {
-                "type": "object", "minProperties": 1,
-                "propertyNames": {**_def("name"), "not": {"enum": list(_STATE_ENDS)}},
-                "additionalProperties": _obj({
-                    "do": do,
-                    "on": {"type": "object", "additionalProperties": _def("name"),
-                           "description": "outcome: next state, done or abort"}}, ["do"])},
-        }, ["initial", "states"]), "description": "states with transitions on outcomes"},
-        "retry": {**field("times", _literal(_number("integer", 0, 1_000_000), "more attempts")),
-                  "description": "N more attempts after a failure"},
-        "repeat": {**field("times", _literal(
-            {**_number("integer", -1, 1_000_000), "not": {"const": 0}},
-            "successes needed, -1: forever")), "description": "N successes in a row"},
+        "parallel": {
+            **_when(
+                {"type": "array"},
+                children,
+                _obj(
+                    {
+                        "policy": _when(
+                            OBJECT,
+                            _obj({"n": _number("integer", 1)}, ["n"]),
+                            {"enum": ["all", "one"]},
+                        ),
+                        "children": children,
+                    },
+                    ["children"],
+                ),
+            ),
+            "description": "tick all children; succeed when N succeeded",
+        },
+        "state_machine": {
+            **_obj(
+                {
+                    "initial": {**_def("name"), "description": "the first state"},
+                    "states": {
+                        "type": "object",
+                        "minProperties": 1,
+                        "propertyNames": {**_def("name"), "not": {"enum": list(_STATE_ENDS)}},
+                        "additionalProperties": _obj(
+                            {
+                                "do": do,
+                                "on": {
+                                    "type": "object",
+                                    "additionalProperties": _def("name"),
+                                    "description": "outcome: next state, done or abort",
+                                },
+                            },
+                            ["do"],
+                        ),
+                    },
+                },
+                ["initial", "states"],
+            ),
+            "description": "states with transitions on outcomes",
+        },
+        "retry": {
+            **field("times", _literal(_number("integer", 0, 1_000_000), "more attempts")),
+            "description": "N more attempts after a failure",
+        },
+        "repeat": {
+            **field(
+                "times",
+                _literal(
+                    {**_number("integer", -1, 1_000_000), "not": {"const": 0}},
+                    "successes needed, -1: forever",
+                ),
+            ),
+            "description": "N successes in a row",
+        },
         "timeout": {**field("seconds", seconds), "description": "fail if still running after S"},
         "delay": {**field("seconds", seconds), "description": "start the child after S"},
-        "rate": {**field("period", _literal(_number(minimum=0.001, maximum=1e7), "sim seconds")),
-                 "description": "tick the child at most every S sim seconds"},
+        "rate": {
+            **field("period", _literal(_number(minimum=0.001, maximum=1e7), "sim seconds")),
+            "description": "tick the child at most every S sim seconds",
+        },
         "invert": {**decorated, "description": "success <-> failure"},
         "force_success": {**decorated, "description": "failure -> success"},
         "force_failure": {**decorated, "description": "success -> failure"},
-        "once": {**_when(_WITH_DO, _obj({
-            "do": do, "until": _literal({"enum": ["completion", "success"]},
-                                        "completion | success")}, ["do"]), NODE),
-            "description": "run the child to completion once"},
-        "for_each": {**_obj({
-            "items": {**_or_ref({"type": "array", "items": VALUE}),
-                      "description": "a list or a $variable"},
-            "as": {**_def("variable"), "description": "the loop variable's name"},
-            "do": do}, ["items", "as", "do"]), "description": "run do per item"},
+        "once": {
+            **_when(
+                _WITH_DO,
+                _obj(
+                    {
+                        "do": do,
+                        "until": _literal(
+                            {"enum": ["completion", "success"]}, "completion | success"
+                        ),
+                    },
+                    ["do"],
+                ),
+                NODE,
+            ),
+            "description": "run the child to completion once",
+        },
+        "for_each": {
+            **_obj(
+                {
+                    "items": {
+                        **_or_ref({"type": "array", "items": VALUE}),
+                        "description": "a list or a $variable",
+                    },
+                    "as": {**_def("variable"), "description": "the loop variable's name"},
+                    "do": do,
+                },
+                ["items", "as", "do"],
+            ),
+            "description": "run do per item",
+        },
         "succeed": {**empty, "description": "succeeds"},
         "running": {**empty, "description": "stays running"},
-        "fail": {**_when(OBJECT, _obj({"reason": _literal(TEXT, "why")}),
-                         {"type": ["string", "number", "boolean", "null"]}),
-                 "description": "fails with that reason"},
-        "wait": {**_when(OBJECT, _obj({"seconds": seconds}, ["seconds"]), seconds),
-                 "description": "wait S sim seconds"},
-        "log": {**_when(OBJECT, _obj({"message": _def("template"),
-                                      "level": {"enum": ["info", "warn", "error"]}},
-                                     ["message"]), _def("template")),
-                "description": "record a log event: text with {expression} holes"},
-        "set": {"type": "object", "minProperties": 1,
-                "propertyNames": _def("variable"), "additionalProperties": _def("set_value"),
-                "description": "write blackboard variables ({expr: EXPR} computes)"},
+        "fail": {
+            **_when(
+                OBJECT,
+                _obj({"reason": _literal(TEXT, "why")}),
+                {"type": ["string", "number", "boolean", "null"]},
+            ),
+            "description": "fails with that reason",
+        },
+        "wait": {
+            **_when(OBJECT, _obj({"seconds": seconds}, ["seconds"]), seconds),
+            "description": "wait S sim seconds",
+        },
+        "log": {
+            **_when(
+                OBJECT,
+                _obj(
+                    {"message": _def("template"), "level": {"enum": ["info", "warn", "error"]}},
+                    ["message"],
+                ),
+                _def("template"),
+            ),
+            "description": "record a log event: text with {expression} holes",
+        },
+        "set": {
+            "type": "object",
+            "minProperties": 1,
+            "propertyNames": _def("variable"),
+            "additionalProperties": _def("set_value"),
+            "description": "write blackboard variables ({expr: EXPR} computes)",
+        },
         "check": {**_def("expression"), "description": "success when the expression is true"},
         "use": {**_def("name"), "description": "a subtree of this file (with: its parameters)"},
-        "include": {**_when(OBJECT, _obj({
-            "file": {"type": "string", "minLength": 1},
-            "subtree": _def("name")}, ["file"]),
-            {"type": "string", "minLength": 1}),
-            "description": "another file's root or subtree (with: its parameters)"},
+        "include": {
+            **_when(
+                OBJECT,
+                _obj(
+                    {"file": {"type": "string", "minLength": 1}, "subtree": _def("name")}, ["file"]
+                ),
+                {"type": "string", "minLength": 1},
+            ),
+            "description": "another file's root or subtree (with: its parameters)",
+        },
     }
 
 
@@ -250,37 +356,60 @@ def registered(registry: Registry | None = None) -> tuple[dict[str, Manifest], l
 
 # --------------------------------------------------------------------------- definitions
 
+
 def _param() -> Schema:
     """A parameter entry: typed when it is a mapping with ``type`` and only the keys
     ``PARAM_KEYS`` (``params.is_typed``); anything else is a plain value."""
     typed = {
-        **_obj({
-            "type": {"enum": list(PARAM_TYPES)},
-            "default": {"description": "the value when none is given (none: required)"},
-            "min": {"type": ["number", "null"]}, "max": {"type": ["number", "null"]},
-            "unit": {}, "doc": {},
-            "choices": {"type": ["array", "null"], "items": {"type": "string"}},
-        }, ["type"]),
-        "allOf": [{"if": {"properties": {"type": {"const": kind}}},
-                   "then": {"properties": {"default": _typed(kind, refs=False)}}}
-                  for kind in PARAM_TYPES],
+        **_obj(
+            {
+                "type": {"enum": list(PARAM_TYPES)},
+                "default": {"description": "the value when none is given (none: required)"},
+                "min": {"type": ["number", "null"]},
+                "max": {"type": ["number", "null"]},
+                "unit": {},
+                "doc": {},
+                "choices": {"type": ["array", "null"], "items": {"type": "string"}},
+            },
+            ["type"],
+        ),
+        "allOf": [
+            {
+                "if": {"properties": {"type": {"const": kind}}},
+                "then": {"properties": {"default": _typed(kind, refs=False)}},
+            }
+            for kind in PARAM_TYPES
+        ],
     }
-    return {"if": {"type": "object", "required": ["type"],
-                   "propertyNames": {"enum": list(PARAM_KEYS)}},
-            "then": typed,
-            "description": "a plain value, or {type, default, min, max, unit, doc, choices}"}
+    return {
+        "if": {"type": "object", "required": ["type"], "propertyNames": {"enum": list(PARAM_KEYS)}},
+        "then": typed,
+        "description": "a plain value, or {type, default, min, max, unit, doc, choices}",
+    }
 
 
 def _on_failure() -> Schema:
-    return {"description": "what to do when the node fails", **_when(OBJECT, _obj({
-            "retry": _literal(_number("integer", 0, 1000), "retries before 'then'"),
-            "then": _literal({"enum": list(_THEN)}, "skip | abort | ask_operator"),
-            "question": _literal(TEXT, "ask_operator: the question"),
-            "timeout": _literal({"type": ["number", "null"], "minimum": 0, "maximum": 1e7},
-                                "ask_operator: take 'default' after this many sim seconds"),
-            "default": _literal({"enum": ["skip", "abort", "retry"]},
-                                "ask_operator: the answer on timeout"),
-        }), {"enum": list(_THEN)})}
+    return {
+        "description": "what to do when the node fails",
+        **_when(
+            OBJECT,
+            _obj(
+                {
+                    "retry": _literal(_number("integer", 0, 1000), "retries before 'then'"),
+                    "then": _literal({"enum": list(_THEN)}, "skip | abort | ask_operator"),
+                    "question": _literal(TEXT, "ask_operator: the question"),
+                    "timeout": _literal(
+                        {"type": ["number", "null"], "minimum": 0, "maximum": 1e7},
+                        "ask_operator: take 'default' after this many sim seconds",
+                    ),
+                    "default": _literal(
+                        {"enum": ["skip", "abort", "retry"]}, "ask_operator: the answer on timeout"
+                    ),
+                }
+            ),
+            {"enum": list(_THEN)},
+        ),
+    }
 
 
 def _node(nodes: Mapping[str, Schema]) -> Schema:
@@ -288,13 +417,18 @@ def _node(nodes: Mapping[str, Schema]) -> Schema:
     modifiers: dict[str, Schema] = {
         "name": {**_def("name"), "description": "a readable name for the node"},
         "on_failure": _on_failure(),
-        "with": {"type": "object", "propertyNames": _def("name"),
-                 "additionalProperties": VALUE,
-                 "description": "use / include: parameter values"},
-        "outputs": {"type": "object", "propertyNames": _def("name"),
-                    "additionalProperties": _def("variable"),
-                    "description": "use / include: the subtree's outputs -> the caller's "
-                                   "variables"},
+        "with": {
+            "type": "object",
+            "propertyNames": _def("name"),
+            "additionalProperties": VALUE,
+            "description": "use / include: parameter values",
+        },
+        "outputs": {
+            "type": "object",
+            "propertyNames": _def("name"),
+            "additionalProperties": _def("variable"),
+            "description": "use / include: the subtree's outputs -> the caller's variables",
+        },
     }
     return {
         "type": "object",
@@ -304,10 +438,12 @@ def _node(nodes: Mapping[str, Schema]) -> Schema:
         # ``with`` and ``outputs`` go only with use / include (the error then points at
         # the key)
         "if": {"not": {"anyOf": [{"required": ["use"]}, {"required": ["include"]}]}},
-        "then": {"properties": {
-            "with": {"not": {}, "description": "only with use / include"},
-            "outputs": {"not": {}, "description": "only with use / include"},
-        }},
+        "then": {
+            "properties": {
+                "with": {"not": {}, "description": "only with use / include"},
+                "outputs": {"not": {}, "description": "only with use / include"},
+            }
+        },
     }
 
 
@@ -316,31 +452,57 @@ def mission_schema(registry: Registry | None = None) -> Schema:
     ``registry`` (default: those registered, as the compiler's)."""
     skills, kinds = registered(registry)
     language = _language_nodes()
-    nodes = {kind: language.get(kind, {"description": "a node type without a schema"})
-             for kind in kinds}
+    nodes = {
+        kind: language.get(kind, {"description": "a node type without a schema"}) for kind in kinds
+    }
     nodes.update({name: skill_schema(m) for name, m in sorted(skills.items())})
     name = {"type": "string", "pattern": NAME_PATTERN.pattern}
-    params = {"type": "object", "propertyNames": _def("variable"),
-              "additionalProperties": _def("param")}
+    params = {
+        "type": "object",
+        "propertyNames": _def("variable"),
+        "additionalProperties": _def("param"),
+    }
     header: dict[str, Schema] = {
-        "mission": {"type": "string", "minLength": 1, "maxLength": MAX_NAME_CHARS,
-                    "description": "the mission's name"},
+        "mission": {
+            "type": "string",
+            "minLength": 1,
+            "maxLength": MAX_NAME_CHARS,
+            "description": "the mission's name",
+        },
         "description": {"type": "string"},
         "params": {**params, "description": "overridable with --param NAME=VALUE"},
-        "teleop_override": {"type": "boolean",
-                            "description": "operator takeover pauses the mission"},
-        "guards": {"type": "array", "description": "checked every tick, first = highest",
-                   "items": _obj({"when": _def("expression"), "do": NODE}, ["when", "do"])},
-        "triggers": {"type": "array", "items": {"type": "object"},
-                     "description": "kept for the alarm watcher"},
-        "subtrees": {"type": "object", "propertyNames": _def("name"),
-                     "additionalProperties": _obj(
-                         {"params": params, "root": NODE, "description": {"type": "string"},
-                          "outputs": {"type": "array", "items": _def("variable"),
-                                      "uniqueItems": True,
-                                      "description": "variables written back to the "
-                                                     "caller"}},
-                         ["root"])},
+        "teleop_override": {
+            "type": "boolean",
+            "description": "operator takeover pauses the mission",
+        },
+        "guards": {
+            "type": "array",
+            "description": "checked every tick, first = highest",
+            "items": _obj({"when": _def("expression"), "do": NODE}, ["when", "do"]),
+        },
+        "triggers": {
+            "type": "array",
+            "items": {"type": "object"},
+            "description": "kept for the alarm watcher",
+        },
+        "subtrees": {
+            "type": "object",
+            "propertyNames": _def("name"),
+            "additionalProperties": _obj(
+                {
+                    "params": params,
+                    "root": NODE,
+                    "description": {"type": "string"},
+                    "outputs": {
+                        "type": "array",
+                        "items": _def("variable"),
+                        "uniqueItems": True,
+                        "description": "variables written back to the caller",
+                    },
+                },
+                ["root"],
+            ),
+        },
         "root": {**NODE, "description": "the mission's top node"},
     }
     return {
@@ -355,25 +517,48 @@ def mission_schema(registry: Registry | None = None) -> Schema:
         "properties": header,
         "$defs": {
             "node": _node(nodes),
-            "ref": {"type": "string", "pattern": REF_PATTERN.pattern,
-                    "description": "$name or $name.field: a parameter or a variable"},
-            "text": {"type": "string", "if": {"pattern": _DOLLAR}, "then": REF,
-                     "description": "text; starting with $ it is a reference"},
-            "value": {"description": "data; a string starting with $ is a reference",
-                      "if": {"type": "string"}, "then": TEXT,
-                      "items": VALUE, "additionalProperties": VALUE},
-            "set_value": {"description": "a value ($refs resolved) or {expr: EXPR}",
-                          "if": {"type": "object", "required": ["expr"], "maxProperties": 1},
-                          "then": {"properties": {"expr": _def("expression")}},
-                          "else": VALUE},
+            "ref": {
+                "type": "string",
+                "pattern": REF_PATTERN.pattern,
+                "description": "$name or $name.field: a parameter or a variable",
+            },
+            "text": {
+                "type": "string",
+                "if": {"pattern": _DOLLAR},
+                "then": REF,
+                "description": "text; starting with $ it is a reference",
+            },
+            "value": {
+                "description": "data; a string starting with $ is a reference",
+                "if": {"type": "string"},
+                "then": TEXT,
+                "items": VALUE,
+                "additionalProperties": VALUE,
+            },
+            "set_value": {
+                "description": "a value ($refs resolved) or {expr: EXPR}",
+                "if": {"type": "object", "required": ["expr"], "maxProperties": 1},
+                "then": {"properties": {"expr": _def("expression")}},
+                "else": VALUE,
+            },
             "name": {**name, "description": "an identifier"},
-            "variable": {**name, "not": {"enum": sorted(RESERVED_NAMES)},
-                         "description": "an identifier that is not a reserved name"},
+            "variable": {
+                **name,
+                "not": {"enum": sorted(RESERVED_NAMES)},
+                "description": "an identifier that is not a reserved name",
+            },
             "param": _param(),
-            "expression": {"type": ["string", "number", "boolean"],
-                           "description": "an expression (names without $)"},
-            "template": {**_when({"type": "string"}, {"pattern": TEMPLATE_PATTERN},
-                                 {"type": ["number", "boolean"]}),
-                         "description": "text with {expression} holes; {{ }} for braces"},
+            "expression": {
+                "type": ["string", "number", "boolean"],
+                "description": "an expression (names without $)",
+            },
+            "template": {
+                **_when(
+                    {"type": "string"},
+                    {"pattern": TEMPLATE_PATTERN},
+                    {"type": ["number", "boolean"]},
+                ),
+                "description": "text with {expression} holes; {{ }} for braces",
+            },
         },
     }

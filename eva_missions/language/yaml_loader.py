@@ -233,6 +233,7 @@ class _Composer(_ConstructorBase):
     _total: int
 
     if TYPE_CHECKING:  # the parser and resolver of the loader it is mixed into
+
         def get_event(self) -> Event: ...
         def peek_event(self) -> Event: ...
         def check_event(self, *choices: Any) -> bool: ...
@@ -389,7 +390,6 @@ class _Composer(_ConstructorBase):
             if via_alias:
                 self._fail(mark, "document too large (alias expansion)")
             self._fail(mark, f"document too large (more than {MAX_NODES} nodes)")
-
 
 
 class _MissionLoader(_Composer, yaml.SafeLoader):

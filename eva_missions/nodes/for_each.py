@@ -23,7 +23,11 @@ from eva_missions.nodes.base import LanguageDecorator, record_failure, scope_of
 
 class ForEach(LanguageDecorator):
     def __init__(
-        self, name: str, child: py_trees.behaviour.Behaviour, items: Any, var: str,
+        self,
+        name: str,
+        child: py_trees.behaviour.Behaviour,
+        items: Any,
+        var: str,
         bindings: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(name, child)

@@ -41,9 +41,7 @@ class Guard:
 
 
 class Guarded(LanguageComposite):
-    def __init__(
-        self, name: str, root: py_trees.behaviour.Behaviour, guards: list[Guard]
-    ) -> None:
+    def __init__(self, name: str, root: py_trees.behaviour.Behaviour, guards: list[Guard]) -> None:
         super().__init__(name, [root, *(g.node for g in guards)])
         self.root = root
         self.guards = guards
@@ -70,8 +68,9 @@ class Guarded(LanguageComposite):
             suspend_tree(self.root)
         self.active = index
         self.current_child = self.guards[index].node
-        self.ctx.record("guard_preempt", self.name, guard=index,
-                        when=self.guards[index].when.source)
+        self.ctx.record(
+            "guard_preempt", self.name, guard=index, when=self.guards[index].when.source
+        )
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
@@ -88,8 +87,12 @@ class Guarded(LanguageComposite):
                 yield self
                 return
             if node.status == Status.FAILURE:
-                record_failure(self.ctx, self.name, "guard_failed",
-                               f"guard {self.active} ({self.guards[self.active].when.source})")
+                record_failure(
+                    self.ctx,
+                    self.name,
+                    "guard_failed",
+                    f"guard {self.active} ({self.guards[self.active].when.source})",
+                )
                 self.stop(Status.FAILURE)
                 yield self
                 return
@@ -98,8 +101,9 @@ class Guarded(LanguageComposite):
             if index is not None:
                 # Re-armed: the mission stays suspended, the guard's do starts next tick.
                 self.active = index
-                self.ctx.record("guard_preempt", self.name, guard=index,
-                                when=self.guards[index].when.source)
+                self.ctx.record(
+                    "guard_preempt", self.name, guard=index, when=self.guards[index].when.source
+                )
                 self.status = Status.RUNNING
                 yield self
                 return

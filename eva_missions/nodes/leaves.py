@@ -80,7 +80,10 @@ class Log(LanguageLeaf):
     """Render ``template`` and record a ``log`` event; always SUCCESS."""
 
     def __init__(
-        self, name: str, template: Template, level: str = "info",
+        self,
+        name: str,
+        template: Template,
+        level: str = "info",
         bindings: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(name)

@@ -24,8 +24,13 @@ from eva_missions.operator import ANSWERS
 
 class OnFailure(LanguageDecorator):
     def __init__(
-        self, name: str, child: py_trees.behaviour.Behaviour, retries: int = 0,
-        then: str = "abort", question: str = "", timeout: float | None = None,
+        self,
+        name: str,
+        child: py_trees.behaviour.Behaviour,
+        retries: int = 0,
+        then: str = "abort",
+        question: str = "",
+        timeout: float | None = None,
         default: str = "abort",
     ) -> None:
         super().__init__(name, child)
@@ -50,8 +55,9 @@ class OnFailure(LanguageDecorator):
                 yield self
                 return
             if answer != "retry":
-                yield from self._finish(Status.SUCCESS if answer == "skip" else Status.FAILURE,
-                                        answer)
+                yield from self._finish(
+                    Status.SUCCESS if answer == "skip" else Status.FAILURE, answer
+                )
                 return
         yield from self.decorated.tick()
         status = self.decorated.status
@@ -72,18 +78,27 @@ class OnFailure(LanguageDecorator):
             self.status = Status.RUNNING
             yield self
             return
-        yield from self._finish(Status.SUCCESS if self.then == "skip" else Status.FAILURE,
-                                self.then)
+        yield from self._finish(
+            Status.SUCCESS if self.then == "skip" else Status.FAILURE, self.then
+        )
 
     def _finish(self, status: Status, how: str) -> Iterator[py_trees.behaviour.Behaviour]:
         if how == "skip":
             failure = self.ctx.blackboard.get("last_failure") or {}
-            self.ctx.record("skipped", self.name, child=self.decorated.name,
-                            reason=failure.get("reason"), by=self._decided_by())
+            self.ctx.record(
+                "skipped",
+                self.name,
+                child=self.decorated.name,
+                reason=failure.get("reason"),
+                by=self._decided_by(),
+            )
         elif isinstance(self.ctx.blackboard.get("last_failure"), dict):
             # the failure goes on up: say which policy let it through, and how it decided
-            self.ctx.blackboard["last_failure"] = {**self.ctx.blackboard["last_failure"],
-                                                   "policy": self.name, "by": self._decided_by()}
+            self.ctx.blackboard["last_failure"] = {
+                **self.ctx.blackboard["last_failure"],
+                "policy": self.name,
+                "by": self._decided_by(),
+            }
         self.stop(status)
         yield self
 
@@ -95,14 +110,21 @@ class OnFailure(LanguageDecorator):
 
     def _ask(self) -> None:
         text = self.question or f"'{self.decorated.name}' failed: retry, skip or abort?"
-        self.qid = ensure_operator(self.ctx).ask(text, ANSWERS, self.timeout, self.default,
-                                                 self.name)
+        self.qid = ensure_operator(self.ctx).ask(
+            text, ANSWERS, self.timeout, self.default, self.name
+        )
         self.asked_at = self.ctx.now()
         deadline = None if self.timeout is None else self.asked_at + self.timeout
         ensure_operator(self.ctx).poll(self.qid, self.asked_at, deadline)  # listened to now
         self.clock = SuspendClock()
-        self.ctx.record("operator_question", self.name, qid=self.qid, question=text,
-                        timeout=self.timeout, default=self.default)
+        self.ctx.record(
+            "operator_question",
+            self.name,
+            qid=self.qid,
+            question=text,
+            timeout=self.timeout,
+            default=self.default,
+        )
 
     def _answer(self) -> str | None:
         assert self.qid is not None

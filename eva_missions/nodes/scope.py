@@ -41,7 +41,9 @@ class ScopedBoard(MutableMapping[str, Any]):
     """The blackboard inside one running subtree (see the module's rules)."""
 
     def __init__(
-        self, outer: MutableMapping[str, Any], outputs: Mapping[str, str],
+        self,
+        outer: MutableMapping[str, Any],
+        outputs: Mapping[str, str],
         imports: frozenset[str],
     ) -> None:
         self.outer = outer
@@ -67,8 +69,7 @@ class ScopedBoard(MutableMapping[str, Any]):
 
     def __setitem__(self, key: str, value: Any) -> None:
         name = self._outer_name(key)
-        if name is None or (key in self.imports and key not in self.outputs
-                            and not is_shared(key)):
+        if name is None or (key in self.imports and key not in self.outputs and not is_shared(key)):
             self.local[key] = value  # a parameter's variable is read-only: shadowed
         else:
             self.outer[name] = value
@@ -102,7 +103,10 @@ class SubtreeScope(LanguageDecorator):
     """Runs a used subtree's root inside its own ``ScopedBoard`` (fresh at each start)."""
 
     def __init__(
-        self, name: str, child: py_trees.behaviour.Behaviour, outputs: Mapping[str, str],
+        self,
+        name: str,
+        child: py_trees.behaviour.Behaviour,
+        outputs: Mapping[str, str],
         imports: frozenset[str],
     ) -> None:
         super().__init__(name, child)

@@ -32,7 +32,10 @@ DONE, ABORT = "done", "abort"
 
 class StateMachine(LanguageComposite):
     def __init__(
-        self, name: str, initial: str, states: dict[str, py_trees.behaviour.Behaviour],
+        self,
+        name: str,
+        initial: str,
+        states: dict[str, py_trees.behaviour.Behaviour],
         transitions: dict[str, dict[str, str]],
     ) -> None:
         super().__init__(name, list(states.values()))
@@ -92,11 +95,19 @@ class StateMachine(LanguageComposite):
         """
         previous = self.ctx.blackboard.get("last_failure")
         if outcome == "failure" and isinstance(previous, dict):
-            self.ctx.blackboard["last_failure"] = {**previous, "machine": self.name,
-                                                   "state": self.state, "outcome": outcome}
+            self.ctx.blackboard["last_failure"] = {
+                **previous,
+                "machine": self.name,
+                "state": self.state,
+                "outcome": outcome,
+            }
             return
-        record_failure(self.ctx, self.name, "state_machine_abort",
-                       f"state '{self.state}' ended with outcome '{outcome}' -> abort")
+        record_failure(
+            self.ctx,
+            self.name,
+            "state_machine_abort",
+            f"state '{self.state}' ended with outcome '{outcome}' -> abort",
+        )
         failure = self.ctx.blackboard["last_failure"]
         failure.update({"machine": self.name, "state": self.state, "outcome": outcome})
 

@@ -77,8 +77,11 @@ def _data_points(report: dict[str, Any]) -> np.ndarray:
     """Every map point the report mentions, (N, 2); used to frame a map-less render."""
     world = as_dict(report.get("world"))
     checkpoints = as_dict(report.get("checkpoints"))
-    points = [as_point(world.get("start")), as_point(world.get("dock")),
-              as_point(report.get("final_pose"))]
+    points = [
+        as_point(world.get("start")),
+        as_point(world.get("dock")),
+        as_point(report.get("final_pose")),
+    ]
     points += [obstacle_point(as_dict(o)) for o in as_list(report.get("obstacles"))]
     points += [as_point(p) for p in as_list(checkpoints.get("visited"))]
     points += [as_point(as_dict(s).get("point")) for s in as_list(checkpoints.get("skipped"))]
@@ -94,8 +97,12 @@ def plot_bounds(report: dict[str, Any], gridmap: GridMap | None) -> Bounds:
     if gridmap is not None and np.any(gridmap.known):
         xmin, xmax, ymin, ymax = gridmap.known_bounds()
         ex = gridmap.extent()
-        inside = points[(points[:, 0] >= ex[0]) & (points[:, 0] <= ex[1])
-                        & (points[:, 1] >= ex[2]) & (points[:, 1] <= ex[3])]
+        inside = points[
+            (points[:, 0] >= ex[0])
+            & (points[:, 0] <= ex[1])
+            & (points[:, 1] >= ex[2])
+            & (points[:, 1] <= ex[3])
+        ]
         if len(inside):
             xmin, ymin = min(xmin, inside[:, 0].min()), min(ymin, inside[:, 1].min())
             xmax, ymax = max(xmax, inside[:, 0].max()), max(ymax, inside[:, 1].max())
@@ -132,9 +139,15 @@ class MapCanvas:
         longest = max(xmax - xmin, ymax - ymin, 1e-6)
         # Keep huge areas (a map-less report with far-apart points) a sane image size.
         self.px_per_m = min(self.px_per_m, MAX_PLOT_PX / longest)
-        self.image = np.full((self.top + self.plot_height + self.bottom,
-                              self.left + self.plot_width + self.right, 3),
-                             FRAME_COLOUR, np.uint8)
+        self.image = np.full(
+            (
+                self.top + self.plot_height + self.bottom,
+                self.left + self.plot_width + self.right,
+                3,
+            ),
+            FRAME_COLOUR,
+            np.uint8,
+        )
         self.plot[:] = UNKNOWN_COLOUR
 
     @property
@@ -148,8 +161,9 @@ class MapCanvas:
     @property
     def plot(self) -> np.ndarray:
         """View of the image's plot area."""
-        return self.image[self.top:self.top + self.plot_height,
-                          self.left:self.left + self.plot_width]
+        return self.image[
+            self.top : self.top + self.plot_height, self.left : self.left + self.plot_width
+        ]
 
     def world_to_pixel(self, x: float, y: float) -> Pixel:
         """Image pixel ``(px, py)`` (column, row) that shows map point (x, y)."""
@@ -264,14 +278,22 @@ def legend_rows(items: Sequence[tuple[str, str]], width: int) -> list[list[tuple
     return rows
 
 
-def new_canvas(report: dict[str, Any], gridmap: GridMap | None,
-               legend: Sequence[tuple[str, str]], right: int = MARGIN_RIGHT) -> MapCanvas:
+def new_canvas(
+    report: dict[str, Any],
+    gridmap: GridMap | None,
+    legend: Sequence[tuple[str, str]],
+    right: int = MARGIN_RIGHT,
+) -> MapCanvas:
     """A canvas framing the report's area, with room for ``legend``, the map drawn."""
     bounds = plot_bounds(report, gridmap)
     probe = MapCanvas(bounds, right=right)  # only to learn the plot width at this scale
     n_rows = len(legend_rows(legend, probe.plot_width))
-    canvas = MapCanvas(bounds, px_per_m=probe.px_per_m, right=right,
-                       bottom=MARGIN_BOTTOM + n_rows * LEGEND_ROW_PX + (8 if n_rows else 0))
+    canvas = MapCanvas(
+        bounds,
+        px_per_m=probe.px_per_m,
+        right=right,
+        bottom=MARGIN_BOTTOM + n_rows * LEGEND_ROW_PX + (8 if n_rows else 0),
+    )
     canvas.draw_map(gridmap)
     return canvas
 
@@ -281,8 +303,16 @@ def ascii_text(text: str) -> str:
     return "".join(c if 32 <= ord(c) < 127 else "?" for c in str(text))
 
 
-def put_text(img: np.ndarray, text: str, org: Pixel, scale: float, colour: Colour = TEXT_COLOUR,
-             thickness: int = 1, anchor: str = "left", box: Colour | None = None) -> None:
+def put_text(
+    img: np.ndarray,
+    text: str,
+    org: Pixel,
+    scale: float,
+    colour: Colour = TEXT_COLOUR,
+    thickness: int = 1,
+    anchor: str = "left",
+    box: Colour | None = None,
+) -> None:
     """Text with its baseline at ``org`` (x = left edge, centre or right edge per
     ``anchor``), optionally on a filled box for legibility over the drawing."""
     text = ascii_text(text)
@@ -293,8 +323,9 @@ def put_text(img: np.ndarray, text: str, org: Pixel, scale: float, colour: Colou
     cv2.putText(img, text, (x, org[1]), FONT, scale, colour, thickness, LINE)
 
 
-def draw_symbol(img: np.ndarray, kind: str, at: Pixel, px_per_m: float = PX_PER_M,
-                heading: float | None = None) -> None:
+def draw_symbol(
+    img: np.ndarray, kind: str, at: Pixel, px_per_m: float = PX_PER_M, heading: float | None = None
+) -> None:
     """One marker of the given kind centred on pixel ``at`` (also used by the legend).
 
     The centre pixel of every filled marker keeps the marker's own colour, which is how
@@ -362,8 +393,9 @@ def _diamond(at: Pixel, r: int) -> np.ndarray:
     return np.array([[x, y - r], [x + r, y], [x, y + r], [x - r, y]], np.int32)
 
 
-def _heading_tick(img: np.ndarray, at: Pixel, heading: float | None, r0: int, r1: int,
-                  colour: Colour) -> None:
+def _heading_tick(
+    img: np.ndarray, at: Pixel, heading: float | None, r0: int, r1: int, colour: Colour
+) -> None:
     """A heading stroke from radius r0 to r1 (image y is flipped: map yaw is CCW)."""
     if heading is None:
         return
@@ -424,8 +456,9 @@ def draw_detectors(canvas: MapCanvas, report: dict[str, Any]) -> dict[str, Pixel
     for ident, point, level in detectors(report):
         px = canvas.world_to_pixel(*point)
         draw_symbol(canvas.image, "detector", px)
-        draw_label(canvas.image, ident if level is None else f"{ident}: {level:.1f}", px,
-               DETECTOR_COLOUR)
+        draw_label(
+            canvas.image, ident if level is None else f"{ident}: {level:.1f}", px, DETECTOR_COLOUR
+        )
         drawn[ident] = px
     return drawn
 

@@ -95,8 +95,10 @@ class GasGrid:
 
     def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unclipped cell indices (ix, iy) of map coordinates."""
-        return (np.floor((np.asarray(x) - self.bounds[0]) / self.cx).astype(int),
-                np.floor((np.asarray(y) - self.bounds[2]) / self.cy).astype(int))
+        return (
+            np.floor((np.asarray(x) - self.bounds[0]) / self.cx).astype(int),
+            np.floor((np.asarray(y) - self.bounds[2]) / self.cy).astype(int),
+        )
 
     def set_support(self, readings: np.ndarray, reach: float) -> None:
         """Support = cells whose centre lies within ``reach`` m of a reading's cell."""
@@ -117,14 +119,22 @@ def gas_grid(report: dict[str, Any], directory: Path) -> GasGrid | None:
     gas_map = as_dict(as_dict(report.get("gas")).get("map"))
     given = [as_float(b) for b in as_list(gas_map.get("bounds"))]
     bounds = [b for b in given if b is not None]
-    if values is None or len(given) != 4 or len(bounds) != 4 \
-            or not (bounds[1] > bounds[0] and bounds[3] > bounds[2]):
+    if (
+        values is None
+        or len(given) != 4
+        or len(bounds) != 4
+        or not (bounds[1] > bounds[0] and bounds[3] > bounds[2])
+    ):
         return None
     ny, nx = values.shape
     cell = as_float(gas_map.get("cell"))
     cell = cell if cell is not None and cell > 0 else None
-    grid = GasGrid(values, (bounds[0], bounds[1], bounds[2], bounds[3]),
-                   cell or (bounds[1] - bounds[0]) / nx, cell or (bounds[3] - bounds[2]) / ny)
+    grid = GasGrid(
+        values,
+        (bounds[0], bounds[1], bounds[2], bounds[3]),
+        cell or (bounds[1] - bounds[0]) / nx,
+        cell or (bounds[3] - bounds[2]) / ny,
+    )
     readings = readings_array(report)
     if len(readings):
         width = as_float(gas_map.get("kernel_width"))
@@ -163,8 +173,9 @@ def _draw_readings(canvas: MapCanvas, readings: np.ndarray, vmax: float) -> None
         cv2.circle(canvas.image, (int(px), int(py)), 3, tuple(int(c) for c in colour), -1, LINE)
 
 
-def _draw_estimate(canvas: MapCanvas, estimate: dict[str, Any], kind: str, colour: Colour,
-                   label: str) -> Pixel | None:
+def _draw_estimate(
+    canvas: MapCanvas, estimate: dict[str, Any], kind: str, colour: Colour, label: str
+) -> Pixel | None:
     x, y = as_float(estimate.get("x")), as_float(estimate.get("y"))
     if x is None or y is None:
         return None
@@ -185,7 +196,7 @@ def _draw_colour_bar(canvas: MapCanvas, vmax: float) -> None:
     y0, h = canvas.top + 20, min(canvas.plot_height - 40, 420)
     ramp = np.linspace(255, 0, h).round().astype(np.uint8).reshape(-1, 1)
     bar = cv2.applyColorMap(ramp, HEAT_COLORMAP)
-    canvas.image[y0:y0 + h, x0:x0 + 18] = bar  # (h, 1, 3) broadcasts across the width
+    canvas.image[y0 : y0 + h, x0 : x0 + 18] = bar  # (h, 1, 3) broadcasts across the width
     cv2.rectangle(canvas.image, (x0 - 1, y0 - 1), (x0 + 18, y0 + h), TEXT_COLOUR, 1)
     for frac in (0.0, 0.5, 1.0):
         py = y0 + round((1.0 - frac) * (h - 1))
@@ -193,8 +204,9 @@ def _draw_colour_bar(canvas: MapCanvas, vmax: float) -> None:
     put_text(canvas.image, "gas mean", (x0 - 6, y0 - 8), 0.45)
 
 
-def render_heatmap(report: dict[str, Any], directory: Path,
-                   gridmap: GridMap | None = None) -> RenderInfo | None:
+def render_heatmap(
+    report: dict[str, Any], directory: Path, gridmap: GridMap | None = None
+) -> RenderInfo | None:
     """Draw ``directory/heatmap.png`` when the report has gas data (else None).
 
     The mean comes from ``gas.map.heatmap`` (an ``.npy`` file in ``directory`` over
@@ -209,13 +221,17 @@ def render_heatmap(report: dict[str, Any], directory: Path,
     readings = readings_array(report)
     vmax = _gas_vmax(gas_map, grid.values if grid is not None else None, readings)
     source, ir_leak = as_dict(gas_map.get("source")), as_dict(gas.get("ir_leak"))
-    legend = [item for item in (
-        ("reading", "reading") if grid is None and len(readings) else None,
-        ("source", "source estimate") if source else None,
-        ("ellipse", "2-sigma uncertainty") if source or ir_leak else None,
-        ("ir", "IR leak estimate") if ir_leak else None,
-        ("detector", "gas detector: level") if detectors(report) else None,
-    ) if item is not None]
+    legend = [
+        item
+        for item in (
+            ("reading", "reading") if grid is None and len(readings) else None,
+            ("source", "source estimate") if source else None,
+            ("ellipse", "2-sigma uncertainty") if source or ir_leak else None,
+            ("ir", "IR leak estimate") if ir_leak else None,
+            ("detector", "gas detector: level") if detectors(report) else None,
+        )
+        if item is not None
+    ]
     canvas = new_canvas(report, gridmap, legend, right=COLOUR_BAR_MARGIN)
     canvas.draw_header(picture_title(report, "Gas map"))
     if grid is not None:

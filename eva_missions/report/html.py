@@ -65,14 +65,23 @@ from eva_missions.report.model import (
 # Lists longer than this are collapsed in a <details>.
 COLLAPSE_AFTER = 15
 OBSTACLES_SHOWN = 12
-STATUS_CLASSES = {"SUCCESS": "status-success", "FAILURE": "status-failure",
-                  "CANCELLED": "status-cancelled"}
+STATUS_CLASSES = {
+    "SUCCESS": "status-success",
+    "FAILURE": "status-failure",
+    "CANCELLED": "status-cancelled",
+}
 FAILURE_OUTCOMES = {"FAILURE", "FAILED", "ERROR"}
-_IMAGE_MAGIC = ((b"\x89PNG\r\n\x1a\n", "image/png"), (b"\xff\xd8\xff", "image/jpeg"),
-                (b"GIF87a", "image/gif"), (b"GIF89a", "image/gif"))
+_IMAGE_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", "image/png"),
+    (b"\xff\xd8\xff", "image/jpeg"),
+    (b"GIF87a", "image/gif"),
+    (b"GIF89a", "image/gif"),
+)
 
-CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
-       "script-src 'unsafe-inline'; base-uri 'none'; form-action 'none'")
+CSP = (
+    "default-src 'none'; img-src data:; style-src 'unsafe-inline'; "
+    "script-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
+)
 
 View = dict[str, Any]
 Facts = list[tuple[str, str]]
@@ -148,12 +157,16 @@ def _css_token(value: Any) -> str:
 
 # --------------------------------------------------------------------------- the view
 
+
 def _header(report: dict[str, Any]) -> View:
     status = str(report.get("status", "UNKNOWN"))
     reason = report.get("reason")
-    return {"mission": str(report.get("mission", "unnamed")), "status": status,
-            "badge": STATUS_CLASSES.get(status, "status-unknown"),
-            "reason": None if reason in (None, "") else str(reason)}
+    return {
+        "mission": str(report.get("mission", "unnamed")),
+        "status": status,
+        "badge": STATUS_CLASSES.get(status, "status-unknown"),
+        "reason": None if reason in (None, "") else str(reason),
+    }
 
 
 def _card(key: str, label: str, value: str, sub: str = "", tone: str = "") -> View:
@@ -177,28 +190,55 @@ def _summary(report: dict[str, Any]) -> list[View]:
     ]
     if checkpoints:
         cards.append(_card("checkpoints_visited", "Checkpoints visited", str(n_visited)))
-    cards.append(_card("checkpoints_skipped", "Checkpoints skipped", str(n_skipped),
-                       tone="attention" if n_skipped else ""))
+    cards.append(
+        _card(
+            "checkpoints_skipped",
+            "Checkpoints skipped",
+            str(n_skipped),
+            tone="attention" if n_skipped else "",
+        )
+    )
     if alarms:
-        cards.append(_card("alarms", "Alarms", str(len(alarms)), f"{confirmed} confirmed",
-                           "bad" if confirmed else ""))
+        cards.append(
+            _card(
+                "alarms",
+                "Alarms",
+                str(len(alarms)),
+                f"{confirmed} confirmed",
+                "bad" if confirmed else "",
+            )
+        )
     handled = as_dict(report.get("handled"))
     n_handled = sum(int(v) for v in handled.values() if isinstance(v, int))
     if n_handled:
-        text = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in handled.items()
-                         if isinstance(v, int) and v)
+        text = ", ".join(
+            f"{v} {k.replace('_', ' ')}" for k, v in handled.items() if isinstance(v, int) and v
+        )
         cards.append(_card("handled", "Failures handled", str(n_handled), text, "attention"))
     logs = [as_dict(x) for x in as_list(report.get("logs"))]
     if logs:
         errors = sum(x.get("level") == "error" for x in logs)
-        cards.append(_card("logs", "Warnings and errors", str(len(logs)), f"{errors} errors",
-                           "bad" if errors else "attention"))
+        cards.append(
+            _card(
+                "logs",
+                "Warnings and errors",
+                str(len(logs)),
+                f"{errors} errors",
+                "bad" if errors else "attention",
+            )
+        )
     photos = as_list(report.get("photos"))
     if photos:
         cards.append(_card("photos", "Photos", str(len(photos))))
     if isinstance(world.get("world"), str):
-        cards.append(_card("world", "World", world["world"],
-                           f"final pose {fmt_point(report.get('final_pose'))}"))
+        cards.append(
+            _card(
+                "world",
+                "World",
+                world["world"],
+                f"final pose {fmt_point(report.get('final_pose'))}",
+            )
+        )
     return cards
 
 
@@ -210,8 +250,7 @@ def _image(info: RenderInfo | None) -> View | None:
     if uri is None:
         return None
     width, height = info.size
-    return {"uri": uri, "width": width, "height": height,
-            "px_per_m": f"{info.canvas.px_per_m:.0f}"}
+    return {"uri": uri, "width": width, "height": height, "px_per_m": f"{info.canvas.px_per_m:.0f}"}
 
 
 def _failures(report: dict[str, Any]) -> list[tuple[str, str, str]]:
@@ -232,12 +271,25 @@ def _failures(report: dict[str, Any]) -> list[tuple[str, str, str]]:
         elif kind == "skill_failure":
             reported.add(node)
             reason = str(detail.get("reason") or "no reason given")
-            found.append((fmt_num(event.get("t"), "s", 1), node,
-                          f"{reason}: {detail['message']}" if detail.get("message") else reason))
-        elif kind == "skill_end" and str(detail.get("outcome", "")).upper() in FAILURE_OUTCOMES \
-                and node not in reported:
-            found.append((fmt_num(event.get("t"), "s", 1), node,
-                          str(detail.get("reason") or "no reason given")))
+            found.append(
+                (
+                    fmt_num(event.get("t"), "s", 1),
+                    node,
+                    f"{reason}: {detail['message']}" if detail.get("message") else reason,
+                )
+            )
+        elif (
+            kind == "skill_end"
+            and str(detail.get("outcome", "")).upper() in FAILURE_OUTCOMES
+            and node not in reported
+        ):
+            found.append(
+                (
+                    fmt_num(event.get("t"), "s", 1),
+                    node,
+                    str(detail.get("reason") or "no reason given"),
+                )
+            )
     if report.get("status") == "FAILURE" and report.get("reason"):
         found.append(("end", "mission", str(report["reason"])))
     return found
@@ -245,10 +297,16 @@ def _failures(report: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 def _logs(report: dict[str, Any]) -> list[View]:
     """The mission's warn and error ``log`` lines, for the summary (not only the timeline)."""
-    return [{"level_class": _css_token(x.get("level")), "t": fmt_num(x.get("t"), "s", 1),
-             "level": str(x.get("level")), "node": str(x.get("node")),
-             "message": str(x.get("message"))}
-            for x in (as_dict(x) for x in as_list(report.get("logs")))]
+    return [
+        {
+            "level_class": _css_token(x.get("level")),
+            "t": fmt_num(x.get("t"), "s", 1),
+            "level": str(x.get("level")),
+            "node": str(x.get("node")),
+            "message": str(x.get("message")),
+        }
+        for x in (as_dict(x) for x in as_list(report.get("logs")))
+    ]
 
 
 def _photos(report: dict[str, Any], directory: Path) -> list[View]:
@@ -258,10 +316,20 @@ def _photos(report: dict[str, Any], directory: Path) -> list[View]:
         name = str(photo.get("photo"))
         target = as_point(photo.get("target"))
         where = fmt_point(target) + " m" if target else "n/a"
-        facts: Facts = [("target", where), ("taken", fmt_num(photo.get("t"), "s", 1)),
-                        ("node", str(photo.get("node"))), ("file", name)]
-        cards.append({"name": name, "uri": file_data_uri(directory, photo.get("photo")),
-                      "where": where, "facts": facts})
+        facts: Facts = [
+            ("target", where),
+            ("taken", fmt_num(photo.get("t"), "s", 1)),
+            ("node", str(photo.get("node"))),
+            ("file", name),
+        ]
+        cards.append(
+            {
+                "name": name,
+                "uri": file_data_uri(directory, photo.get("photo")),
+                "where": where,
+                "facts": facts,
+            }
+        )
     return cards
 
 
@@ -273,10 +341,18 @@ def _gas_readings(report: dict[str, Any]) -> View | None:
     rows = []
     for r in readings:
         unit = str(r.get("unit") or "")
-        rows.append({"above": bool(r.get("above")), "t": fmt_num(r.get("t"), "s", 1),
-                     "node": str(r.get("node")), "at": fmt_point(r.get("at")),
-                     "mean": fmt_num(r.get("mean"), unit), "std": fmt_num(r.get("std")),
-                     "n": str(r.get("n")), "threshold": fmt_num(r.get("threshold"), unit)})
+        rows.append(
+            {
+                "above": bool(r.get("above")),
+                "t": fmt_num(r.get("t"), "s", 1),
+                "node": str(r.get("node")),
+                "at": fmt_point(r.get("at")),
+                "mean": fmt_num(r.get("mean"), unit),
+                "std": fmt_num(r.get("std")),
+                "n": str(r.get("n")),
+                "threshold": fmt_num(r.get("threshold"), unit),
+            }
+        )
     return {"rows": rows, "unit": str(readings[0].get("unit") or "not stated")}
 
 
@@ -284,15 +360,21 @@ def _obstacle(obstacle: dict[str, Any], index: int, directory: Path) -> View:
     point = obstacle_point(obstacle)
     photo = obstacle.get("photo")
     outline = as_list(obstacle.get("outline"))
-    facts: Facts = [("position", fmt_point(point) + " m" if point else "n/a"),
-                    ("size", fmt_num(obstacle.get("size"), "m")),
-                    ("outline", f"{len(outline)} points" if outline else "none")]
+    facts: Facts = [
+        ("position", fmt_point(point) + " m" if point else "n/a"),
+        ("size", fmt_num(obstacle.get("size"), "m")),
+        ("outline", f"{len(outline)} points" if outline else "none"),
+    ]
     if obstacle.get("scans") is not None:
         facts.append(("scans", str(obstacle["scans"])))
     if obstacle.get("confidence") is not None:
         facts.append(("confidence", fmt_num(obstacle["confidence"])))
-    return {"id": obstacle_id(obstacle, index), "uri": file_data_uri(directory, photo),
-            "photo": str(photo) if photo else None, "facts": facts}
+    return {
+        "id": obstacle_id(obstacle, index),
+        "uri": file_data_uri(directory, photo),
+        "photo": str(photo) if photo else None,
+        "facts": facts,
+    }
 
 
 def _checkpoints(report: dict[str, Any]) -> View | None:
@@ -300,9 +382,13 @@ def _checkpoints(report: dict[str, Any]) -> View | None:
     if not checkpoints:
         return None
     skipped = [as_dict(s) for s in as_list(checkpoints.get("skipped"))]
-    return {"visited": [fmt_point(p) for p in as_list(checkpoints.get("visited"))],
-            "skipped": [{"point": fmt_point(s.get("point")),
-                         "reason": str(s.get("reason", ""))} for s in skipped]}
+    return {
+        "visited": [fmt_point(p) for p in as_list(checkpoints.get("visited"))],
+        "skipped": [
+            {"point": fmt_point(s.get("point")), "reason": str(s.get("reason", ""))}
+            for s in skipped
+        ],
+    }
 
 
 def _estimate(estimate: dict[str, Any]) -> View | None:
@@ -311,10 +397,13 @@ def _estimate(estimate: dict[str, Any]) -> View | None:
     if x is None or y is None:
         return None
     axes = ellipse_axes(estimate)
-    return {"x": f"{x:.2f}", "y": f"{y:.2f}",
-            "axes": None if axes is None else {
-                "major": f"{axes[0]:.2f}", "minor": f"{axes[1]:.2f}",
-                "angle": str(round(axes[2]))}}  # an int: never "-0"
+    return {
+        "x": f"{x:.2f}",
+        "y": f"{y:.2f}",
+        "axes": None
+        if axes is None
+        else {"major": f"{axes[0]:.2f}", "minor": f"{axes[1]:.2f}", "angle": str(round(axes[2]))},
+    }  # an int: never "-0"
 
 
 def _gas(report: dict[str, Any], heat: RenderInfo | None) -> View | None:
@@ -324,32 +413,44 @@ def _gas(report: dict[str, Any], heat: RenderInfo | None) -> View | None:
     gas_map = as_dict(gas.get("map"))
     source, ir_leak = as_dict(gas_map.get("source")), as_dict(gas.get("ir_leak"))
     facts: Facts = []
-    for key, label, unit in (("n_readings", "readings", ""), ("max_mean", "peak mean", ""),
-                             ("kernel_width", "kernel width", "m"), ("cell", "cell", "m")):
+    for key, label, unit in (
+        ("n_readings", "readings", ""),
+        ("max_mean", "peak mean", ""),
+        ("kernel_width", "kernel width", "m"),
+        ("cell", "cell", "m"),
+    ):
         if gas_map.get(key) is not None:
             value = gas_map[key]
             facts.append((label, str(value) if key == "n_readings" else fmt_num(value, unit)))
-    return {"source": _estimate(source),
-            "method": str(source["method"]) if source.get("method") else None,
-            "ir_leak": _estimate(ir_leak),
-            "ir_views": None if ir_leak.get("n") is None else str(ir_leak["n"]),
-            "facts": facts,
-            "detectors": [{"id": ident, "position": fmt_point(pos),
-                           "level": fmt_num(level, "", 1)}
-                          for ident, pos, level in detectors(report)],
-            "image": _image(heat)}
+    return {
+        "source": _estimate(source),
+        "method": str(source["method"]) if source.get("method") else None,
+        "ir_leak": _estimate(ir_leak),
+        "ir_views": None if ir_leak.get("n") is None else str(ir_leak["n"]),
+        "facts": facts,
+        "detectors": [
+            {"id": ident, "position": fmt_point(pos), "level": fmt_num(level, "", 1)}
+            for ident, pos, level in detectors(report)
+        ],
+        "image": _image(heat),
+    }
 
 
 def _alarms(report: dict[str, Any]) -> list[View]:
     rows = []
     for alarm in (as_dict(a) for a in as_list(report.get("alarms"))):
         outcome = str(alarm.get("outcome", ""))
-        rows.append({"detector": str(alarm.get("detector", "")),
-                     "raised_at": fmt_num(alarm.get("raised_at"), "s", 1),
-                     "level": fmt_num(alarm.get("level"), "", 1),
-                     "outcome_class": _css_token(outcome), "outcome": outcome or "n/a",
-                     "measured": fmt_num(alarm.get("measured_level"), "", 1),
-                     "response": fmt_num(alarm.get("response_time_s"), "s", 1)})
+        rows.append(
+            {
+                "detector": str(alarm.get("detector", "")),
+                "raised_at": fmt_num(alarm.get("raised_at"), "s", 1),
+                "level": fmt_num(alarm.get("level"), "", 1),
+                "outcome_class": _css_token(outcome),
+                "outcome": outcome or "n/a",
+                "measured": fmt_num(alarm.get("measured_level"), "", 1),
+                "response": fmt_num(alarm.get("response_time_s"), "s", 1),
+            }
+        )
     return rows
 
 
@@ -357,8 +458,9 @@ def _detail_text(detail: Any) -> str:
     """An event's detail as ``key: value`` pairs (values as compact JSON)."""
     if not isinstance(detail, dict):
         return "" if detail is None else json.dumps(detail, default=str)
-    return "; ".join(f"{k}: {v if isinstance(v, str) else json.dumps(v, default=str)}"
-                     for k, v in detail.items())
+    return "; ".join(
+        f"{k}: {v if isinstance(v, str) else json.dumps(v, default=str)}" for k, v in detail.items()
+    )
 
 
 def _events(report: dict[str, Any]) -> list[View]:
@@ -366,26 +468,43 @@ def _events(report: dict[str, Any]) -> list[View]:
     for event in (as_dict(e) for e in as_list(report.get("events"))):
         kind = str(event.get("type", ""))
         detail = as_dict(event.get("detail"))
-        tone = ("failure" if kind == "skill_failure" or str(detail.get("outcome", "")).upper()
-                in FAILURE_OUTCOMES else "alarm" if kind == "alarm" else "")
-        rows.append({"tone": tone, "type": kind, "t": fmt_num(event.get("t"), "", 1),
-                     "node": str(event.get("node", "")),
-                     "detail": _detail_text(event.get("detail"))})
+        tone = (
+            "failure"
+            if kind == "skill_failure" or str(detail.get("outcome", "")).upper() in FAILURE_OUTCOMES
+            else "alarm"
+            if kind == "alarm"
+            else ""
+        )
+        rows.append(
+            {
+                "tone": tone,
+                "type": kind,
+                "t": fmt_num(event.get("t"), "", 1),
+                "node": str(event.get("node", "")),
+                "detail": _detail_text(event.get("detail")),
+            }
+        )
     return rows
 
 
-def page_view(report: dict[str, Any], directory: Path, map_info: RenderInfo | None,
-              heat_info: RenderInfo | None) -> View:
+def page_view(
+    report: dict[str, Any],
+    directory: Path,
+    map_info: RenderInfo | None,
+    heat_info: RenderInfo | None,
+) -> View:
     """What ``templates/report.html`` shows of ``report``: display text, no markup."""
-    obstacles = [_obstacle(as_dict(o), i, directory)
-                 for i, o in enumerate(as_list(report.get("obstacles")))]
+    obstacles = [
+        _obstacle(as_dict(o), i, directory) for i, o in enumerate(as_list(report.get("obstacles")))
+    ]
     return {
         "title": f"Mission report: {str(report.get('mission', 'unnamed'))}",
         "header": _header(report),
         "cards": _summary(report),
         "map": _image(map_info),
-        "failures": [{"t": t, "node": node, "reason": reason}
-                     for t, node, reason in _failures(report)],
+        "failures": [
+            {"t": t, "node": node, "reason": reason} for t, node, reason in _failures(report)
+        ],
         "logs": _logs(report),
         "photos": _photos(report, directory),
         "gas_readings": _gas_readings(report),
@@ -398,8 +517,12 @@ def page_view(report: dict[str, Any], directory: Path, map_info: RenderInfo | No
     }
 
 
-def render_html(report: dict[str, Any], directory: Path, map_info: RenderInfo | None,
-                heat_info: RenderInfo | None) -> str:
+def render_html(
+    report: dict[str, Any],
+    directory: Path,
+    map_info: RenderInfo | None,
+    heat_info: RenderInfo | None,
+) -> str:
     """The whole page for ``report`` (pictures read from their files in ``directory``)."""
     view = page_view(report, directory, map_info, heat_info)
     return environment().get_template("report.html").render(view)

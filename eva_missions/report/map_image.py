@@ -61,8 +61,14 @@ def _draw_obstacle_shapes(canvas: MapCanvas, report: dict[str, Any]) -> None:
             poly = canvas.world_to_pixels(np.array(outline))
             cv2.polylines(canvas.image, [poly.reshape(-1, 1, 2)], True, OUTLINE_COLOUR, 2, LINE)
         elif centre is not None and (size := as_float(obstacle.get("size"))) and size > 0:
-            cv2.circle(canvas.image, canvas.world_to_pixel(*centre), canvas.metres(size / 2),
-                       OUTLINE_COLOUR, 2, LINE)
+            cv2.circle(
+                canvas.image,
+                canvas.world_to_pixel(*centre),
+                canvas.metres(size / 2),
+                OUTLINE_COLOUR,
+                2,
+                LINE,
+            )
 
 
 def _draw_obstacle_markers(canvas: MapCanvas, report: dict[str, Any]) -> dict[str, Pixel]:
@@ -82,11 +88,16 @@ def _draw_obstacle_markers(canvas: MapCanvas, report: dict[str, Any]) -> dict[st
 
 def _draw_checkpoints(canvas: MapCanvas, report: dict[str, Any]) -> dict[str, list[Pixel]]:
     checkpoints = as_dict(report.get("checkpoints"))
-    visited = [canvas.world_to_pixel(*p) for p in
-               (as_point(q) for q in as_list(checkpoints.get("visited"))) if p]
-    skipped = [canvas.world_to_pixel(*p) for p in
-               (as_point(as_dict(s).get("point")) for s in as_list(checkpoints.get("skipped")))
-               if p]
+    visited = [
+        canvas.world_to_pixel(*p)
+        for p in (as_point(q) for q in as_list(checkpoints.get("visited")))
+        if p
+    ]
+    skipped = [
+        canvas.world_to_pixel(*p)
+        for p in (as_point(as_dict(s).get("point")) for s in as_list(checkpoints.get("skipped")))
+        if p
+    ]
     for px in visited:
         draw_symbol(canvas.image, "visited", px)
     for px in skipped:
@@ -109,27 +120,33 @@ def _draw_pose(canvas: MapCanvas, value: Any, kind: str, label: str | None) -> P
 def _map_legend(report: dict[str, Any], xy: np.ndarray) -> list[tuple[str, str]]:
     world = as_dict(report.get("world"))
     checkpoints = as_dict(report.get("checkpoints"))
-    items = [("path", "estimated path") if len(xy) else None,
-             ("start", "start") if as_point(world.get("start")) else None,
-             ("dock", "dock") if as_point(world.get("dock")) else None,
-             ("final", "final pose") if as_point(report.get("final_pose")) else None,
-             ("visited", "checkpoint visited") if as_list(checkpoints.get("visited")) else None,
-             ("skipped", "checkpoint skipped") if as_list(checkpoints.get("skipped")) else None,
-             ("obstacle", "obstacle (id)") if as_list(report.get("obstacles")) else None,
-             ("outline", "obstacle outline") if as_list(report.get("obstacles")) else None,
-             ("detector", "gas detector: level") if detectors(report) else None,
-             ("photo", "photo target") if photo_points(report) else None,
-             *_gas_legend(report)]
+    items = [
+        ("path", "estimated path") if len(xy) else None,
+        ("start", "start") if as_point(world.get("start")) else None,
+        ("dock", "dock") if as_point(world.get("dock")) else None,
+        ("final", "final pose") if as_point(report.get("final_pose")) else None,
+        ("visited", "checkpoint visited") if as_list(checkpoints.get("visited")) else None,
+        ("skipped", "checkpoint skipped") if as_list(checkpoints.get("skipped")) else None,
+        ("obstacle", "obstacle (id)") if as_list(report.get("obstacles")) else None,
+        ("outline", "obstacle outline") if as_list(report.get("obstacles")) else None,
+        ("detector", "gas detector: level") if detectors(report) else None,
+        ("photo", "photo target") if photo_points(report) else None,
+        *_gas_legend(report),
+    ]
     return [item for item in items if item is not None]
 
 
 def _gas_legend(report: dict[str, Any]) -> list[tuple[str, str] | None]:
     readings = [r for _, r in gas_points(report)]
     unit = next((str(r["unit"]) for r in readings if r.get("unit")), "")
-    return [("gas_below", f"gas check below threshold ({unit})")
-            if any(not r.get("above") for r in readings) else None,
-            ("gas_above", f"gas check above threshold ({unit})")
-            if any(r.get("above") for r in readings) else None]
+    return [
+        ("gas_below", f"gas check below threshold ({unit})")
+        if any(not r.get("above") for r in readings)
+        else None,
+        ("gas_above", f"gas check above threshold ({unit})")
+        if any(r.get("above") for r in readings)
+        else None,
+    ]
 
 
 def _draw_photos(canvas: MapCanvas, report: dict[str, Any]) -> list[Pixel]:
@@ -147,14 +164,19 @@ def _draw_gas_readings(canvas: MapCanvas, report: dict[str, Any]) -> list[Pixel]
     for point, reading in gas_points(report):
         px = canvas.world_to_pixel(*point)
         draw_symbol(canvas.image, "gas_above" if reading.get("above") else "gas_below", px)
-        draw_label(canvas.image, f"{as_float(reading['mean']):.1f}", px,
-               GAS_ABOVE_COLOUR if reading.get("above") else GAS_BELOW_COLOUR)
+        draw_label(
+            canvas.image,
+            f"{as_float(reading['mean']):.1f}",
+            px,
+            GAS_ABOVE_COLOUR if reading.get("above") else GAS_BELOW_COLOUR,
+        )
         drawn.append(px)
     return drawn
 
 
-def render_map(report: dict[str, Any], directory: Path,
-               gridmap: GridMap | None = None) -> RenderInfo:
+def render_map(
+    report: dict[str, Any], directory: Path, gridmap: GridMap | None = None
+) -> RenderInfo:
     """Draw ``directory/map.png`` (see the module docstring) and say where things are.
 
     gridmap: the map to draw on; None loads it with :func:`load_map`.

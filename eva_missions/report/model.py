@@ -46,8 +46,11 @@ def as_list(value: Any) -> list[Any]:
 
 def path_xy(report: dict[str, Any]) -> np.ndarray:
     """The report's path ``[[t, x, y, yaw], ...]`` as an (N, 2) array of map points."""
-    rows = [as_point(row[1:3]) for row in as_list(report.get("path"))
-            if isinstance(row, list | tuple) and len(row) >= 3]
+    rows = [
+        as_point(row[1:3])
+        for row in as_list(report.get("path"))
+        if isinstance(row, list | tuple) and len(row) >= 3
+    ]
     points = [p for p in rows if p is not None]
     return np.array(points, dtype=float).reshape(-1, 2)
 
@@ -76,8 +79,10 @@ def detectors(report: dict[str, Any]) -> list[tuple[str, tuple[float, float], fl
     """(id, position, last level or None) of every detector the report knows of."""
     levels = detector_levels(report)
     found: dict[str, tuple[float, float]] = {}
-    sources = [as_list(as_dict(report.get("world")).get("gas_detectors")),
-               as_list(as_dict(report.get("gas")).get("detectors"))]
+    sources = [
+        as_list(as_dict(report.get("world")).get("gas_detectors")),
+        as_list(as_dict(report.get("gas")).get("detectors")),
+    ]
     for entries in sources:
         for det in entries:
             det = as_dict(det)
@@ -91,8 +96,13 @@ def has_gas(report: dict[str, Any]) -> bool:
     """Whether the report holds anything a heatmap can show."""
     gas = as_dict(report.get("gas"))
     gas_map = as_dict(gas.get("map"))
-    return bool(gas_map.get("heatmap") or gas.get("heatmap") or as_list(gas.get("readings"))
-                or as_dict(gas_map.get("source")) or as_dict(gas.get("ir_leak")))
+    return bool(
+        gas_map.get("heatmap")
+        or gas.get("heatmap")
+        or as_list(gas.get("readings"))
+        or as_dict(gas_map.get("source"))
+        or as_dict(gas.get("ir_leak"))
+    )
 
 
 def load_map(report: dict[str, Any], directory: Path | None = None) -> GridMap | None:
@@ -141,9 +151,13 @@ def gas_points(report: dict[str, Any]) -> list[tuple[tuple[float, float], dict[s
 
 def readings_array(report: dict[str, Any]) -> np.ndarray:
     """``gas.readings`` as an (N, 3) array of finite (x, y, value) rows."""
-    rows = [r for r in as_list(as_dict(report.get("gas")).get("readings"))
-            if isinstance(r, list | tuple) and len(r) >= 3
-            and all(as_float(v) is not None for v in r[:3])]
+    rows = [
+        r
+        for r in as_list(as_dict(report.get("gas")).get("readings"))
+        if isinstance(r, list | tuple)
+        and len(r) >= 3
+        and all(as_float(v) is not None for v in r[:3])
+    ]
     return np.array([r[:3] for r in rows], dtype=float).reshape(-1, 3)
 
 

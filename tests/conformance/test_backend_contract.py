@@ -77,8 +77,17 @@ def test_snapshot_has_every_field(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
     snapshot = backend.call("state")
     assert snapshot["v"] == protocol.SCHEMA_VERSION
-    for key in ("t", "pose", "velocity", "battery", "charging", "gas", "teleop",
-                "localisation", "goals"):
+    for key in (
+        "t",
+        "pose",
+        "velocity",
+        "battery",
+        "charging",
+        "gas",
+        "teleop",
+        "localisation",
+        "goals",
+    ):
         assert key in snapshot, key
     pose = snapshot["pose"]
     assert {"t", "x", "y", "yaw"} <= set(pose) and len(pose["cov"]) == 9
@@ -105,8 +114,9 @@ def test_malformed_requests_get_a_clear_error(backend_proc, client_of) -> None:
     answer = _raw_goal(backend, "navigate", "conf-bad-1", {"pose": [1, "a"]})
     assert answer["accepted"] is False and answer["reason"] == Reason.INVALID_GOAL
     with pytest.raises(RemoteError, match="'goal' must be an object"):
-        backend.rpc.call(backend.keys.action("navigate", "send_goal"),
-                         {"goal_id": "conf-bad-2", "goal": 5})
+        backend.rpc.call(
+            backend.keys.action("navigate", "send_goal"), {"goal_id": "conf-bad-2", "goal": 5}
+        )
 
 
 # -- goals --------------------------------------------------------------------------------
@@ -174,8 +184,9 @@ def test_navigate_succeeds_and_results_are_retained(backend_proc, client_of) -> 
 # -- services -----------------------------------------------------------------------------
 def test_view_poses_ranks_reachable_views(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
-    answer = backend.call("view_poses", {"target": list(FREE_SPOT), "radius": 1.0,
-                                         "candidates": 10})
+    answer = backend.call(
+        "view_poses", {"target": list(FREE_SPOT), "radius": 1.0, "candidates": 10}
+    )
     candidates = answer["candidates"]
     assert len(candidates) == 10
     first = candidates[0]
@@ -219,8 +230,9 @@ def test_plan_answers_within_a_bound_or_says_unsupported(backend_proc, client_of
 
 def test_perception_maps_the_driver_scans(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
-    assert backend.call("perception", {"op": "start", "method": "expected_range",
-                                       "reset": True})["ok"]
+    assert backend.call("perception", {"op": "start", "method": "expected_range", "reset": True})[
+        "ok"
+    ]
     _advance(backend, 1.0)
     snapshot = backend.call("perception", {"op": "snapshot"})
     assert snapshot["ok"] and snapshot["method"] == "expected_range"
@@ -317,8 +329,16 @@ def test_recovery_spin_turns_the_robot(backend_proc, client_of) -> None:
 def test_circle_drives_around_a_point_closed_loop(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
     center, radius = (2.75, -0.8), 0.5
-    views = backend.call("view_poses", {"target": list(center), "radius": radius,
-                                        "candidates": 12, "heading": "tangent", "size": 0.1})
+    views = backend.call(
+        "view_poses",
+        {
+            "target": list(center),
+            "radius": radius,
+            "candidates": 12,
+            "heading": "tangent",
+            "size": 0.1,
+        },
+    )
     start = views["candidates"][0]
     assert start["fits"] and start["path_length"] is not None
     goal_id, reason = backend.send_goal("navigate", {"pose": start["pose"]})

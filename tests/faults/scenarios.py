@@ -49,9 +49,22 @@ class Sim:
         self.port = int(self.endpoint.rsplit(":", 1)[1])
         self.truth = tmp / "sim_truth.json"
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "sim_backend", "--world", str(VG12), "--listen", self.endpoint,
-             "--speed", speed, "--truth", str(self.truth)],
-            cwd=ROOT, stderr=subprocess.PIPE, text=True,
+            [
+                sys.executable,
+                "-m",
+                "sim_backend",
+                "--world",
+                str(VG12),
+                "--listen",
+                self.endpoint,
+                "--speed",
+                speed,
+                "--truth",
+                str(self.truth),
+            ],
+            cwd=ROOT,
+            stderr=subprocess.PIPE,
+            text=True,
         )
 
     def stop(self) -> dict[str, Any]:
@@ -70,15 +83,35 @@ class Sim:
 
 
 class Run:
-    def __init__(self, report: Path, connect: str, *extra: str,
-                 mission: str = "missions/goto.yaml",
-                 preexec: Callable[[], None] | None = None) -> None:
+    def __init__(
+        self,
+        report: Path,
+        connect: str,
+        *extra: str,
+        mission: str = "missions/goto.yaml",
+        preexec: Callable[[], None] | None = None,
+    ) -> None:
         self.report = report
         self.journal = report / "events.jsonl"
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "eva_missions.cli", "run", mission, "--connect", connect,
-             "--report", str(report), "--control", free_loopback_endpoint(), *extra],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            [
+                sys.executable,
+                "-m",
+                "eva_missions.cli",
+                "run",
+                mission,
+                "--connect",
+                connect,
+                "--report",
+                str(report),
+                "--control",
+                free_loopback_endpoint(),
+                *extra,
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
             preexec_fn=preexec,
         )
 
@@ -170,10 +203,13 @@ def executive_killed(tmp: Path) -> dict[str, Any]:
         truth = sim.stop()
         report = json.loads((tmp / "report" / "report.json").read_text())
         return {
-            "stop_s": stop_s, "resume_exit": code, "resume_status": report["status"],
+            "stop_s": stop_s,
+            "resume_exit": code,
+            "resume_status": report["status"],
             "final_error_m": math.dist(truth["final_pose"][:2], (4.8, -1.0)),
             "moved_while_orphaned_m": moved_between(truth, killed_t, still_t),
-            "lost_events": lost_events(before, tmp / "report"), "stderr": stderr[-300:],
+            "lost_events": lost_events(before, tmp / "report"),
+            "stderr": stderr[-300:],
         }
     finally:
         sim.stop()
@@ -197,7 +233,8 @@ def backend_hung(tmp: Path) -> dict[str, Any]:
         time.sleep(2.0)  # awake: would a stale goal drive on?
         truth = sim.stop()
         return {
-            "detect_s": detect_s, "exit": code,
+            "detect_s": detect_s,
+            "exit": code,
             "moved_after_wake_m": moved_between(truth, frozen_t + 0.3),
             "lost_events": lost_events(before, tmp / "report"),
         }
@@ -211,8 +248,9 @@ def link_fault(tmp: Path, fault: str, reconnect_s: float = 0.0) -> dict[str, Any
     sim = Sim(tmp)
     proxy = FaultProxy(sim.port)
     try:
-        run = Run(tmp / "report", proxy.endpoint, "--param", FAR_GOAL,
-                  "--reconnect-s", str(reconnect_s))
+        run = Run(
+            tmp / "report", proxy.endpoint, "--param", FAR_GOAL, "--reconnect-s", str(reconnect_s)
+        )
         with watcher(sim) as look:
             driving(run, look)
             before = run.events()
@@ -227,11 +265,16 @@ def link_fault(tmp: Path, fault: str, reconnect_s: float = 0.0) -> dict[str, Any
         report = json.loads((tmp / "report" / "report.json").read_text())
         types = [e["type"] for e in report["events"]]
         return {
-            "detect_s": detect_s, "stop_s": stop_s, "exit": code, "status": report["status"],
-            "reason": report.get("reason"), "restored": "link_restored" in types,
+            "detect_s": detect_s,
+            "stop_s": stop_s,
+            "exit": code,
+            "status": report["status"],
+            "reason": report.get("reason"),
+            "restored": "link_restored" in types,
             "resent": "goal_resent" in types,
             "final_error_m": math.dist(truth["final_pose"][:2], (4.8, -1.0)),
-            "lost_events": lost_events(before, tmp / "report"), "stderr": stderr[-300:],
+            "lost_events": lost_events(before, tmp / "report"),
+            "stderr": stderr[-300:],
         }
     finally:
         proxy.close()
@@ -247,8 +290,11 @@ def link_delayed(tmp: Path, delay_s: float = 0.05) -> dict[str, Any]:
         run = Run(tmp / "report", proxy.endpoint, "--param", "goal=[1.0, -2.3, 0]")
         code, _ = run.finish(120)
         report = json.loads((tmp / "report" / "report.json").read_text())
-        return {"exit": code, "status": report["status"],
-                "false_losses": sum(e["type"] == "backend_lost" for e in report["events"])}
+        return {
+            "exit": code,
+            "status": report["status"],
+            "false_losses": sum(e["type"] == "backend_lost" for e in report["events"]),
+        }
     finally:
         proxy.close()
         sim.stop()
@@ -266,8 +312,11 @@ def report_folder_unwritable(tmp: Path) -> dict[str, Any]:
             code, stderr = run.finish(60)
             time.sleep(0.5)
             end = look.call("state")["pose"]
-        return {"exit": code, "stderr": stderr.strip(),
-                "moved_m": math.dist((start["x"], start["y"]), (end["x"], end["y"]))}
+        return {
+            "exit": code,
+            "stderr": stderr.strip(),
+            "moved_m": math.dist((start["x"], start["y"]), (end["x"], end["y"])),
+        }
     finally:
         sim.stop()
 
@@ -282,18 +331,30 @@ def journal_write_fails(tmp: Path, limit_bytes: int = 900) -> dict[str, Any]:
     sim = Sim(tmp)
     try:
         with watcher(sim) as look:
-            run = Run(tmp / "report", sim.endpoint, "--param", ROUTE, preexec=cap,
-                      mission="missions/route.yaml")
+            run = Run(
+                tmp / "report",
+                sim.endpoint,
+                "--param",
+                ROUTE,
+                preexec=cap,
+                mission="missions/route.yaml",
+            )
             moved = wait_for(lambda: moving(look), 60)
             code, stderr = run.finish(120)
             stop_s = wait_for(lambda: not moving(look), 5.0)
         text = (tmp / "report" / "events.jsonl").read_text()
         lines = text.splitlines()
         whole = all(_is_json(line) for line in lines) and (not text or text.endswith("\n"))
-        return {"exit": code, "stderr": stderr.strip(), "stop_s": stop_s, "moved": moved,
-                "reason_shown": "journal_write_failed" in stderr,
-                "journal_lines": len(lines), "journal_whole": whole,
-                "journal_bytes": len(text.encode())}
+        return {
+            "exit": code,
+            "stderr": stderr.strip(),
+            "stop_s": stop_s,
+            "moved": moved,
+            "reason_shown": "journal_write_failed" in stderr,
+            "journal_lines": len(lines),
+            "journal_whole": whole,
+            "journal_bytes": len(text.encode()),
+        }
     finally:
         sim.stop()
 
