@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 import websockets.sync.client
-from conftest import VG12, SimProcess, eva
+from conftest import VG12, SimProcess, eva, wait_until
 from test_console_browser import ConsoleProcess
 
 from eva_missions.console.hub import gas_map_of, world_and_map
@@ -87,12 +87,13 @@ def test_the_api_serves_world_map_camera_and_refuses_bad_commands(
     loopback: ConsoleProcess,
 ) -> None:
     base = loopback.base
-    status, body, _ = request(f"{base}/api/robots")
-    assert (
-        status == 200
-        and {"robot": "eva", "backend_alive": True, "executive_alive": False}
-        in (json.loads(body)["robots"])
-    )
+    alive = {"robot": "eva", "backend_alive": True, "executive_alive": False}
+
+    def listed() -> bool:  # the console lists a robot once it has heard its backend
+        status, body, _ = request(f"{base}/api/robots")
+        return status == 200 and alive in json.loads(body)["robots"]
+
+    assert wait_until(listed, 10.0)
     status, body, _ = request(f"{base}/api/robots/eva/world")
     world = json.loads(body)
     assert status == 200 and world["map"]["resolution"] == 0.05 and "data" not in world["map"]

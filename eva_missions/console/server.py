@@ -50,7 +50,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Receive, Scope, Send
 from starlette.websockets import WebSocket, WebSocketClose, WebSocketDisconnect
 
-from eva_missions.console.hub import ConsoleError, Hub
+from eva_missions.console.hub import ConsoleError, Hub, RobotView
 from eva_missions.protocol import ProtocolError, check_robot_name
 
 STATIC = Path(__file__).resolve().parent / "static"
@@ -174,6 +174,25 @@ def _token_of(scope: Scope, headers: dict[str, str]) -> str:
 
 
 # -- the application --------------------------------------------------------------------------
+async def _with_world(hub: Hub, robot: str) -> RobotView:
+    """The robot's view, its world fetched first if it is alive and has none yet (a page
+    or tool may ask the moment the backend appears, before the hub's own fetch is back);
+    waits at most WORLD_WAIT_S."""
+    view = hub.peek(robot)
+    if view.world is not None or not view.backend_alive or robot not in hub.robots:
+        return view
+    deadline = time.monotonic() + WORLD_WAIT_S
+    if not view.world_pending:
+        with contextlib.suppress(asyncio.TimeoutError):
+            await asyncio.wait_for(hub.load_world(robot), WORLD_WAIT_S)
+    while view.world is None and view.world_pending and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)
+    return view
+
+
+WORLD_WAIT_S = 5.0
+
+
 def _error(status: int, message: str) -> JSONResponse:
     return _JSON({"error": message}, status_code=status)
 
@@ -212,13 +231,13 @@ def build_app(session: zenoh.Session, settings: Settings) -> ASGIApp:
         return _JSON({"robots": hub.robot_list(), "default": hub.default_robot()})
 
     async def world(request: Request) -> Response:
-        view = state["hub"].peek(_robot(request))
+        view = await _with_world(state["hub"], _robot(request))
         if view.world is None:
             return _error(404, f"no world description from robot '{view.robot}' yet")
         return _JSON(view.world)
 
     async def map_png(request: Request) -> Response:
-        view = state["hub"].peek(_robot(request))
+        view = await _with_world(state["hub"], _robot(request))
         if view.map_png is None:
             return _error(404, f"no map from robot '{view.robot}' yet")
         return Response(view.map_png, media_type="image/png")

@@ -379,13 +379,20 @@ class SimProbe:
         self.session.close()
 
 
-def wait_idle(log: MqttLog, since: float) -> None:
-    """ISAR says it awaits the next mission (``available``, or ``home`` on the dock)."""
-    log.wait_for(
-        lambda topic, p: topic == f"isar/{ISAR_ID}/status" and p["status"] in ("available", "home"),
-        60.0,
-        since,
-    )
+def wait_idle(log: MqttLog, since: float, timeout_s: float = 60.0) -> None:
+    """ISAR says it awaits the next mission: its latest status since ``since`` is
+    ``available`` (or ``home`` on the dock). The latest, not the first after some later
+    moment: ISAR may publish its status before the mission's final status (two topics,
+    no order between them)."""
+    topic = f"isar/{ISAR_ID}/status"
+    deadline = time.monotonic() + timeout_s
+    while True:
+        statuses = [e for e in list(log.messages) if e[0] >= since and e[1] == topic]
+        if statuses and statuses[-1][2]["status"] in ("available", "home"):
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"ISAR did not become available within {timeout_s:g} s")
+        time.sleep(0.05)
 
 
 def run_mission(server: Isar, log: MqttLog, mission_id: str, tasks: list[dict]) -> dict:
@@ -393,12 +400,12 @@ def run_mission(server: Isar, log: MqttLog, mission_id: str, tasks: list[dict]) 
     since = log.messages[-1][0] if log.messages else 0.0
     status, answer = server.start_mission(mission_body(mission_id, tasks))
     assert status == 200, (status, answer, server.log_text())
-    ended, _, final = log.wait_for(
+    _, _, final = log.wait_for(
         lambda topic, p: topic == f"isar/{ISAR_ID}/mission/{mission_id}" and p["status"] in FINAL,
         90.0,
         since,
     )
-    wait_idle(log, ended)  # ISAR's own state follows the mission's final status
+    wait_idle(log, since)  # ISAR's own state follows the mission's final status
     return final
 
 
