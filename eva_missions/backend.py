@@ -46,6 +46,7 @@ POLL_S = 0.05  # how often liveliness is consulted while waiting
 # the ticks within 1.5 s.
 SLOW_SERVICES_S = {"perception": 4.0, "view_poses": 4.0}
 SEND_GOAL_S = 4.0  # a navigate goal is planned before it is accepted
+SETTLE_S = 2.0  # a backend's keys reach us at most this long after its token
 PLAN_S = 2.0  # srv/plan: one plan on the robot's costmap (tens of ms on vg12)
 
 
@@ -91,14 +92,28 @@ class Backend:
             self._owner_token = self.session.liveliness().declare_token(
                 self.keys.executive_token(self.owner)
             )
-        self.info = cast(WorldInfo, self.call("world_info"))
+        self.info = cast(WorldInfo, self._first_call("world_info"))
         self.lockstep = bool(self.info.get("lockstep", False))
         if not self.lockstep:
             self._clock_sub = self.session.declare_subscriber(
                 self.keys.clock,
                 lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"]),
             )
-        self.snapshot = _snapshot(self.call("state"))
+        self.snapshot = _snapshot(self._first_call("state"))
+
+    def _first_call(self, service: str) -> dict[str, Any]:
+        """A call right after the backend's token appeared. Its keys may not all be routed
+        here yet (a token and a queryable travel as separate declarations, and a router
+        between may pass on the token first): "no backend serves this key" is retried
+        for SETTLE_S before it counts."""
+        deadline = time.monotonic() + SETTLE_S
+        while True:
+            try:
+                return self.call(service)
+            except BackendMissing:
+                if time.monotonic() >= deadline:
+                    raise
+                time.sleep(0.05)
 
     def close(self) -> None:
         if self._clock_sub is not None:
