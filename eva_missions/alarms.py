@@ -19,6 +19,7 @@ import fnmatch
 import heapq
 import itertools
 import math
+import queue
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -206,3 +207,38 @@ class DetectorWatch:
             elif not quiet:
                 self.silent.discard(detector)
         return found
+
+
+class DetectorFeed:
+    """The platform's detector samples as a watcher reads them.
+
+    The zenoh callback only enqueues (``put``); the watcher's loop calls ``read(now)``
+    once a tick, which feeds every queued sample to each trigger's debouncers and
+    returns the alarms raised (``trigger`` set to the index of the watch that fired) and
+    the detectors that fell silent.
+    """
+
+    def __init__(self, watches: list[DetectorWatch]) -> None:
+        self.watches = watches
+        self._samples: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
+
+    def put(self, sample: dict[str, Any]) -> None:
+        self._samples.put(sample)
+
+    def read(self, now: float) -> tuple[list[Alarm], list[str]]:
+        raised: list[Alarm] = []
+        while True:
+            try:
+                sample = self._samples.get_nowait()
+            except queue.Empty:
+                break
+            level = sample.get("level")
+            if level is None:
+                continue
+            detector, position = str(sample.get("id")), list(sample.get("position", [0, 0]))
+            for index, watch in enumerate(self.watches):
+                for alarm in watch.sample(detector, position, float(sample["t"]), float(level)):
+                    alarm.trigger = index
+                    raised.append(alarm)
+        silent = [d for watch in self.watches for d in watch.newly_silent(now)]
+        return raised, silent

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import queue
 import sys
 import threading
 from contextlib import ExitStack
@@ -34,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from eva_missions import protocol
-from eva_missions.alarms import Alarm, AlarmQueue, DetectorWatch, triggers_of
+from eva_missions.alarms import Alarm, AlarmQueue, DetectorFeed, DetectorWatch, triggers_of
 from eva_missions.backend import Backend
 from eva_missions.control import ControlServer
 from eva_missions.dispatch import Candidate, Choice, choose, plan_length, straight_distance
@@ -112,14 +111,14 @@ class FleetWatcher:
         self.alarm_queue = AlarmQueue()
         self.watches = [DetectorWatch(triggers_of(t.compiled.mission.triggers)) for t in triggered]
         self.record = FleetRecord()
-        self._samples: queue.Queue[dict[str, Any]] = queue.Queue()
+        self.detectors = DetectorFeed(self.watches)
         self._cancel = threading.Event()
         self._publishers = {
             name: session.declare_publisher(b.keys.mission("alarm")) for name, b in backends.items()
         }
         self._subscriber = session.declare_subscriber(
             protocol.SITE_GAS_ALL,
-            lambda s: self._samples.put(protocol.decode(s.payload.to_bytes())),
+            lambda s: self.detectors.put(protocol.decode(s.payload.to_bytes())),
         )
 
     def close(self) -> None:
@@ -243,22 +242,11 @@ class FleetWatcher:
 
     # -- detectors and alarms ----------------------------------------------------------------
     def _read_detectors(self) -> None:
-        while True:
-            try:
-                sample = self._samples.get_nowait()
-            except queue.Empty:
-                break
-            detector, level = str(sample.get("id")), sample.get("level")
-            if level is None:
-                continue
-            for index, watch in enumerate(self.watches):
-                position = list(sample.get("position", [0, 0]))
-                for alarm in watch.sample(detector, position, float(sample["t"]), float(level)):
-                    alarm.trigger = index
-                    self._raise(alarm)
-        for watch in self.watches:
-            for detector in watch.newly_silent(self.time):
-                self._event("detector_silent", None, detector=detector)
+        raised, silent = self.detectors.read(self.time)
+        for alarm in raised:
+            self._raise(alarm)
+        for detector in silent:
+            self._event("detector_silent", None, detector=detector)
 
     def _raise(self, alarm: Alarm) -> None:
         accepted = self.alarm_queue.push(alarm)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import queue
 import sys
 import threading
 from contextlib import ExitStack
@@ -32,7 +31,14 @@ from pathlib import Path
 from typing import Any
 
 from eva_missions import protocol
-from eva_missions.alarms import Alarm, AlarmQueue, DetectorWatch, TriggerError, triggers_of
+from eva_missions.alarms import (
+    Alarm,
+    AlarmQueue,
+    DetectorFeed,
+    DetectorWatch,
+    TriggerError,
+    triggers_of,
+)
 from eva_missions.backend import Backend
 from eva_missions.control import ControlServer
 from eva_missions.executive import CANCELLED, FAILURE, Executive
@@ -95,13 +101,13 @@ class Watcher:
         self.alarms: list[dict[str, Any]] = []
         self.runs: list[dict[str, Any]] = []
         self.events: list[dict[str, Any]] = []
-        self._samples: queue.Queue[dict[str, Any]] = queue.Queue()
+        self.detectors = DetectorFeed(self.watches)
         self._cancel = threading.Event()
         self.control = ControlServer(session, args.robot)
         self._alarm_pub = session.declare_publisher(backend.keys.mission("alarm"))
         self._subscriber = session.declare_subscriber(
             protocol.SITE_GAS_ALL,
-            lambda s: self._samples.put(protocol.decode(s.payload.to_bytes())),
+            lambda s: self.detectors.put(protocol.decode(s.payload.to_bytes())),
         )
         self.progress = WatchProgress.for_stream(sys.stderr)
         self.background: ActiveRun | None = None
@@ -217,23 +223,11 @@ class Watcher:
 
     # -- detectors ------------------------------------------------------------------------------
     def _read_detectors(self) -> None:
-        while True:
-            try:
-                sample = self._samples.get_nowait()
-            except queue.Empty:
-                break
-            detector, level = str(sample.get("id")), sample.get("level")
-            if level is None:
-                continue
-            for index, watch in enumerate(self.watches):
-                for alarm in watch.sample(
-                    detector, list(sample.get("position", [0, 0])), float(sample["t"]), float(level)
-                ):
-                    alarm.trigger = index
-                    self._raise(alarm)
-        for watch in self.watches:
-            for detector in watch.newly_silent(self.backend.time):
-                self._event("detector_silent", detector=detector)
+        raised, silent = self.detectors.read(self.backend.time)
+        for alarm in raised:
+            self._raise(alarm)
+        for detector in silent:
+            self._event("detector_silent", detector=detector)
 
     def _raise(self, alarm: Alarm) -> None:
         accepted = self.alarm_queue.push(alarm)
