@@ -53,6 +53,19 @@ def _speed(snapshot: dict[str, Any]) -> float:
     return abs(velocity["linear"]) + abs(velocity["angular"])
 
 
+def _still_within(backend: Any, limit_s: float) -> bool:
+    """Advance until the robot has stood still for 0.5 s; False past ``limit_s``."""
+    end, still_since = backend.time + limit_s, None
+    while backend.time < end:
+        if _speed(backend.advance(0.1)) > 1e-3:
+            still_since = None
+        elif still_since is None:
+            still_since = backend.time
+        elif backend.time - still_since >= 0.5:
+            return True
+    return False
+
+
 def _raw_goal(backend: Any, action: str, goal_id: str, goal: Any) -> dict[str, Any]:
     return backend.rpc.call(
         backend.keys.action(action, "send_goal"),
@@ -230,6 +243,9 @@ def test_plan_answers_within_a_bound_or_says_unsupported(backend_proc, client_of
 
 def test_perception_maps_the_driver_scans(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    # The contract is about a robot standing in the empty room: an earlier test on this
+    # backend may have left it turning (a ROS robot's pose then lags its scans).
+    assert _still_within(backend, 5.0), "the robot never stood still"
     assert backend.call("perception", {"op": "start", "method": "expected_range", "reset": True})[
         "ok"
     ]
