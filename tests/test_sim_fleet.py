@@ -10,7 +10,6 @@ import math
 import re
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import ROOT, eva, write_world
+from conftest import ROOT, SimProcess, eva, write_world
 
 from eva_missions import protocol
 from eva_missions.backend import Backend
@@ -129,28 +128,11 @@ def test_the_command_line_refuses_bad_fleets_with_exit_2(tmp_path: Path) -> None
 
 
 # -- one process, three backends ------------------------------------------------------------
-class FleetProcess:
+class FleetProcess(SimProcess):
+    """``eva sim`` on a fleet world, writing its truth file on the way out."""
+
     def __init__(self, world: Path, truth: Path, *extra: str, speed: str = "5") -> None:
-        self.endpoint = free_loopback_endpoint()
-        self.process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "sim_backend",
-                "--world",
-                str(world),
-                "--listen",
-                self.endpoint,
-                "--speed",
-                speed,
-                "--truth",
-                str(truth),
-                *extra,
-            ],
-            cwd=ROOT,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        super().__init__(world, speed, ("--truth", str(truth), *extra))
         self.truth = truth
 
     def stop(self) -> dict[str, Any]:
