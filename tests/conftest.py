@@ -159,8 +159,23 @@ class EvaRun:
 
     # speed 2 at most: a free-running simulator far above real time leaves too little wall
     # time between the robot's states for a loaded machine (lockstep: speed "max")
-    def __init__(self, *args: str, report: Path, speed: str = "2", command: str = "run") -> None:
+    # A free-running backend shares the machine with other tests: its clock may stall past
+    # the executive's 1.25 s hang limit (seen in CI as 'backend_lost' in a browser test).
+    # Runs ride out such a stall unless the test is about losing the backend.
+    STALL_GRACE = ("--reconnect-s", "20")
+
+    def __init__(
+        self,
+        *args: str,
+        report: Path,
+        speed: str = "2",
+        command: str = "run",
+        ride_out_stalls: bool = True,
+    ) -> None:
         from eva_missions.transport.session import free_loopback_endpoint
+
+        if ride_out_stalls and "--reconnect-s" not in args:
+            args = (*args, *self.STALL_GRACE)
 
         self.control = free_loopback_endpoint()
         self.report = report
@@ -208,8 +223,16 @@ def eva_run() -> Iterator:
     """Start ``eva run`` children; each is killed at the end of the test if still running."""
     started: list[EvaRun] = []
 
-    def start(*args: str, report: Path, speed: str = "4", command: str = "run") -> EvaRun:
-        run = EvaRun(*args, report=report, speed=speed, command=command)
+    def start(
+        *args: str,
+        report: Path,
+        speed: str = "4",
+        command: str = "run",
+        ride_out_stalls: bool = True,
+    ) -> EvaRun:
+        run = EvaRun(
+            *args, report=report, speed=speed, command=command, ride_out_stalls=ride_out_stalls
+        )
         started.append(run)
         return run
 

@@ -28,11 +28,6 @@ from selenium.webdriver.common.by import By
 from selenium.webdriver.remote.webdriver import WebDriver
 
 SPEED = "2"  # free-running, as a real robot: the page sees it move
-# A browser, a console, a simulator and a mission share two cores with other tests: the
-# backend's clock may stall past the executive's 1.25 s hang limit. These tests are about
-# the page, not about losing the backend, so each run rides out a stall (one CI run failed
-# 'backend_lost' without this).
-STALLS = ("--reconnect-s", "20")
 PAGE_TIMEOUT_S = 20
 CHROMIUM_FLAGS = (
     "--headless",
@@ -254,7 +249,7 @@ def test_teleop_camera_pause_and_capture_from_the_page(
     tmp_path: Path, eva_run, console, browser
 ) -> None:
     report = tmp_path / "report"
-    run = eva_run("missions/teleop.yaml", *STALLS, report=report, speed=SPEED)
+    run = eva_run("missions/teleop.yaml", report=report, speed=SPEED)
     page = console(run.control)
     open_page(browser, page.url)
     assert errors(browser) == []
@@ -328,7 +323,6 @@ def test_a_click_on_the_map_drives_the_robot_there(
         str(mission),
         "--connect",
         sim.endpoint,
-        *STALLS,
         report=report,
         speed=SPEED,
     )
@@ -408,7 +402,6 @@ def test_an_alarm_under_eva_watch_appears_with_its_outcome(
         "missions/gas_alarm_response.yaml",
         "--world",
         str(world),
-        *STALLS,
         report=tmp_path / "report",
         speed=SPEED,
         command="watch",
@@ -482,9 +475,7 @@ def test_a_second_click_replaces_the_first_goal_and_the_plan_is_drawn(
     mission = tmp_path / "replace.yaml"
     mission.write_text(REPLACE_MISSION)
     sim = sim_process(VG12, SPEED, ("--truth", str(tmp_path / "truth.json")))
-    run = eva_run(
-        str(mission), "--connect", sim.endpoint, *STALLS, report=tmp_path / "r", speed=SPEED
-    )
+    run = eva_run(str(mission), "--connect", sim.endpoint, report=tmp_path / "r", speed=SPEED)
     # the question is asked before the console exists: the page shows it all the same
     assert run.wait_for("operator_question", 30), run.journal_text()[-1500:]
     page = console(run.control)
@@ -554,7 +545,6 @@ def test_route_checkpoints_are_drawn_and_esc_stops_a_click_goal(
         str(mission),
         "--connect",
         sim.endpoint,
-        *STALLS,
         report=tmp_path / "r",
         speed=SPEED,
     )

@@ -96,7 +96,9 @@ def test_killed_backend_fails_the_mission_with_backend_lost_within_2_s(
     tmp_path: Path, sim_process, eva_run
 ) -> None:
     sim = sim_process(VG12, speed="2")
-    run = eva_run("missions/goto.yaml", "--connect", sim.endpoint, report=tmp_path)
+    run = eva_run(
+        "missions/goto.yaml", "--connect", sim.endpoint, report=tmp_path, ride_out_stalls=False
+    )
     assert run.wait_for("skill_start", 120)  # start-up on a loaded machine
     sim.process.kill()
     killed_at = time.monotonic()
