@@ -90,6 +90,13 @@ class Choice:
         }
 
 
+def may_answer(level: float, state: str, handling_level: float | None) -> bool:
+    """Whether a robot could be chosen for an alarm of ``level`` at all, by :func:`choose`'s
+    rule: it is not responding, or it is answering a lower alarm. While no robot may, the
+    fleet need not ask any planner (a waiting alarm would re-plan every tick)."""
+    return state != "responding" or (handling_level is not None and handling_level < level)
+
+
 def choose(level: float, candidates: list[Candidate]) -> Choice | None:
     """The robot to answer an alarm of ``level``, or None: the alarm waits."""
     reachable = [c for c in candidates if c.reachable]

@@ -36,7 +36,14 @@ from eva_missions import protocol
 from eva_missions.alarms import Alarm, AlarmQueue, DetectorFeed, DetectorWatch, triggers_of
 from eva_missions.backend import Backend
 from eva_missions.control import ControlServer
-from eva_missions.dispatch import Candidate, Choice, choose, plan_length, straight_distance
+from eva_missions.dispatch import (
+    Candidate,
+    Choice,
+    choose,
+    may_answer,
+    plan_length,
+    straight_distance,
+)
 from eva_missions.executive import CANCELLED, FAILURE, Executive
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.language.compiler import CompiledMission, compile_mission
@@ -284,6 +291,11 @@ class FleetWatcher:
             return
         waiting: list[Alarm] = []
         while (alarm := self.alarm_queue.pop()) is not None:
+            if not any(
+                may_answer(alarm.level, slot.state, self._handling(slot)) for slot in self.alive()
+            ):
+                waiting.append(alarm)  # every robot is busy with an alarm as high: no planning
+                continue
             choice = choose(alarm.level, self._candidates(alarm))
             if choice is None:
                 waiting.append(alarm)
@@ -297,7 +309,7 @@ class FleetWatcher:
         for slot in self.alive():
             pose = slot.backend.pose
             length, planned = plan_length(slot.backend, alarm.position)
-            handling = slot.active.alarm.level if slot.active and slot.active.alarm else None
+            handling = self._handling(slot)
             found.append(
                 Candidate(
                     slot.name,
@@ -309,6 +321,11 @@ class FleetWatcher:
                 )
             )
         return found
+
+    @staticmethod
+    def _handling(slot: RobotSlot) -> float | None:
+        """The level of the alarm ``slot``'s robot is answering, or None."""
+        return slot.active.alarm.level if slot.active and slot.active.alarm else None
 
     def _assign(self, alarm: Alarm, choice: Choice) -> None:
         slot = self.slots[choice.robot]

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from eva_missions.alarms import Alarm, AlarmQueue
-from eva_missions.dispatch import DETOUR_FACTOR, ROBOT_SPEED_M_S, Candidate, choose
+from eva_missions.dispatch import DETOUR_FACTOR, ROBOT_SPEED_M_S, Candidate, choose, may_answer
 from eva_missions.fleet import parse_robots, split_params
 
 
@@ -55,6 +55,27 @@ def test_a_responding_robot_is_taken_only_for_a_higher_alarm() -> None:
     choice = choose(25.0, busy)
     assert choice is not None and choice.robot == "a" and choice.preempts
     assert "lower level" in choice.why
+
+
+@pytest.mark.parametrize("level", [21.0, 22.0, 25.0, 31.0])
+def test_no_robot_may_answer_exactly_when_choose_finds_none(level: float) -> None:
+    """The fleet skips planning while no robot may answer: that must never skip a robot
+    that choose would have taken (whatever the plans would have said)."""
+    for states in (
+        [("responding", 22.0), ("responding", 30.0)],
+        [("responding", 22.0), ("patrolling", None)],
+        [("idle", None)],
+        [("responding", None)],
+    ):
+        candidates = [_c(f"r{i}", st, 3.0, handling=h) for i, (st, h) in enumerate(states)]
+        unplanned = [
+            _c(c.robot, c.state, None, planned=False, handling=c.handling_level) for c in candidates
+        ]
+        may = any(may_answer(level, st, h) for st, h in states)
+        assert (
+            may == (choose(level, candidates) is not None) == (choose(level, unplanned) is not None)
+        )
+        assert not may or choose(level, candidates) is not None
 
 
 def test_the_record_lists_every_candidate() -> None:
