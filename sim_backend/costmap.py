@@ -33,6 +33,7 @@ import numpy as np
 
 from eva_missions.geometry import wrap_angles
 from eva_missions.gridmap import FREE, UNKNOWN, GridMap
+from eva_missions.perception.occupancy import veiled_beams
 from eva_missions.robot import WAFFLE_PI, RobotSpec
 
 LETHAL = 254
@@ -58,6 +59,14 @@ class Costmap:
     return's range, because a real scanner's error does (the LDS-01: +-5 % beyond 0.5 m;
     a wall seen 2.5 m away can come back 0.2 m off it, which the fixed radius took for a
     new obstacle narrowing the passage).
+    ``veil_min_angle_deg``: returns that float between a nearer and a farther surface
+    (mixed pixels: a beam's footprint split over an edge and the wall behind it) are
+    dropped, by the test of ROS ``laser_filters``' ScanShadowsFilter that a ROS robot runs
+    before its costmap (:func:`eva_missions.perception.occupancy.veiled_beams`; 0: keep
+    them). One such return in the middle of a 0.6 m corridor's turn closed it for the
+    datasheet LiDAR (0/10 runs through; 10/10 with the filter). The price is the
+    filter's: an object one beam wide in front of a far background is dropped until the
+    robot is close enough for two beams to hit it.
     """
 
     def __init__(
@@ -71,6 +80,7 @@ class Costmap:
         raytrace_range: float = 3.0,
         static_match_radius: float = 0.15,
         static_match_frac: float = 0.06,
+        veil_min_angle_deg: float = 10.0,
     ) -> None:
         if inflation_radius < robot.inscribed_radius:
             raise ValueError("inflation_radius must be at least the robot's inscribed radius")
@@ -82,6 +92,7 @@ class Costmap:
         self.cost_scaling = float(cost_scaling)
         self.obstacle_range = float(obstacle_range)
         self.raytrace_range = float(raytrace_range)
+        self.veil_min_angle_deg = float(veil_min_angle_deg)
         self.unknown = static.grid == UNKNOWN
         self.static_obstacle = static.grid != FREE
         self.dynamic = np.zeros(static.grid.shape, dtype=bool)
@@ -228,14 +239,20 @@ class Costmap:
 
         A finite range below ``range_max`` is a return: cells up to one cell short of it
         are cleared and its cell is marked (when within ``obstacle_range`` and not
-        explained by the static map). inf, nan, non-positive or ``range_max`` readings
+        explained by the static map); a mixed pixel (see the class docstring) does
+        neither. inf, nan, non-positive or ``range_max`` readings
         are no return: the beam clears up to ``min(range_max, raytrace_range)``.
         """
         x, y, yaw = (float(v) for v in pose)
         r = np.asarray(ranges, dtype=float).ravel()
         with np.errstate(invalid="ignore"):
             hit = np.isfinite(r) & (r > 0.0) & (r < range_max)
+        # A mixed pixel neither marks nor clears: its range is no surface's, and the
+        # nearer surface its beam partly hit may lie anywhere short of it.
+        veiled = veiled_beams(r, angle_increment, self.veil_min_angle_deg)
+        hit &= ~veiled
         free_len = np.where(hit, r - self.resolution, min(range_max, self.raytrace_range))
+        free_len[veiled] = 0.0
         free_len = np.minimum(free_len, self.raytrace_range)
         cleared = self._clear_beams(x, y, yaw, angle_min, angle_increment, free_len)
         seen = np.flatnonzero(hit & (r <= self.obstacle_range))

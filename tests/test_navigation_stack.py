@@ -194,6 +194,40 @@ def test_footprint_collides_agrees_with_dense_sampling() -> None:
         assert sampled or not cm.footprint_collides((x, y, yaw), padding=-0.003)
 
 
+def test_a_mixed_pixel_neither_marks_nor_clears() -> None:
+    """A return floating between an object's edge and the wall behind (the datasheet
+    LiDAR's mixed pixel) is dropped; the object's own returns, its edge beam included,
+    are marked. With the filter off the floating return is marked as an obstacle."""
+    room = GridMap(np.full((200, 200), FREE, dtype=np.int8), 0.05, (-5.0, -5.0))
+    inc = math.radians(1.0)
+    ranges = np.full(41, 2.2)  # a far background 2.2 m away, beams -20..20 degrees
+    ranges[:21] = 0.8  # an object in front, up to and including the beam at 0 degrees
+    ranges[21] = 1.5  # the beam at +1 degree: a mixed pixel between the two
+    args = (ranges, -math.radians(20.0), inc, 3.5)
+
+    def marked_at(cm: Costmap, r: float, deg: float) -> bool:
+        ix, iy = cm.world_to_cell(r * math.cos(math.radians(deg)), r * math.sin(math.radians(deg)))
+        return bool(cm.dynamic[iy, ix])
+
+    filtered, raw = Costmap(room), Costmap(room, veil_min_angle_deg=0.0)
+    for cm in (filtered, raw):
+        cm.update_from_scan((0.0, 0.0, 0.0), *args)
+        assert marked_at(cm, 0.8, 0.0) and marked_at(cm, 0.8, -10.0)  # the object
+    assert not marked_at(filtered, 1.5, 1.0)
+    assert marked_at(raw, 1.5, 1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_narrow_corridor_is_passed_with_the_datasheet_lidar(seed: int) -> None:
+    """The whole simulator (datasheet LiDAR, odometry errors, particle filter) through the
+    0.6 m S corridor: mixed pixels at its turns once closed it in every run."""
+    from benchmarks.corridors import run_one
+
+    run = run_one(0.6, "standard", seed)
+    assert run["success"], run
+    assert run["collisions"] == 0 and run["goal_error_m"] <= 0.1
+
+
 def test_scan_marks_box_and_clearing_never_erases_static(vg12: GridMap) -> None:
     cm = Costmap(vg12)
     static_cost = cm.cost.copy()
