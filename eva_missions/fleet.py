@@ -50,7 +50,8 @@ from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.progress import finish_line
-from eva_missions.runner import cancel_on_signals, new_context, restore_signals
+from eva_missions.runner import new_context
+from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.errors import TransportError
 from eva_missions.watch import GATHER_S, ActiveRun, TriggeredMission, close_alarm_record, end_run
 

@@ -19,6 +19,7 @@ import re
 import select
 import sys
 import termios
+import threading
 import time
 import tty
 from collections import OrderedDict
@@ -38,6 +39,7 @@ from eva_missions import protocol
 from eva_missions.language.errors import printable
 from eva_missions.protocol import Keys
 from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT
+from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.liveliness import LivelinessWatch
 from eva_missions.transport.rpc import Inbox
 from eva_missions.transport.session import open_config, session_config, validate_endpoint
@@ -415,43 +417,58 @@ def monitor_command(
         print(f"eva monitor: {exc}", file=sys.stderr)
         return 2
     console = Console()
+    # Ctrl-C (and SIGTERM) only ask the loop to stop: a KeyboardInterrupt raised inside a
+    # Zenoh call could leave the session unable to close (once seen as a monitor that did
+    # not exit within 5 s of Ctrl-C on a loaded machine).
+    stop = threading.Event()
+    previous = cancel_on_signals(stop.set)
     try:
         with open_tool_session(connect) as session:
             feed = _Feed(session, keys)
             try:
                 if once:
-                    _once(feed, console, connect, duration)
+                    _once(feed, console, connect, duration, stop)
                 else:
-                    _live(feed, console, connect, duration)
+                    _live(feed, console, connect, duration, stop)
             finally:
                 feed.close()
     except zenoh.ZError as exc:  # a client session (--zenoh-config) that cannot link
         print(f"eva monitor: {exc}", file=sys.stderr)
         return 1
-    except (KeyboardInterrupt, OSError):
-        pass  # Ctrl-C is the other way to quit; OSError: the terminal went away
+    except OSError:
+        pass  # the terminal went away
+    finally:
+        restore_signals(previous)
     return 0
 
 
-def _once(feed: _Feed, console: Console, endpoint: str, duration: float | None) -> None:
+def _once(
+    feed: _Feed, console: Console, endpoint: str, duration: float | None, stop: threading.Event
+) -> None:
     state = MonitorState()
     started = time.monotonic()
     limit = ONCE_WAIT_S if duration is None else duration
-    while time.monotonic() - started < limit and (state.status is None or state.tree is None):
+    while (
+        not stop.is_set()
+        and time.monotonic() - started < limit
+        and (state.status is None or state.tree is None)
+    ):
         feed.wait(None, REFRESH_S)
         feed.update(state)
     console.print(render(state, endpoint, time.monotonic() - started))
 
 
-def _live(feed: _Feed, console: Console, endpoint: str, duration: float | None) -> None:
+def _live(
+    feed: _Feed, console: Console, endpoint: str, duration: float | None, stop: threading.Event
+) -> None:
     state = MonitorState()
     started = time.monotonic()
     with (
         KeyReader() as reader,
         Live(render(state, endpoint, 0.0), console=console, auto_refresh=False) as live,
     ):
-        while duration is None or time.monotonic() - started < duration:
-            if "q" in feed.wait(reader, REFRESH_S):
+        while not stop.is_set() and (duration is None or time.monotonic() - started < duration):
+            if "q" in feed.wait(reader, REFRESH_S) or stop.is_set():
                 break
             feed.update(state)
             live.update(render(state, endpoint, time.monotonic() - started), refresh=True)

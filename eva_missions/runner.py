@@ -8,10 +8,9 @@ import re
 import signal
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from eva_missions.backend import Backend
@@ -26,6 +25,7 @@ from eva_missions.nodes.base import ensure_operator
 from eva_missions.operator import OperatorChannel
 from eva_missions.progress import ProgressLine, finish_line, log_lines_wanted, log_printer
 from eva_missions.report.json_report import Report, build_report, write_report
+from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.session import free_loopback_endpoint, open_session, validate_endpoint
 
@@ -217,19 +217,6 @@ def connect_backend(
         failure = sim.failure() if sim is not None else None
         raise InputError(f"eva {command}: {failure or exc}") from None
     return session, backend
-
-
-_Handler = Callable[[int, FrameType | None], Any] | int | None
-
-
-def cancel_on_signals(cancel: Callable[[], object]) -> dict[signal.Signals, _Handler]:
-    """SIGINT and SIGTERM call ``cancel``; returns the previous handlers for restore_signals."""
-    return {sig: signal.signal(sig, lambda *_: cancel()) for sig in (signal.SIGINT, signal.SIGTERM)}
-
-
-def restore_signals(previous: dict[signal.Signals, _Handler]) -> None:
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
 
 
 def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:

@@ -49,14 +49,13 @@ from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.progress import WatchProgress, finish_line
 from eva_missions.runner import (
     InputError,
-    cancel_on_signals,
     check_backend_arguments,
     connect_backend,
     new_context,
     prepare_report_dir,
-    restore_signals,
     write_run_report,
 )
+from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.errors import TransportError
 
 OUTCOMES = ("confirmed", "dismissed")

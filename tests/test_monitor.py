@@ -13,6 +13,8 @@ import termios
 import time
 from pathlib import Path
 
+import pytest
+
 from eva_missions.monitor import KeyReader, MonitorState, render
 from eva_missions.transport.session import free_loopback_endpoint
 
@@ -117,13 +119,19 @@ def test_monitor_shows_the_live_tree_and_skill_then_quits_on_q(tmp_path: Path) -
         monitor.close()
 
 
-def test_monitor_without_executive_waits_and_leaves_on_ctrl_c() -> None:
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_monitor_without_executive_waits_and_leaves_on_ctrl_c(how: str) -> None:
+    """Ctrl-C and SIGTERM end the monitor through its normal clean-up (exit 0, terminal
+    restored, no traceback): the signal only asks the loop to stop."""
     monitor = _monitor(free_loopback_endpoint())
     try:
         assert monitor.wait_for(r"no executive at tcp/127\.0\.0\.1:\d+", 10), monitor.text
         assert "waiting for a mission..." in monitor.text
-        monitor.send(b"\x03")  # Ctrl-C through the terminal: SIGINT
-        assert monitor.wait_exit(5) == 0
+        if how == "ctrl-c":
+            monitor.send(b"\x03")  # Ctrl-C through the terminal: SIGINT
+        else:
+            monitor.process.terminate()
+        assert monitor.wait_exit(10) == 0, monitor.text[-1000:]
         assert "Traceback" not in monitor.text
         assert termios.tcgetattr(monitor.slave)[3] == monitor.attrs[3]
     finally:
