@@ -24,6 +24,9 @@ the standard LiDAR and the particle filter on.
   the true pose (the same puffs the detector reads), ``detect_cold_region`` finds the
   plume and its bearing is added to the *estimated* yaw; ``triangulate`` the bearings
   (every view, and the view nearest the image centre per stop).
+* Search: after the survey, the ``gas_search`` skill's compass search with its defaults
+  (:func:`search_source`), from the estimate the skill would start from (``auto``): the
+  robot stands at rings of places for the skill's dwell, reading the detector as above.
 
     python benchmarks/gas.py [--leaks 12] [--jobs 2] [--model filament|cone] [--json]
 """
@@ -50,11 +53,13 @@ from benchmarks.perception import ROUTE, drive_route, load_room, run_goal  # noq
 from eva_missions import protocol  # noqa: E402
 from eva_missions.geometry import wrap_angle  # noqa: E402
 from eva_missions.perception.gas_map import GasMapParams, KernelDMV  # noqa: E402
+from eva_missions.perception.gas_search import SourceSearch  # noqa: E402
 from eva_missions.perception.ir import detect_cold_region, triangulate  # noqa: E402
 from eva_missions.progress import progress_map  # noqa: E402
 from sim_backend.camera import render_ir  # noqa: E402
 from sim_backend.gas import GasLeak  # noqa: E402
 from sim_backend.simulator import Simulation  # noqa: E402
+from skills.gas_search import GasSearch  # noqa: E402
 
 BASE_SEED = 7000
 DEFAULT_LEAKS = 12
@@ -70,6 +75,7 @@ IR_MIN_AREA = 50.0  # px
 TARGET_M = 0.5  # issue 21, on the filament plume (issue 6 had 0.3 m on the cone)
 MODEL = "filament"
 METHODS = {
+    "search": "gas_search: the compass search from the skill's estimate (survey, then search)",
     "kernel": "Kernel DM+V, as the gas_map skill reports (cone fit if it passes, else mean)",
     "mean": "Kernel DM+V mean map, centroid of its peak",
     "variance": "Kernel DM+V variance map, centroid of its peak",
@@ -137,6 +143,46 @@ def ir_scan(sim: Simulation, on_step: _GasLog, tag: str) -> list[tuple[float, fl
     return observations
 
 
+def _skill_default(name: str) -> Any:
+    arg = GasSearch.manifest.arg(name)
+    assert arg is not None
+    return arg.default
+
+
+def search_source(
+    sim: Simulation, log: _GasLog, start: tuple[float, float], rounds: int | None = None
+) -> SourceSearch:
+    """The ``gas_search`` skill's search, with its defaults (``rounds`` overrides its
+    ``max_rounds``), driven on the simulator: a navigate goal to each place (tolerance
+    0.1 m, as the skill), then the detector read for the dwell; a place the robot cannot
+    reach is skipped."""
+    search = SourceSearch(
+        start,
+        radius=_skill_default("radius"),
+        min_radius=_skill_default("min_radius"),
+        max_rounds=rounds or _skill_default("max_rounds"),
+    )
+    dwell, k = float(_skill_default("dwell")), 0
+    while not search.done:
+        place = search.next_point()
+        goal = {"pose": [place[0], place[1]], "tolerance": 0.1}
+        status = run_goal(sim, f"search{k}", "navigate", goal, 120.0, log)
+        k += 1
+        if status != protocol.SUCCEEDED:
+            search.skipped(place)
+            continue
+        first, end = len(log.readings), sim.t + dwell
+        while sim.t < end - 1e-9:
+            sim.step(0.5)
+            log(sim)
+        levels = [r[2] for r in log.readings[first:]]
+        if levels:
+            search.measured(place, float(np.mean(levels)), len(levels))
+        else:
+            search.skipped(place)
+    return search
+
+
 def _sigma(cov: np.ndarray) -> float:
     """1-sigma of the major axis of a 2x2 covariance (m)."""
     return float(math.sqrt(max(np.linalg.eigvalsh(np.asarray(cov))[-1], 0.0)))
@@ -147,9 +193,12 @@ def run_leak(
     base_seed: int = BASE_SEED,
     route: Sequence[tuple[float, float]] = ROUTE,
     model: str = MODEL,
+    search_rounds: int | None = None,
 ) -> dict[str, Any]:
-    """Survey ``route`` with leak ``index`` (IR scans at its distinct checkpoints); the
-    Kernel DM+V and IR estimates and their errors (m), ``None`` where nothing was found."""
+    """Survey ``route`` with leak ``index`` (IR scans at its distinct checkpoints), then
+    search from the skill's estimate (``search_rounds``: at most that many rings); the
+    Kernel DM+V, IR and search estimates and their errors (m), ``None`` where nothing was
+    found."""
     world, _ = load_room()
     leak = leak_position(index, base_seed)
     gas = GasLeak(leak, SPREAD, NOISE, model=model)
@@ -183,6 +232,11 @@ def run_leak(
     estimates = {m: gas_map.source_estimate(m) for m in ("auto", "centroid", "variance", "cone")}
     tri = triangulate(bearings)
     tri_central = triangulate(central)
+    survey_sim_s = sim.t
+    start = estimates["auto"]
+    search = None
+    if start is not None:
+        search = search_source(sim, log, (start.x, start.y), search_rounds)
     wall = time.perf_counter() - wall0
 
     def scored(est: Any) -> dict[str, Any] | None:
@@ -205,17 +259,30 @@ def run_leak(
         ir["rays"] = len(bearings)
     if ir_central is not None:
         ir_central["rays"] = len(central)
+    found = None
+    if search is not None:
+        sx, sy = search.estimate
+        found = {
+            "x": round(sx, 4),
+            "y": round(sy, 4),
+            "error": float(math.hypot(sx - leak[0], sy - leak[1])),
+            "rounds": search.rounds,
+            "places": len(search.history),
+            "search_sim_s": round(sim.t - survey_sim_s, 1),
+        }
     return {
         "index": index,
         "seed": base_seed + index,
         "leak": list(leak),
         "statuses": statuses,
         "sim_s": round(sim.t, 1),
+        "survey_sim_s": round(survey_sim_s, 1),
         "wall_s": round(wall, 2),
         "readings": int(len(readings)),
         "readings_with_gas": int(np.count_nonzero(readings[:, 2] > 0)),
         "ir_stops": len(done),
         "ir_views_with_leak": views_with_leak,
+        "search": found,
         "kernel": kernel,
         "ir": ir,
         "ir_central": ir_central,
@@ -283,7 +350,7 @@ def run(smoke: bool = False) -> dict[str, Any]:
     """The 12 leaks on the filament plume, two worker processes (smoke: leak 0 surveyed
     from two stops)."""
     if smoke:
-        result = run_leak(0, route=[(-0.5, 2.4), (0.0, 0.0)])
+        result = run_leak(0, route=[(-0.5, 2.4), (0.0, 0.0)], model="cone", search_rounds=1)
         return {
             "base_seed": BASE_SEED,
             "model": MODEL,
@@ -298,13 +365,17 @@ def _cell(est: dict[str, Any] | None, extra: str = "") -> str:
     return f"{est['error']:.2f} m{extra}" if est else "none"
 
 
+def _search_cell(found: dict[str, Any] | None) -> str:
+    return _cell(found, f" ({found['rounds']}, {found['places']})" if found else "")
+
+
 def tables(figures: dict[str, Any]) -> dict[str, str]:
     """Per leak: every method's error and the maps' peaks; then the summary."""
     lines = [
         "| leak | (x, y) | readings with gas (max) | mean map: peak (its error) | variance map: "
         "peak (its error) | skill (method) | mean centroid | variance centroid | cone fit "
-        "| IR every view (rays) | IR central (rays) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| IR every view (rays) | IR central (rays) | search (rounds, places) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in figures["leaks"]:
         m, k, ir = r["maps"], r["kernel"], r["ir"]
@@ -320,6 +391,7 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
             _cell(r["cone"]),
             _cell(ir, f" ({ir['rays']})" if ir else ""),
             _cell(r["ir_central"]),
+            _search_cell(r.get("search")),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     s = figures["summary"]
@@ -341,6 +413,7 @@ def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
     s, target = figures["summary"], figures["target_m"]
     rows = []
     for key, name in (
+        ("search", "gas_search after the survey"),
         ("kernel", "Kernel DM+V (skill)"),
         ("variance", "variance map"),
         ("ir_central", "IR, central views"),
