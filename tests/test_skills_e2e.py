@@ -152,7 +152,9 @@ def test_return_to_dock_drives_there_and_charges(tmp_path: Path) -> None:
     mission = _mission(tmp_path, "  return_to_dock: {until: 0.52}\n")
     result, report = _run(tmp_path, mission, world)
     assert result.returncode == 0, result.stderr
-    assert _events(report, "charged")[0]["detail"]["battery"] >= 0.52
+    # the level reached, to the dock action's float tolerance (1e-6: the charge is summed
+    # step by step; a loaded CI run ended at 0.5199995)
+    assert _events(report, "charged")[0]["detail"]["battery"] >= 0.52 - 1e-6
     assert math.dist(report["final_pose"][:2], (-0.5, 2.4)) < 0.15
 
 
