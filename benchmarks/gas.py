@@ -25,7 +25,7 @@ the standard LiDAR and the particle filter on.
   plume and its bearing is added to the *estimated* yaw; ``triangulate`` the bearings
   (every view, and the view nearest the image centre per stop).
 * Search: after the survey, the ``gas_search`` skill's compass search with its defaults
-  (:func:`search_source`), from the estimate the skill would start from (``auto``): the
+  (:func:`search_source`), from the estimate the skill starts from (the mean centroid): the
   robot stands at rings of places for the skill's dwell, reading the detector as above.
 
     python benchmarks/gas.py [--leaks 12] [--jobs 2] [--model filament|cone] [--json]
@@ -75,7 +75,7 @@ IR_MIN_AREA = 50.0  # px
 TARGET_M = 0.5  # issue 21, on the filament plume (issue 6 had 0.3 m on the cone)
 MODEL = "filament"
 METHODS = {
-    "search": "gas_search: the compass search from the skill's estimate (survey, then search)",
+    "search": "gas_search: the compass search from the mean centroid (survey, then search)",
     "kernel": "Kernel DM+V, as the gas_map skill reports (cone fit if it passes, else mean)",
     "mean": "Kernel DM+V mean map, centroid of its peak",
     "variance": "Kernel DM+V variance map, centroid of its peak",
@@ -196,7 +196,7 @@ def run_leak(
     search_rounds: int | None = None,
 ) -> dict[str, Any]:
     """Survey ``route`` with leak ``index`` (IR scans at its distinct checkpoints), then
-    search from the skill's estimate (``search_rounds``: at most that many rings); the
+    search from the mean centroid (``search_rounds``: at most that many rings); the
     Kernel DM+V, IR and search estimates and their errors (m), ``None`` where nothing was
     found."""
     world, _ = load_room()
@@ -233,7 +233,7 @@ def run_leak(
     tri = triangulate(bearings)
     tri_central = triangulate(central)
     survey_sim_s = sim.t
-    start = estimates["auto"]
+    start = estimates["centroid"]  # as the skill: the map's model-free estimate
     search = None
     if start is not None:
         search = search_source(sim, log, (start.x, start.y), search_rounds)

@@ -52,9 +52,12 @@ class GasSearch(ActionSkill):
 
     def _start_point(self) -> Point | None:
         start = self.args.get("start")
-        if start is None:  # the survey's estimate, as gas_map wrote it
-            gas = self.ctx.report_extra.get("gas", {})
-            start = (gas.get("map") or {}).get("source")
+        if start is None:
+            # The survey map's model-free estimate (the centroid of its peak), as gas_map
+            # wrote it: its cone fit assumes a plume shape that a search need not, and on
+            # a real plume it is often the farther of the two.
+            survey = self.ctx.report_extra.get("gas", {}).get("map") or {}
+            start = survey.get("centroid") or survey.get("source")
         if isinstance(start, dict):
             return (float(start["x"]), float(start["y"]))
         if isinstance(start, list | tuple) and len(start) >= 2:
@@ -153,7 +156,8 @@ GasSearch.manifest = Manifest(
             "start",
             "target",
             None,
-            "where to begin: [x, y] or a record with x and y (default: gas_map's source)",
+            "where to begin: [x, y] or a record with x and y (default: gas_map's mean-map "
+            "centroid)",
             "m",
         ),
         Arg("radius", "float", 0.8, "first ring radius", "m", 0.1, 5.0),

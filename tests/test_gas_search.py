@@ -62,18 +62,17 @@ def test_unreachable_places_are_skipped_and_recorded() -> None:
     assert set(record) == {"x", "y", "level", "samples"}
 
 
-def test_an_unreachable_start_is_ringed_closer_but_never_left() -> None:
-    """A source against a wall: the survey's estimate 0.1 m from it cannot be stood on,
-    and the best of a ring lies farther from the source than the estimate."""
+def test_an_unreachable_start_is_left_and_the_search_ends_as_near_as_it_can_stand() -> None:
+    """A source against a wall (x < 0.15 m cannot be stood on): the survey's estimate
+    there is left, and the search ends at a reachable place beside the source."""
 
     def cone(x: float, y: float) -> float:
         return max(0.0, 100.0 * (2.0 - math.hypot(x, y)) / 2.0)
 
-    search = SourceSearch((0.1, 0.0))
-    visited = run(search, cone, blocked=lambda p: math.dist(p, (0.1, 0.0)) < 0.05)
-    assert search.estimate == (0.1, 0.0) and search.done
-    radii = sorted({round(math.dist(p, (0.1, 0.0)), 3) for p in visited[1:]}, reverse=True)
-    assert radii == [0.8, 0.48, 0.288]  # each ring closer, then it stops
+    search = SourceSearch((0.1, 0.0), max_rounds=20)
+    run(search, cone, blocked=lambda p: p[0] < 0.15)
+    assert search.history[0].level is None  # the start itself was skipped
+    assert search.estimate[0] >= 0.15 and math.dist(search.estimate, (0.0, 0.0)) <= 0.35
 
 
 def test_nothing_reachable_ends_the_search_where_it_started() -> None:

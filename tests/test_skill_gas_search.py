@@ -7,30 +7,13 @@ import json
 import math
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-# A leak the survey route passes far from: its map places it more than a metre downwind.
-LEAK = (1.944, -1.676)
-
-
-def _world(tmp_path: Path) -> Path:
-    world = tmp_path / "world.yaml"
-    world.write_text(
-        "version: 1\n"
-        "name: vg12_filament\n"
-        f"map: {ROOT / 'worlds' / 'vg12' / 'map.yaml'}\n"
-        "robot: {start: [0.0, 0.0, 0.0]}\n"
-        "lidar: standard\n"
-        "gas_leaks:\n"
-        f"  - {{center: [{LEAK[0]}, {LEAK[1]}], spread: 2.0, noise: 0.5, model: filament}}\n"
-    )
-    return world
+WORLD = Path(__file__).resolve().parents[1] / "worlds" / "vg12_plume" / "world.yaml"
+LEAK = (1.944, -1.676)  # the world's leak: its survey map places it more than a metre downwind
 
 
 def test_the_search_finds_the_leak_the_survey_map_misplaced(tmp_path: Path, eva_run) -> None:
     report = tmp_path / "report"
-    run = eva_run(
-        "missions/gas_locate.yaml", "--world", str(_world(tmp_path)), report=report, speed="max"
-    )
+    run = eva_run("missions/gas_locate.yaml", "--world", str(WORLD), report=report, speed="max")
     returncode, stderr = run.finish(400)
     assert returncode == 0, stderr[-2000:]
     gas = json.loads((report / "report.json").read_text())["gas"]

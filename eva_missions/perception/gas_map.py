@@ -313,8 +313,10 @@ class GasMap:
 
     def to_record(self) -> dict[str, Any]:
         """JSON-friendly summary (no grids): bounds, cell, kernel width, counts, peak and
-        the "auto" source estimate (``None`` without readings or without a signal)."""
+        the "auto" source estimate and the mean map's centroid (model-free; where a search
+        for the source begins), each ``None`` without readings or without a signal."""
         source = self.source_estimate()
+        centroid = self.source_estimate("centroid")
         return {
             "bounds": [float(b) for b in self.bounds],
             "cell": float(self.cell),
@@ -323,6 +325,7 @@ class GasMap:
             "n_rejected": int(self.n_rejected),
             "max_mean": float(self.mean.max()) if self.mean.size else 0.0,
             "source": source.to_record() if source is not None else None,
+            "centroid": centroid.to_record() if centroid is not None else None,
         }
 
     def heatmap_rgba(

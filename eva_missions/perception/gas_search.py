@@ -13,10 +13,10 @@ to respond, which the caller decides). The place with the highest mean becomes t
 centre; when the centre itself is highest, the ring shrinks by ``shrink``. The search
 ends when the ring is smaller than ``min_radius`` or after ``max_rounds`` rounds. A
 place that cannot be reached (in a wall, no path) is skipped. A place measured in an
-earlier round is not measured again. A start that cannot be stood on (a leak against a
-wall puts the survey's estimate there) is never left, only ringed more closely: nothing
-says a place on the ring is nearer the source than the survey's estimate, and a search
-must not make that estimate worse.
+earlier round is not measured again. A start that cannot be stood on (the survey's
+estimate of a leak against a wall, or inside plant) is left for the best place of its
+ring, and the search climbs on from there: it ends at the reachable place with the most
+gas, as near the source as the robot can stand.
 
 This is pattern search (Hooke and Jeeves 1961; compass search as in Kolda, Lewis and
 Torczon 2003, SIAM Review 45) on a noisy function, the "chemotaxis" of the mobile robot
@@ -130,11 +130,9 @@ class SourceSearch:
             self.done = True
             return
         best = max(reached, key=lambda m: m.level if m.level is not None else -math.inf)
-        centre_known = self._known[self.centre].level is not None
-        if best.point == self.centre or not centre_known:
+        if best.point == self.centre:
             self.radius *= self.shrink
-        else:
-            self.centre = best.point
+        self.centre = best.point
         if self.radius < self.min_radius or self.rounds >= self.max_rounds:
             self.done = True
             return
