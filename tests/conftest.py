@@ -18,16 +18,28 @@ ROOT = Path(__file__).resolve().parent.parent
 VG12 = ROOT / "worlds" / "vg12" / "world.yaml"
 
 
-def eva(*args: str, timeout: float = 120, check: bool = False) -> subprocess.CompletedProcess[str]:
+# A backend shares the machine with other tests: under load its clock may stall, or its
+# link lease (1 s) expire for a moment, past the executive's hang limit (seen in loaded
+# CI runs as 'backend_lost' after 2 s of an `eva watch`). Runs in tests ride out such a
+# stall unless the test is about losing the backend; the product's default stays 0.
+STALL_GRACE = ("--reconnect-s", "20")
+
+
+def eva(
+    *args: str, timeout: float = 120, check: bool = False, ride_out_stalls: bool = True
+) -> subprocess.CompletedProcess[str]:
     """Run the real ``eva`` command line in a child process.
 
     ``eva run`` and ``eva watch`` get a private control endpoint, so that runs in
-    parallel (other test sessions, a developer's own mission) never share the default one.
+    parallel (other test sessions, a developer's own mission) never share the default
+    one, and :data:`STALL_GRACE` unless ``ride_out_stalls`` is False.
     """
     if args and args[0] in ("run", "watch") and "--control" not in args:
         from eva_missions.transport.session import free_loopback_endpoint
 
         args = (*args, "--control", free_loopback_endpoint())
+    if ride_out_stalls and args and args[0] in ("run", "watch") and "--reconnect-s" not in args:
+        args = (*args, *STALL_GRACE)
     result = subprocess.run(
         [sys.executable, "-m", "eva_missions.cli", *args],
         cwd=ROOT,
@@ -159,11 +171,6 @@ class EvaRun:
 
     # speed 2 at most: a free-running simulator far above real time leaves too little wall
     # time between the robot's states for a loaded machine (lockstep: speed "max")
-    # A free-running backend shares the machine with other tests: its clock may stall past
-    # the executive's 1.25 s hang limit (seen in CI as 'backend_lost' in a browser test).
-    # Runs ride out such a stall unless the test is about losing the backend.
-    STALL_GRACE = ("--reconnect-s", "20")
-
     def __init__(
         self,
         *args: str,
@@ -175,7 +182,7 @@ class EvaRun:
         from eva_missions.transport.session import free_loopback_endpoint
 
         if ride_out_stalls and "--reconnect-s" not in args:
-            args = (*args, *self.STALL_GRACE)
+            args = (*args, *STALL_GRACE)  # see STALL_GRACE
 
         self.control = free_loopback_endpoint()
         self.report = report
