@@ -13,7 +13,7 @@ import itertools
 import queue
 import time
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any, TypeVar, cast
 
 import zenoh
 
@@ -22,6 +22,8 @@ from eva_missions.protocol import GoalState, Keys, Snapshot, WorldInfo
 from eva_missions.transport.errors import BackendLost, BackendMissing, CallTimeout
 from eva_missions.transport.liveliness import LivelinessWatch
 from eva_missions.transport.rpc import RpcClient
+
+_T = TypeVar("_T")
 
 
 class Rejected(str):
@@ -210,13 +212,38 @@ class Backend:
         raise BackendLost(f"backend of robot '{self.keys.robot}' stopped answering ({cause})")
 
     # -- services and actions --------------------------------------------------------------
+    def _over_link(self, attempt: Callable[[], _T]) -> _T:
+        """``attempt()``, a skill's call. With a reconnect grace, "no backend serves this
+        key" is tried again until the link is back or the grace is spent, as a tick's
+        call is: the request reached no backend, so repeating it cannot do it twice (a
+        call that timed out may have been served, and is not repeated)."""
+        try:
+            return attempt()
+        except BackendMissing as exc:
+            if self.reconnect_s <= 0:
+                raise
+            lost_at = time.monotonic()
+            self._link("link_lost", {"grace_s": self.reconnect_s, "cause": str(exc)})
+            while True:
+                time.sleep(POLL_S)
+                try:
+                    answer = attempt()
+                except BackendMissing:
+                    if time.monotonic() - lost_at >= self.reconnect_s:
+                        raise
+                    continue
+                self._link("link_restored", {"after_s": round(time.monotonic() - lost_at, 3)})
+                return answer
+
     def call(
         self, service: str, request: dict[str, Any] | None = None, timeout_s: float | None = None
     ) -> dict[str, Any]:
         if timeout_s is None:
             timeout_s = SLOW_SERVICES_S.get(service)
         try:
-            return self.rpc.call(self.keys.service(service), request, timeout_s)
+            return self._over_link(
+                lambda: self.rpc.call(self.keys.service(service), request, timeout_s)
+            )
         except CallTimeout:
             self.check_alive()
             raise
@@ -224,15 +251,15 @@ class Backend:
     def call_raw(
         self, service: str, request: dict[str, Any] | None = None
     ) -> tuple[bytes, dict[str, Any]]:
-        return self.rpc.call_raw(self.keys.service(service), protocol.encode(request or {}))
+        payload = protocol.encode(request or {})
+        return self._over_link(lambda: self.rpc.call_raw(self.keys.service(service), payload))
 
     def send_goal(self, action: str, goal: dict[str, Any]) -> tuple[str, str | None]:
         """Send a goal; return ``(goal_id, rejection reason or None)``."""
         goal_id = f"{action}-{self._session_tag}-{next(self._goal_ids)}"
-        answer = self.rpc.call(
-            self.keys.action(action, "send_goal"),
-            {"goal_id": goal_id, "goal": goal, "owner": self.owner},
-            SEND_GOAL_S,
+        request = {"goal_id": goal_id, "goal": goal, "owner": self.owner}
+        answer = self._over_link(
+            lambda: self.rpc.call(self.keys.action(action, "send_goal"), request, SEND_GOAL_S)
         )
         if answer.get("accepted"):
             return goal_id, None
@@ -257,7 +284,9 @@ class Backend:
         return float(length)
 
     def cancel_goal(self, action: str, goal_id: str) -> None:
-        self.rpc.call(self.keys.action(action, "cancel"), {"goal_id": goal_id})
+        self._over_link(
+            lambda: self.rpc.call(self.keys.action(action, "cancel"), {"goal_id": goal_id})
+        )
 
     def goal_status(self, goal_id: str) -> GoalState | None:
         """``{status, feedback, result}`` of a goal as of the latest snapshot."""
