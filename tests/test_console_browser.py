@@ -263,7 +263,10 @@ def test_teleop_camera_pause_and_capture_from_the_page(
     for button in ("tele-up", "tele-left"):  # 0.125 m/s forward, 0.5 rad/s left
         click(browser, button)
     assert wait_until(lambda: math.dist(pose(browser)[:2], start[:2]) > 0.15, 15), pose(browser)
-    assert int(camera.get_attribute("data-frames")) >= first_frames + 5
+    # frames keep coming while it turns (on a loaded machine, slower than the 5 fps figure)
+    assert wait_until(lambda: int(camera.get_attribute("data-frames")) >= first_frames + 5, 15), (
+        camera.get_attribute("data-frames")
+    )
     assert camera.screenshot_as_png != first_image
     assert "TELEOP" in text_of(browser, "teleop-cmd")
 

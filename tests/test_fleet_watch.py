@@ -54,6 +54,11 @@ def _watch(report: Path, sims: dict[str, SimProcess], *extra: str) -> subprocess
             str(report),
             "--control",
             free_loopback_endpoint(),
+            # a robot whose link stalls under load for a moment is not lost; a killed one
+            # still is, within the 5 s the fleet has to hand its alarm on (a loaded CI run
+            # lost c to a 1.4 s stall after b was killed, and the alarm went on to a)
+            "--reconnect-s",
+            "2",
             *extra,
         ],
         cwd=ROOT,
