@@ -3,6 +3,7 @@ objects, so this module imports no ROS package itself)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import cv2
@@ -89,3 +90,23 @@ def scan_ranges(msg: Any) -> np.ndarray:
     r = np.asarray(msg.ranges, dtype=float)
     bad = ~np.isfinite(r) | (r < msg.range_min) | (r > msg.range_max)
     return np.where(bad, np.inf, r)
+
+
+def pair_scans_with_poses(
+    msgs: list[Any], lookup: Callable[[Any], Any | None], now: float, wait_s: float
+) -> tuple[list[tuple[Any, Any]], list[Any]]:
+    """Each LaserScan with the transform ``lookup`` finds at its own stamp, and the scans
+    that have none yet and are younger than ``wait_s`` (to try again).
+
+    A scan is never placed at another time's pose: tf comes on its own connection and lags
+    under load, and a scan drawn at a pose from even 0.1 s away draws false walls while
+    the robot turns. So a scan waits a little for tf at its stamp, as tf's MessageFilter
+    does, and is dropped after that (also while the robot is not localised)."""
+    placed, waiting = [], []
+    for msg in msgs:
+        tf = lookup(msg.header.stamp)
+        if tf is not None:
+            placed.append((msg, tf))
+        elif now - msg.header.stamp.to_sec() < wait_s:
+            waiting.append(msg)
+    return placed, waiting

@@ -51,6 +51,8 @@ from eva_ros1 import convert
 from eva_ros1.config import BridgeConfig
 from sim_backend.camera import encode_png
 
+# How long (ROS time) a scan waits for tf at its stamp before it is dropped.
+SCAN_TF_WAIT_S = 0.5
 DEFAULT_COV = (1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4)
 _TERMINAL_NAMES = {
     GoalStatus.PREEMPTED: "PREEMPTED",
@@ -376,11 +378,11 @@ class Ros1Driver(Driver):
             odom = self._odom
         spin = abs(odom.twist.twist.angular.z) if odom is not None else 0.0
         std = Pose(0, 0, 0, 0, self._cov()).std
+        placed, waiting = convert.pair_scans_with_poses(
+            msgs, self._lookup, rospy.get_time(), SCAN_TF_WAIT_S
+        )
         scans = []
-        for msg in msgs:
-            tf = self._lookup(msg.header.stamp) or self._lookup(rospy.Time(0))
-            if tf is None:
-                continue  # not localised yet: the scan cannot be placed on the map
+        for msg, tf in placed:
             t, r = tf.transform.translation, tf.transform.rotation
             scans.append(
                 Scan(
@@ -395,6 +397,11 @@ class Ros1Driver(Driver):
                     angular_speed=spin,
                 )
             )
+        if waiting:
+            with self._lock:  # before those that came meanwhile; the oldest go first
+                newer = list(self._scans)
+                self._scans.clear()
+                self._scans.extend(waiting + newer)
         return scans
 
     def camera(self, kind: str) -> Frame:

@@ -24,7 +24,7 @@ import zenoh
 
 from eva_missions.transport import config_file, json5
 from eva_missions.transport.session import build_config, free_loopback_endpoint
-from tests.conftest import ROOT, wait_until
+from tests.conftest import ROOT, STALL_GRACE, wait_until
 
 pytestmark = [
     pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl for certificates"),
@@ -175,6 +175,7 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Site]:
             "executive",
             *("run", site.file("remote_goals.yaml"), "--robot", "eva"),
             *("--connect", site.platform, "--control", "none", "--report", str(site.report)),
+            *STALL_GRACE,
             *("--zenoh-config", site.file("executive-eva.json5")),
         )
         assert wait_until(lambda: site.events("skill_start"), 60), site.log("executive")

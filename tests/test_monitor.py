@@ -14,11 +14,11 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT, STALL_GRACE
 
 from eva_missions.monitor import KeyReader, MonitorState, render
 from eva_missions.transport.session import free_loopback_endpoint
 
-ROOT = Path(__file__).resolve().parent.parent
 ANSI = re.compile(r"\x1b\[[0-?]*[ -/]*[@-~]|\x1b[()][0-9A-Za-z]|\x1b[=>78]")
 
 
@@ -87,17 +87,20 @@ def test_monitor_shows_the_live_tree_and_skill_then_quits_on_q(tmp_path: Path) -
     endpoint = free_loopback_endpoint()
     # The monitor first, so that it sees the first tree (published at changes only).
     monitor = _monitor(endpoint)
-    run = subprocess.Popen(
-        [sys.executable, "-m", "eva_missions.cli", "run", "missions/route.yaml"]
-        + ["--speed", "2", "--control", endpoint, "--report", str(tmp_path / "report")]
-        + ["--max-time", "8"],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    stderr = tmp_path / "run.stderr"
+    with stderr.open("w") as log:
+        run = subprocess.Popen(
+            [sys.executable, "-m", "eva_missions.cli", "run", "missions/route.yaml"]
+            + ["--speed", "2", "--control", endpoint, "--report", str(tmp_path / "report")]
+            + ["--max-time", "8", *STALL_GRACE],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=log,
+        )
     try:
         assert monitor.wait_for(r"waiting for a mission\.\.\.", 10), monitor.text[-2000:]
-        assert monitor.wait_for(r"mission route\s+running", 20), monitor.text[-2000:]
+        running = monitor.wait_for(r"mission route\s+running", 30)
+        assert running, monitor.text[-1000:] + stderr.read_text()
         assert monitor.wait_for(r"sequence\s+Sequence RUNNING", 5), monitor.text[-2000:]
         assert monitor.wait_for(r"follow_route\s+FollowRoute RUNNING", 5)
         assert monitor.wait_for(r"active skill\s+follow_route", 5), monitor.text[-2000:]

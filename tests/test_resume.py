@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, eva, read_json, wait_until
+from conftest import ROOT, STALL_GRACE, eva, read_json, wait_until
 
 from eva_missions.journal import JournalError, load_journal, route_progress
 from eva_missions.transport.session import free_loopback_endpoint
@@ -36,11 +36,12 @@ def test_a_crashed_run_resumes_without_visiting_checkpoints_again(tmp_path: Path
             "--report",
             str(tmp_path),
             "--speed",
-            "6",
+            "2",
             "--param",
             ROUTE,
             "--control",
             free_loopback_endpoint(),
+            *STALL_GRACE,
         ],
         cwd=ROOT,
         stderr=subprocess.DEVNULL,

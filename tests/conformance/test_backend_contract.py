@@ -20,6 +20,7 @@ from conformance.drivers import (  # noqa: F401 - fixtures
     fresh_backend,
 )
 
+from eva_backend.goals import RETENTION_S
 from eva_backend.messages import Reason
 from eva_missions import protocol
 from eva_missions.gridmap import GridMap
@@ -46,6 +47,15 @@ def _until_done(backend: Any, goal_id: str, limit_s: float) -> dict[str, Any]:
         if status and status["status"] in protocol.TERMINAL_STATES:
             return status
     raise AssertionError(f"goal {goal_id} still running after {limit_s} s")
+
+
+def _until_moving(backend: Any, goal_id: str, limit_s: float = 30.0) -> None:
+    """Until the robot moves on its goal. How soon is no part of the contract, and a
+    loaded machine delays a goal's way through ROS: the limit is generous."""
+    end = backend.time + limit_s
+    while _speed(backend.advance(0.1)) < 0.05 and backend.time < end:
+        pass
+    assert _speed(backend.snapshot) >= 0.05, f"never moved: {backend.goal_status(goal_id)}"
 
 
 def _speed(snapshot: dict[str, Any]) -> float:
@@ -165,10 +175,7 @@ def test_cancel_stops_the_robot_within_half_a_second(backend_proc, client_of) ->
     backend = client_of(backend_proc)
     goal_id, reason = backend.send_goal("navigate", {"pose": [*FREE_SPOT, 0.0]})
     assert reason is None
-    end = backend.time + 10
-    while _speed(backend.advance(0.1)) < 0.05 and backend.time < end:
-        pass
-    assert _speed(backend.snapshot) >= 0.05, "the robot never moved"
+    _until_moving(backend, goal_id)
     backend.cancel_goal("navigate", goal_id)
     canceled_at = backend.time
     while _speed(backend.advance(0.1)) > 1e-3:
@@ -177,17 +184,34 @@ def test_cancel_stops_the_robot_within_half_a_second(backend_proc, client_of) ->
 
 
 def test_navigate_succeeds_and_results_are_retained(backend_proc, client_of) -> None:
+    """A goal stays in snapshots for RETENTION_S (5 s) of backend time after it ends.
+
+    The end falls between the last snapshot that showed the goal running and the first
+    that showed it done. Snapshots are sampled until the goal is gone, and every one
+    must agree with the rule for any end in that interval: a free-running backend on a
+    loaded machine may space the samples out, never bend the rule."""
     backend = client_of(backend_proc)
     goal_id, reason = backend.send_goal("navigate", {"pose": [*HOME, 0.0]})
     assert reason is None
-    done = _until_done(backend, goal_id, 90)
-    assert done["status"] == protocol.SUCCEEDED
+    running_at, end = backend.time, backend.time + 90
+    while backend.time < end:
+        backend.advance(0.1)
+        status = backend.goal_status(goal_id)
+        if status and status["status"] in protocol.TERMINAL_STATES:
+            break
+        running_at = backend.time
+    assert status and status["status"] == protocol.SUCCEEDED, status
+    seen_done = backend.time
     assert math.dist(backend.pose[:2], HOME) <= 0.25
-    ended = backend.time
-    _advance(backend, 3.0)  # still in snapshots within the retention time ...
-    assert backend.goal_status(goal_id)["status"] == protocol.SUCCEEDED
-    _advance(backend, 3.0)  # ... gone from them after it, but `result` still answers
-    assert backend.time - ended > 5.0 and backend.goal_status(goal_id) is None
+    last_present = seen_done
+    while backend.goal_status(goal_id) is not None:
+        assert backend.goal_status(goal_id)["status"] == protocol.SUCCEEDED
+        last_present = backend.time
+        assert last_present <= seen_done + RETENTION_S + 0.15, "kept past the retention"
+        backend.advance(0.1)
+    gone = backend.time
+    assert gone > running_at + RETENTION_S - 0.15, f"gone {gone - running_at:.2f} s after"
+    # Gone from snapshots, but `result` still answers for any goal of the lifetime.
     kept = backend.rpc.call(backend.keys.action("navigate", "result"), {"goal_id": goal_id})
     assert kept["status"] == protocol.SUCCEEDED
     unknown = backend.rpc.call(backend.keys.action("navigate", "result"), {"goal_id": "nope"})
@@ -294,10 +318,7 @@ def test_executive_dead_man_stops_the_robot_within_a_second(fresh_backend, clien
     owner.connect(30.0)
     goal_id, reason = owner.send_goal("navigate", {"pose": [*FREE_SPOT, 0.0]})
     assert reason is None
-    end = owner.time + 10
-    while _speed(owner.advance(0.1)) < 0.05 and owner.time < end:
-        pass
-    assert _speed(owner.snapshot) >= 0.05
+    _until_moving(owner, goal_id)
     session.close()  # the executive vanishes: its liveliness token goes with it
     gone = time.monotonic()
     while time.monotonic() - gone < 3.0:

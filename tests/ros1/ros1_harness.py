@@ -197,12 +197,24 @@ class Ros1Backend:
         self._logs.clear()
 
 
+def _run_args(args: tuple[str, ...], ride_out_stalls: bool) -> tuple[str, ...]:
+    """``eva run`` on a private control endpoint, riding out a loaded machine's link
+    stalls (conftest's STALL_GRACE) unless the test is about losing the backend."""
+    from conftest import STALL_GRACE  # tests/ is on the path of the tests that call this
+
+    if args and args[0] == "run":
+        if "--control" not in args:
+            args = (*args, "--control", f"tcp/127.0.0.1:{free_port()}")
+        if ride_out_stalls and "--reconnect-s" not in args:
+            args = (*args, *STALL_GRACE)
+    return args
+
+
 def eva_command(
     *args: str, env: dict[str, str] | None = None, timeout: float = 180
 ) -> subprocess.CompletedProcess[str]:
-    """``eva ...`` in a child process (``eva run`` on a private control endpoint)."""
-    if args and args[0] == "run" and "--control" not in args:
-        args = (*args, "--control", f"tcp/127.0.0.1:{free_port()}")
+    """``eva ...`` in a child process (see :func:`_run_args`)."""
+    args = _run_args(args, ride_out_stalls=True)
     return subprocess.run(
         [sys.executable, "-m", "eva_missions.cli", *args],
         cwd=ROOT,
@@ -213,9 +225,8 @@ def eva_command(
     )
 
 
-def eva_popen(*args: str, stderr_path: Path) -> subprocess.Popen:
-    if args and args[0] == "run" and "--control" not in args:
-        args = (*args, "--control", f"tcp/127.0.0.1:{free_port()}")
+def eva_popen(*args: str, stderr_path: Path, ride_out_stalls: bool = True) -> subprocess.Popen:
+    args = _run_args(args, ride_out_stalls)
     with stderr_path.open("w") as stderr:
         return subprocess.Popen(
             [sys.executable, "-m", "eva_missions.cli", *args],

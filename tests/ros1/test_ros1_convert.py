@@ -78,3 +78,27 @@ def test_scan_ranges_mark_every_non_return_inf() -> None:
     ranges = convert.scan_ranges(msg)
     assert ranges[0] == 0.5 and ranges[5] == 1.0
     assert np.isinf(ranges[[1, 2, 3, 4]]).all()
+
+
+def _scan(t: float) -> NS:
+    return NS(header=NS(stamp=NS(to_sec=lambda: t, t=t)))
+
+
+def test_a_scan_is_placed_only_at_the_pose_of_its_own_stamp() -> None:
+    """tf known up to t=1.0: the scans at 0.9 and 1.0 get their own poses; the one at
+    1.2 waits for tf (younger than 0.5 s); the one at 0.3, for which tf has none (before
+    localisation), is dropped rather than drawn at another pose."""
+    poses = {0.9: "pose@0.9", 1.0: "pose@1.0"}
+    placed, waiting = convert.pair_scans_with_poses(
+        [_scan(0.3), _scan(0.9), _scan(1.0), _scan(1.2)],
+        lambda stamp: poses.get(stamp.t),
+        now=1.25,
+        wait_s=0.5,
+    )
+    assert [(m.header.stamp.t, tf) for m, tf in placed] == [(0.9, "pose@0.9"), (1.0, "pose@1.0")]
+    assert [m.header.stamp.t for m in waiting] == [1.2]
+    # Past the wait, a scan still without tf is dropped too.
+    placed, waiting = convert.pair_scans_with_poses(
+        waiting, lambda stamp: None, now=1.8, wait_s=0.5
+    )
+    assert placed == [] and waiting == []

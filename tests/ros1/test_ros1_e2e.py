@@ -185,6 +185,7 @@ def test_killed_ros_master_gives_backend_lost(ros1_backend: Ros1Backend, tmp_pat
         "--param",
         "goal=[4.8,-1.0,0]",
         stderr_path=tmp_path / "stderr",
+        ride_out_stalls=False,  # losing the backend is what this test is about
     )
     try:
         journal = report / "events.jsonl"
