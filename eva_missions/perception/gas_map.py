@@ -47,7 +47,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 
 Bounds = tuple[float, float, float, float]
 
@@ -280,6 +279,8 @@ class GasMap:
         gx, gy = self.cell_centres()
         amp0 = max(float(vals.max()), 1e-3)
         best = None
+        from scipy.optimize import least_squares  # lazy: a slow import
+
         for s0 in (1.0, 2.0, 4.0):
             res = least_squares(
                 _cone_residuals,

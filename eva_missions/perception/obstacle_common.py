@@ -14,8 +14,6 @@ from typing import Any
 import cv2
 import numpy as np
 import numpy.typing as npt
-from scipy.ndimage import binary_fill_holes
-from scipy.optimize import linear_sum_assignment
 
 from eva_missions.gridmap import GridMap
 
@@ -76,6 +74,8 @@ def known_area_mask(static: GridMap) -> npt.NDArray[np.bool_]:
     if n <= 1:
         return np.zeros(static.grid.shape, dtype=bool)
     largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    from scipy.ndimage import binary_fill_holes  # lazy: a slow import
+
     return np.asarray(binary_fill_holes(labels == largest), dtype=bool)
 
 
@@ -143,6 +143,8 @@ class Tracker:
             cost = np.hypot(old[:, None, 0] - new[None, :, 0], old[:, None, 1] - new[None, :, 1])
             sizes = np.maximum.outer([self.tracks[i].size for i in ids], [o.size for o in found])
             gate = self.gate + 0.5 * sizes
+            from scipy.optimize import linear_sum_assignment  # lazy: a slow import
+
             rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e6))
             pairs = zip(rows, cols, strict=True)
             matched = {int(c): ids[r] for r, c in pairs if cost[r, c] <= gate[r, c]}

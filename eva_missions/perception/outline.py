@@ -24,8 +24,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial import cKDTree
 
 from eva_missions.gridmap import GridMap
 from eva_missions.perception.occupancy import LogOddsGrid
@@ -99,6 +97,8 @@ def fit_circle(points: np.ndarray) -> tuple[float, float, float, float] | None:
     def residual(c: np.ndarray) -> np.ndarray:
         distance: np.ndarray = np.hypot(q[:, 0] - c[0], q[:, 1] - c[1]) - c[2]
         return distance
+
+    from scipy.optimize import least_squares  # lazy: a slow import
 
     fit = least_squares(
         residual, np.array([sol[0], sol[1], math.sqrt(r2)]), loss="soft_l1", f_scale=0.01
@@ -337,6 +337,8 @@ def _smoothed(points: np.ndarray, radius: float, iterations: int) -> np.ndarray:
     """Points moved to the mean of their neighbours within ``radius`` (mean shift):
     range noise of centimetres spreads a surface's points into a band that this draws
     back toward its middle."""
+    from scipy.spatial import cKDTree  # lazy: a slow import
+
     q = np.asarray(points, dtype=np.float64)
     for _ in range(iterations):
         tree = cKDTree(q)
@@ -383,6 +385,8 @@ def split_circle(
     if best is None:
         return None
     # Every point, thinned or not, goes with its smoothed neighbour's side.
+    from scipy.spatial import cKDTree  # lazy: a slow import
+
     nearest = cKDTree(p).query(raw)[1]
     sides: np.ndarray = best[1][nearest]
     return sides

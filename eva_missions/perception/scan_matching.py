@@ -13,7 +13,6 @@ import math
 from typing import Protocol
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt
 
 from eva_missions.gridmap import GridMap
 from eva_missions.perception.occupancy import Pose
@@ -45,6 +44,8 @@ class MapField:
 
     def __init__(self, static: GridMap, solid: np.ndarray, wall_offset_cells: float = 0.0) -> None:
         res = static.resolution
+        from scipy.ndimage import distance_transform_edt  # lazy: a slow import
+
         outside = distance_transform_edt(~solid) * res  # to the nearest solid cell centre
         inside = distance_transform_edt(solid) * res  # to the nearest free cell centre
         edge = np.where(solid, res / 2.0 - inside, outside - res / 2.0)  # 0 on cell edges
