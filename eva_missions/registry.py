@@ -152,7 +152,14 @@ def _manifest_of(point: importlib.metadata.EntryPoint, loaded: Any) -> Manifest:
 
 def _origin(point: importlib.metadata.EntryPoint) -> str:
     dist = point.dist
-    return f"{dist.name} {dist.version}" if dist is not None else ""
+    return _dist_origin(dist) if dist is not None else ""
+
+
+@functools.lru_cache(maxsize=64)
+def _dist_origin(dist: importlib.metadata.Distribution) -> str:
+    # Each name and version reads and parses the distribution's METADATA file again: 40
+    # entry points of one distribution cost about 0.2 s without this cache.
+    return f"{dist.name} {dist.version}"
 
 
 def _from(origin: str) -> str:

@@ -18,6 +18,26 @@ ROOT = Path(__file__).resolve().parent.parent
 VG12 = ROOT / "worlds" / "vg12" / "world.yaml"
 
 
+# The packages whose modules every child process of the tests imports.
+PROJECT_PACKAGES = ("eva_missions", "eva_backend", "sim_backend", "skills", "eva_ros1", "eva_isar")
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the project's modules to bytecode once, before any test starts a process.
+
+    Where PYTHONDONTWRITEBYTECODE is set (this CI machine sets it) no process writes
+    bytecode, so each of the suite's hundreds of ``eva`` and simulator processes would
+    compile the same hundred modules from source again: 0.3 to 0.5 s of CPU each.
+    compileall writes the caches regardless; they are what any first run leaves behind.
+    """
+    import compileall
+
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller did it
+        return
+    for package in PROJECT_PACKAGES:
+        compileall.compile_dir(str(ROOT / package), quiet=1)
+
+
 # A backend shares the machine with other tests: under load its clock may stall, or its
 # link lease (1 s) expire for a moment, past the executive's hang limit (seen in loaded
 # CI runs as 'backend_lost' after 2 s of an `eva watch`). Runs in tests ride out such a
