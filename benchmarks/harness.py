@@ -100,9 +100,23 @@ def machine() -> str:
     )
 
 
+PROJECT_PACKAGES = ("eva_missions", "eva_backend", "sim_backend", "skills", "eva_ros1", "eva_isar")
+
+
+def compile_project() -> None:
+    """Bytecode for the project's modules, as any first run leaves behind: where
+    PYTHONDONTWRITEBYTECODE is set (this machine sets it) every process a benchmark
+    starts would otherwise compile the sources again, and count that as start-up."""
+    import compileall
+
+    for package in PROJECT_PACKAGES:
+        compileall.compile_dir(str(ROOT / package), quiet=1)
+
+
 def run_one(name: str, smoke: bool, out: Path) -> Path:
     """Run benchmark ``name`` in this process and write ``out/<name>.json``."""
     module = load(name)
+    compile_project()
     load_before = round(os.getloadavg()[0], 1)
     start = time.perf_counter()
     figures = module.run(smoke=smoke)

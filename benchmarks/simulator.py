@@ -110,10 +110,14 @@ def run_route(seed: int, world_path: Path | None = None) -> dict[str, Any]:
 
 
 def run_eva(seed: int) -> dict[str, Any]:
-    """``eva run missions/route.yaml`` through the real protocol; its report's figures."""
+    """``eva run missions/route.yaml`` through the real protocol; its report's figures,
+    and where the process's wall time goes: start-up (process start to the journal's
+    first event), the mission loop, and report and teardown (the journal's
+    ``mission_end`` to the process's exit), found by watching the journal every 2 ms."""
     with tempfile.TemporaryDirectory() as tmp:
+        journal = Path(tmp) / "events.jsonl"
         wall0 = time.perf_counter()
-        proc = subprocess.run(
+        proc = subprocess.Popen(
             [
                 sys.executable,
                 "-m",
@@ -124,15 +128,28 @@ def run_eva(seed: int) -> dict[str, Any]:
                 tmp,
                 "--seed",
                 str(seed),
+                "--control",
+                "none",
             ],
             cwd=ROOT,
-            capture_output=True,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
             text=True,
         )
-        process_wall = time.perf_counter() - wall0
+        first = ended = None
+        while proc.poll() is None:
+            text = journal.read_text() if journal.exists() else ""
+            if first is None and text:
+                first = time.perf_counter()
+            if ended is None and '"mission_end"' in text:
+                ended = time.perf_counter()
+            time.sleep(0.002)
+        exited = time.perf_counter()
+        stderr = proc.stderr.read() if proc.stderr else ""
+        process_wall = exited - wall0
         path = Path(tmp) / "report.json"
         if not path.exists():
-            return {"seed": seed, "error": proc.stderr.strip()[-500:], "rc": proc.returncode}
+            return {"seed": seed, "error": stderr.strip()[-500:], "rc": proc.returncode}
         report = json.loads(path.read_text())
     sim_t, wall = float(report["sim_time_s"]), float(report["wall_time_s"])
     return {
@@ -144,6 +161,8 @@ def run_eva(seed: int) -> dict[str, Any]:
         "real_time_factor": round(sim_t / wall, 1) if wall > 0 else None,
         "process_wall_s": round(process_wall, 2),
         "real_time_factor_process": round(sim_t / process_wall, 1),
+        "startup_s": round(first - wall0, 3) if first else None,
+        "report_and_teardown_s": round(exited - ended, 3) if ended else None,
     }
 
 
@@ -213,6 +232,8 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
         eva_cell("real_time_factor"),
     )
     row("the same, whole process with start-up and teardown", eva_cell("real_time_factor_process"))
+    row("start-up: process start to the first journal event (s)", eva_cell("startup_s"))
+    row("report and teardown: `mission_end` to exit (s)", eva_cell("report_and_teardown_s"))
     row(
         "localisation RMSE / worst",
         lambda r: f"{r['loc_rmse_m']:.3f} / {r['loc_max_error_m']:.3f} m",

@@ -85,6 +85,19 @@ class EmbeddedSimulator:
         lines = (self.process.stderr.read() if self.process.stderr else "").strip().splitlines()
         return lines[-1] if lines else f"simulator exited with status {self.process.returncode}"
 
+    def begin_stop(self) -> None:
+        """Ask the child to stop (it writes its truth and exits) without waiting: the
+        executive writes its report meanwhile, and ``stop()`` then waits."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+
+    def discard(self) -> None:
+        """Kill the child, which then writes nothing: for a run that never started (bad
+        input found while the simulator was starting)."""
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
     def stop(self) -> None:
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGTERM)
@@ -191,21 +204,34 @@ def prepare_report_dir(report_dir: Path, command: str) -> None:
         ) from None
 
 
+def start_embedded_sim(
+    args: argparse.Namespace, report_dir: Path, stack: ExitStack
+) -> EmbeddedSimulator:
+    """The embedded simulator's child process, started (not yet waited for); ``stack``
+    stops it. Its ``sim_truth.json`` goes to ``report_dir`` when it stops."""
+    sim = EmbeddedSimulator(
+        args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json"
+    )
+    stack.callback(sim.stop)
+    return sim
+
+
 def connect_backend(
-    args: argparse.Namespace, report_dir: Path, stack: ExitStack, command: str
+    args: argparse.Namespace,
+    report_dir: Path,
+    stack: ExitStack,
+    command: str,
+    sim: EmbeddedSimulator | None = None,
 ) -> tuple[Any, Backend]:
-    """Start the embedded simulator unless --connect; open the session; wait for the backend.
+    """Start the embedded simulator unless --connect (or use ``sim``, started already);
+    open the session; wait for the backend.
 
     Everything opened is closed by ``stack``. Raises InputError when no backend comes up.
     """
     endpoint = args.connect
-    sim = None
     if endpoint is None:
-        report_dir.mkdir(parents=True, exist_ok=True)
-        sim = EmbeddedSimulator(
-            args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json"
-        )
-        stack.callback(sim.stop)
+        if sim is None:
+            sim = start_embedded_sim(args, report_dir, stack)
         endpoint = sim.endpoint
     session = open_executive_session(endpoint, args.control, command)
     stack.enter_context(session)
@@ -224,18 +250,26 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         resume = _resume_state(args, params)
         if args.mission is None:
             raise InputError("eva run: a mission file is needed (or --resume DIR)")
-        compiled = compile_mission(args.mission, params)
-        if compiled.library:
-            raise InputError(
-                f"eva run: {args.mission}: a library of subtrees (no 'root'): "
-                "include it from a mission"
-            )
         report_dir = Path(args.resume or args.report)
         check_backend_arguments(args, "run")
-        prepare_report_dir(report_dir, "run")
         with ExitStack() as stack:
-            session, backend = connect_backend(args, report_dir, stack, "run")
-            return _execute(compiled, args, session, backend, report_dir, stack, resume)
+            # The simulator starts first: its start-up (imports, the world) runs on the
+            # other core while this process loads the skills and compiles the mission.
+            sim = start_embedded_sim(args, report_dir, stack) if args.connect is None else None
+            try:
+                compiled = compile_mission(args.mission, params)
+                if compiled.library:
+                    raise InputError(
+                        f"eva run: {args.mission}: a library of subtrees (no 'root'): "
+                        "include it from a mission"
+                    )
+                prepare_report_dir(report_dir, "run")
+            except BaseException:
+                if sim is not None:
+                    sim.discard()  # nothing ran: no truth file, no report folder
+                raise
+            session, backend = connect_backend(args, report_dir, stack, "run", sim)
+            return _execute(compiled, args, session, backend, report_dir, stack, resume, sim)
     except MissionError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -310,6 +344,7 @@ def _execute(
     report_dir: Path,
     stack: ExitStack,
     resume: list[Event] | None = None,
+    sim: EmbeddedSimulator | None = None,
 ) -> int:
     context = new_context(backend, report_dir, compiled, stack, resume)
     control = ControlServer(session, args.robot)
@@ -331,6 +366,9 @@ def _execute(
         result = executive.run(args.max_time)
     finally:
         restore_signals(previous)
+    backend.on_link = None  # the mission is over: the link's fate is no longer journaled
+    if sim is not None:
+        sim.begin_stop()  # the simulator stops while the report is written
     summary = result.summary()
     outcome = (
         f"{compiled.mission.name}: {result.status}"
