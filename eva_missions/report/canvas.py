@@ -115,6 +115,35 @@ def plot_bounds(report: dict[str, Any], gridmap: GridMap | None) -> Bounds:
     return (float(xmin) - m, float(xmax) + m, float(ymin) - m, float(ymax) + m)
 
 
+def fitted_scale(bounds: Bounds, px_per_m: float = PX_PER_M) -> float:
+    """``px_per_m``, or less for a huge area (a map-less report with far-apart points),
+    so that the plot's longest side stays within MAX_PLOT_PX."""
+    xmin, xmax, ymin, ymax = bounds
+    return min(px_per_m, MAX_PLOT_PX / max(xmax - xmin, ymax - ymin, 1e-6))
+
+
+def plot_width(bounds: Bounds, px_per_m: float) -> int:
+    return max(1, math.ceil((bounds[1] - bounds[0]) * px_per_m))
+
+
+def fill(image: np.ndarray, colour: Colour) -> None:
+    """``image[:] = colour``, row by row: numpy broadcasts a 3-value colour over a
+    million pixels several times slower than it copies whole rows."""
+    image[:] = np.tile(np.asarray(colour, np.uint8), (image.shape[1], 1))
+
+
+def _gather(grid: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``grid[np.ix_(rows, cols)]`` (also for a colour grid), as two ``take``s, which
+    are several times faster than the one fancy index."""
+    return np.take(np.take(grid, rows, axis=0), cols, axis=1)
+
+
+# Colour by grid cell value (as uint8): OCCUPIED and UNKNOWN their own, all else free.
+_CELL_COLOURS = np.array([FREE_COLOUR] * 256, np.uint8)
+_CELL_COLOURS[np.uint8(OCCUPIED)] = OCCUPIED_COLOUR
+_CELL_COLOURS[np.int8(UNKNOWN).view(np.uint8)] = UNKNOWN_COLOUR
+
+
 @dataclass
 class MapCanvas:
     """An image of the map area ``bounds`` at ``px_per_m`` inside a frame of margins.
@@ -135,24 +164,21 @@ class MapCanvas:
     known_mask: np.ndarray | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
-        xmin, xmax, ymin, ymax = self.bounds
-        longest = max(xmax - xmin, ymax - ymin, 1e-6)
-        # Keep huge areas (a map-less report with far-apart points) a sane image size.
-        self.px_per_m = min(self.px_per_m, MAX_PLOT_PX / longest)
-        self.image = np.full(
+        self.px_per_m = fitted_scale(self.bounds, self.px_per_m)
+        self.image = np.empty(
             (
                 self.top + self.plot_height + self.bottom,
                 self.left + self.plot_width + self.right,
                 3,
             ),
-            FRAME_COLOUR,
             np.uint8,
         )
-        self.plot[:] = UNKNOWN_COLOUR
+        fill(self.image, FRAME_COLOUR)
+        fill(self.plot, UNKNOWN_COLOUR)
 
     @property
     def plot_width(self) -> int:
-        return max(1, math.ceil((self.bounds[1] - self.bounds[0]) * self.px_per_m))
+        return plot_width(self.bounds, self.px_per_m)
 
     @property
     def plot_height(self) -> int:
@@ -196,17 +222,18 @@ class MapCanvas:
             xs, ys = self.pixel_centres()
             ix, _ = gridmap.world_to_cell(xs, np.zeros_like(xs))
             _, iy = gridmap.world_to_cell(np.zeros_like(ys), ys)
-            col_ok = (ix >= 0) & (ix < gridmap.width)
-            row_ok = (iy >= 0) & (iy < gridmap.height)
-            cells = np.full((len(ys), len(xs)), UNKNOWN, np.int8)
-            cells[np.ix_(row_ok, col_ok)] = gridmap.grid[np.ix_(iy[row_ok], ix[col_ok])]
-            lut = np.array([FREE_COLOUR, OCCUPIED_COLOUR, UNKNOWN_COLOUR], np.uint8)
-            index = np.where(cells == OCCUPIED, 1, np.where(cells == UNKNOWN, 2, 0))
-            plot[:] = lut[index]
+            # Pixels off the map read the UNKNOWN border of a padded grid: one gather
+            # of cells, then one of colours by cell value (the image has a million
+            # pixels; per-pixel comparisons would cost more than the gathers).
+            padded = np.pad(gridmap.grid, 1, constant_values=UNKNOWN)
+            col = np.where((ix >= 0) & (ix < gridmap.width), ix + 1, 0)
+            row = np.where((iy >= 0) & (iy < gridmap.height), iy + 1, 0)
+            cells = _gather(padded, row, col)
+            plot[:] = _gather(_CELL_COLOURS[padded.view(np.uint8)], row, col)
             self.occupied_mask = cells == OCCUPIED
             self.known_mask = cells != UNKNOWN
         else:
-            plot[:] = FREE_COLOUR
+            fill(plot, FREE_COLOUR)
         self._draw_grid()
 
     def restore_walls(self) -> None:
@@ -286,11 +313,11 @@ def new_canvas(
 ) -> MapCanvas:
     """A canvas framing the report's area, with room for ``legend``, the map drawn."""
     bounds = plot_bounds(report, gridmap)
-    probe = MapCanvas(bounds, right=right)  # only to learn the plot width at this scale
-    n_rows = len(legend_rows(legend, probe.plot_width))
+    scale = fitted_scale(bounds)
+    n_rows = len(legend_rows(legend, plot_width(bounds, scale)))
     canvas = MapCanvas(
         bounds,
-        px_per_m=probe.px_per_m,
+        px_per_m=scale,
         right=right,
         bottom=MARGIN_BOTTOM + n_rows * LEGEND_ROW_PX + (8 if n_rows else 0),
     )
