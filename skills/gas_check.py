@@ -10,6 +10,7 @@ from py_trees.common import Status
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
+from skills.gas_survey import FreshReadings
 
 
 class GasCheck(ActionSkill):
@@ -26,7 +27,7 @@ class GasCheck(ActionSkill):
     def on_start(self) -> None:
         super().on_start()
         self.samples: list[float] = []
-        self.last_t: float | None = None
+        self.fresh = FreshReadings()
         self.first_sample_t: float | None = None
         self.driving = self.args.get("at") is not None
 
@@ -47,13 +48,12 @@ class GasCheck(ActionSkill):
         return float(self.args["timeout"])
 
     def _sample(self) -> Status:
-        snapshot = self.backend.snapshot
-        level, t = snapshot.get("gas"), snapshot.get("gas_t")
-        if level is not None and t is not None and t != self.last_t:
-            self.last_t = t
-            self.samples.append(float(level))
+        reading = self.fresh.take(self.backend.snapshot)
+        if reading is not None:
+            level, t = reading
+            self.samples.append(level)
             if self.first_sample_t is None:
-                self.first_sample_t = float(t)
+                self.first_sample_t = t
                 self.ctx.record("gas_first_sample", self.name, level=level)
         self.feedback(samples=f"{len(self.samples)}/{self.args['samples']}")
         if len(self.samples) >= int(self.args["samples"]):

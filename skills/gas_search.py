@@ -19,6 +19,7 @@ from eva_missions.manifest import Arg, Manifest
 from eva_missions.perception.gas_search import Point, SourceSearch
 from eva_missions.protocol import GoalResult
 from skills.base import ActionSkill
+from skills.gas_survey import FreshReadings
 
 # Goal outcomes that mean "this place cannot be stood on": skip it, search on.
 UNREACHABLE = ("invalid_goal", "unreachable", "blocked", "no_progress")
@@ -36,7 +37,7 @@ class GasSearch(ActionSkill):
         self.point: Point | None = None
         self.dwell_until: float | None = None
         self.levels: list[float] = []
-        self.last_t: float | None = None
+        self.fresh = FreshReadings()
         start = self._start_point()
         if start is None:
             self.fail(
@@ -110,11 +111,9 @@ class GasSearch(ActionSkill):
         return Status.RUNNING if refused is None else refused
 
     def _read(self) -> None:
-        snapshot = self.backend.snapshot
-        level, t = snapshot.get("gas"), snapshot.get("gas_t")
-        if level is not None and t is not None and t != self.last_t:
-            self.last_t = t
-            self.levels.append(float(level))
+        reading = self.fresh.take(self.backend.snapshot)
+        if reading is not None:
+            self.levels.append(reading[0])
 
     def _report_progress(self) -> None:
         assert self.search is not None

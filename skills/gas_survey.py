@@ -18,6 +18,7 @@ from py_trees.common import Status
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.perception.gas_map import GasMapParams, KernelDMV
 from eva_missions.perception.ir import triangulate
+from eva_missions.protocol import Snapshot
 from skills.base import Skill
 
 MARGIN_M = 1.0  # the map extends this far beyond the readings
@@ -27,20 +28,34 @@ def gas_section(ctx) -> dict[str, Any]:
     return ctx.report_extra.setdefault("gas", {})
 
 
+class FreshReadings:
+    """The detector's readings in the snapshots, each once: the snapshot repeats the
+    last reading (``gas``, stamped ``gas_t``) until the detector gives a new one."""
+
+    def __init__(self) -> None:
+        self.last_t: float | None = None
+
+    def take(self, snapshot: Snapshot) -> tuple[float, float] | None:
+        """The snapshot's reading and its time if it is new since the last call."""
+        level, t = snapshot.get("gas"), snapshot.get("gas_t")
+        if level is None or t is None or t == self.last_t:
+            return None
+        self.last_t = t
+        return float(level), float(t)
+
+
 class RecordGas(Skill):
     needs = ("gas",)
 
     def on_start(self) -> None:
-        self.last_t: float | None = None
+        self.fresh = FreshReadings()
         self.readings = gas_section(self.ctx).setdefault("readings", [])
 
     def on_tick(self) -> Status:
-        snapshot = self.backend.snapshot
-        level, t = snapshot.get("gas"), snapshot.get("gas_t")
-        if level is not None and t is not None and t != self.last_t:
-            self.last_t = t
+        reading = self.fresh.take(self.backend.snapshot)
+        if reading is not None:
             x, y, _ = self.backend.pose
-            self.readings.append([round(x, 3), round(y, 3), float(level)])
+            self.readings.append([round(x, 3), round(y, 3), reading[0]])
         self.feedback(readings=len(self.readings))
         return Status.RUNNING
 
