@@ -85,7 +85,9 @@ class Backend:
 
     # -- connection -------------------------------------------------------------------
     def connect(self, timeout_s: float = 10.0) -> None:
-        """Wait for the backend's liveliness token, then read its description."""
+        """Wait for the backend's liveliness token, then read its description; all
+        within ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
         if not self.liveliness.wait_alive(timeout_s):
             raise BackendLost(
                 f"no backend for robot '{self.keys.robot}' appeared within {timeout_s:g} s"
@@ -94,21 +96,22 @@ class Backend:
             self._owner_token = self.session.liveliness().declare_token(
                 self.keys.executive_token(self.owner)
             )
-        self.info = cast(WorldInfo, self._first_call("world_info"))
+        self.info = cast(WorldInfo, self._first_call("world_info", deadline))
         self.lockstep = bool(self.info.get("lockstep", False))
         if not self.lockstep:
             self._clock_sub = self.session.declare_subscriber(
                 self.keys.clock,
                 lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"]),
             )
-        self.snapshot = _snapshot(self._first_call("state"))
+        self.snapshot = _snapshot(self._first_call("state", deadline))
 
-    def _first_call(self, service: str) -> dict[str, Any]:
+    def _first_call(self, service: str, connect_deadline: float) -> dict[str, Any]:
         """A call right after the backend's token appeared. Its keys may not all be routed
         here yet (a token and a queryable travel as separate declarations, and a router
-        between may pass on the token first): "no backend serves this key" is retried
-        for SETTLE_S before it counts."""
-        deadline = time.monotonic() + SETTLE_S
+        between may pass on the token first), and on a loaded machine a link that has
+        just come up may lapse and come back: "no backend serves this key" is retried
+        until the connect's deadline, and for at least SETTLE_S, before it counts."""
+        deadline = max(connect_deadline, time.monotonic() + SETTLE_S)
         while True:
             try:
                 return self.call(service)

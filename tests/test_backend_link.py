@@ -78,3 +78,22 @@ def test_a_call_that_timed_out_is_not_repeated(session: Any) -> None:
     with pytest.raises(CallTimeout):
         backend.send_goal("dock", {})
     assert rpc.calls == 1
+
+
+def test_connect_rides_out_a_backend_whose_keys_lapse_after_its_token(session: Any) -> None:
+    """A loaded CI run: the token was there, `srv/state` not for more than 2 s; the
+    connect now retries within its own timeout, and still fails once that is spent."""
+    backend = Backend(session)
+    backend.liveliness.wait_alive = lambda timeout_s: True  # type: ignore[method-assign]
+    backend.rpc = FlakyRpc(missing=60)  # type: ignore[assignment]  # 60 x 0.05 s = 3 s
+    backend.connect(timeout_s=10.0)
+    assert backend.rpc.calls == 62  # type: ignore[attr-defined]  # world_info, then state
+    backend.close()
+    gone = Backend(session)
+    gone.liveliness.wait_alive = lambda timeout_s: True  # type: ignore[method-assign]
+    gone.rpc = FlakyRpc(missing=10**6)  # type: ignore[assignment]
+    started = time.monotonic()
+    with pytest.raises(BackendMissing):
+        gone.connect(timeout_s=3.0)
+    assert 3.0 <= time.monotonic() - started < 4.5
+    gone.close()
