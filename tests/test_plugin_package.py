@@ -13,6 +13,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import STALL_GRACE
 
 from eva_missions.manifest import Arg, Manifest
 from eva_missions.registry import NODE_GROUP, SKILL_GROUP, PluginError, load_registry
@@ -26,6 +27,8 @@ pytestmark = pytest.mark.xdist_group("plugin_venv")
 
 
 def _run(python: Path | str, *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    if args and args[0] == "run":
+        args = (*args, *STALL_GRACE)
     return subprocess.run(
         [str(python), "-m", "eva_missions.cli", *args],
         cwd=cwd,
