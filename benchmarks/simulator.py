@@ -198,6 +198,7 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 METHOD = "one route per seed, in process and through eva run"
 RTF_TARGET, RMSE_TARGET = 50.0, 0.05
+OVERHEAD_TARGET_S = 0.8
 
 
 def run(smoke: bool = False) -> dict[str, Any]:
@@ -249,7 +250,7 @@ def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
     if evas:
         measured = f"{min(evas)}-{max(evas)} through `eva run`, " + measured
     rtf = min(evas) if evas else s["mean_real_time_factor"]
-    return [
+    rows = [
         (
             f"real-time factor >= {RTF_TARGET:g} on the inspection route (3)",
             measured,
@@ -261,6 +262,20 @@ def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
             "yes" if s["mean_loc_rmse_m"] <= RMSE_TARGET else "no",
         ),
     ]
+    overheads = [
+        r["startup_s"] + r["report_and_teardown_s"]
+        for r in figures["eva_run"]
+        if r.get("startup_s") is not None and r.get("report_and_teardown_s") is not None
+    ]
+    if overheads:
+        rows.append(
+            (
+                f"`eva run`: start-up, report and teardown <= {OVERHEAD_TARGET_S:g} s (14)",
+                f"{min(overheads):.2f}-{max(overheads):.2f} s",
+                "yes" if max(overheads) <= OVERHEAD_TARGET_S else "no",
+            )
+        )
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
