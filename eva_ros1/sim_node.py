@@ -34,7 +34,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from eva_missions.geometry import wrap_angle
 from sim_backend.main import DEFAULT_WORLD
 
 PROG = "eva ros1-sim"
@@ -349,6 +348,8 @@ class RosSimNode:
         dt = self.sim.t - last[0]
         dx, dy = x - last[1], y - last[2]
         v = (dx * math.cos(last[3]) + dy * math.sin(last[3])) / dt
+        from eva_missions.geometry import wrap_angle  # numpy: not for eva's --help
+
         return v, wrap_angle(yaw - last[3]) / dt
 
     def _publish_scan(self, message: dict[str, Any], stamp: Any) -> None:

@@ -9,6 +9,7 @@ import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from eva_missions import protocol
 from eva_missions.transport.config_file import add_zenoh_config_argument
@@ -19,7 +20,9 @@ from eva_missions.transport.session import (
     open_session,
     validate_endpoint,
 )
-from sim_backend.world import World, WorldError, load_world
+
+if TYPE_CHECKING:
+    from sim_backend.world import World
 
 PARENT_POLL_S = 0.5
 DEFAULT_WORLD = Path(__file__).resolve().parent.parent / "worlds" / "vg12" / "world.yaml"
@@ -103,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     from eva_backend.server import BackendServer
     from sim_backend.driver import SimDriver
     from sim_backend.simulator import Simulation
+    from sim_backend.world import WorldError, load_world  # numpy and cv2: not for --help
 
     listen = [args.listen] if args.listen else [] if args.connect else [DEFAULT_ENDPOINT]
     connect = [args.connect] if args.connect else []
