@@ -561,7 +561,7 @@ def test_route_checkpoints_are_drawn_and_esc_stops_a_click_goal(
         seen.update(drawn)
         return drawn.get("visited", 0) == 2 and drawn.get("skipped", 0) == 1
 
-    assert wait_until(route_done, 30), (
+    assert wait_until(route_done, 90), (  # 30 s was short for a loaded run at 2x
         seen,
         page_value(browser, "[...evaConsole.state().checkpoints.values()]"),
     )

@@ -442,3 +442,40 @@ def test_a_driving_page_that_falls_silent_is_released(loopback: ConsoleProcess) 
         assert _until(watcher, "teleop", 5.0) == {"type": "teleop", "driving": False, "mine": False}
         assert 1.0 <= time.monotonic() - started <= 3.0
         assert "fell silent" in _until(page, "notice")["text"]
+
+
+def test_a_failed_camera_call_holds_the_last_frame_for_a_while_then_fails() -> None:
+    """A loaded CI run: one camera call timed out, the console answered 502 and the page
+    logged an error. A recent frame is served again, marked stale; an old one is not."""
+    import asyncio
+
+    from eva_missions.console import hub as hub_module
+    from eva_missions.console.hub import ConsoleError, Hub
+    from eva_missions.transport.errors import CallTimeout
+
+    png = cv2.imencode(".png", np.zeros((4, 6, 3), np.uint8))[1].tobytes()
+
+    class Rpc:
+        fail = False
+
+        def call_raw(self, key: str, payload: bytes) -> tuple[bytes, dict]:
+            if self.fail:
+                raise CallTimeout(f"{key}: no answer within 3 s")
+            return png, {"t": 12.5, "width": 6}
+
+    hub = Hub(session=None, loop=None)
+    hub.rpc = Rpc()  # type: ignore[assignment]
+    jpeg, meta = asyncio.run(hub.camera("eva", "rgb"))
+    assert jpeg.startswith(b"\xff\xd8") and meta == {"t": 12.5, "width": 6}
+    hub.rpc.fail = True  # type: ignore[attr-defined]
+
+    def age_the_frame(seconds: float) -> None:
+        fetched, frame, kept = hub._camera[("eva", "rgb")]
+        hub._camera[("eva", "rgb")] = (fetched - seconds, frame, kept)
+
+    age_the_frame(1.0)  # past the reuse of a fresh frame, within the stale limit
+    held, meta = asyncio.run(hub.camera("eva", "rgb"))
+    assert held == jpeg and meta["t"] == 12.5 and "no answer" in meta["stale"]
+    age_the_frame(hub_module.CAMERA_STALE_S)
+    with pytest.raises(ConsoleError, match="no answer"):
+        asyncio.run(hub.camera("eva", "rgb"))

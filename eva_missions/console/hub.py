@@ -49,6 +49,10 @@ PLAN_S = 0.5  # the backend's state is read this often for the running goal's pl
 GAS_MAP_MIN_READINGS = 10
 GAS_MAP_MARGIN_M = 0.5
 CAMERA_REUSE_S = 0.1  # a frame fetched this recently is served again to a second page
+# A camera call that fails (the backend busy past the call's timeout, its link lapsing
+# for a moment) serves the last frame instead, marked stale, if it is this recent; an
+# older one is no picture of now, and the request fails.
+CAMERA_STALE_S = 5.0
 JPEG_QUALITY = 80
 TELEOP_SILENCE_S = 1.0  # a driving page sends every 0.1 s; this much silence releases it
 CLIENT_QUEUE = 400  # messages buffered for a slow page before it is dropped
@@ -557,7 +561,9 @@ class Hub:
         publisher.put(protocol.encode(message))
 
     async def camera(self, robot: str, kind: str) -> tuple[bytes, dict[str, Any]]:
-        """A JPEG of the robot's ``rgb`` or ``ir`` camera and the frame's metadata."""
+        """A JPEG of the robot's ``rgb`` or ``ir`` camera and the frame's metadata; for a
+        failed call, the last frame of the last CAMERA_STALE_S with ``stale`` (why) in
+        its metadata."""
         slot = (robot, kind)
         lock = self._camera_locks.setdefault(slot, asyncio.Lock())
         async with lock:  # pages asking at once share one backend query
@@ -569,6 +575,8 @@ class Hub:
                 png, meta = await asyncio.to_thread(self.rpc.call_raw, key, protocol.encode({}))
                 jpeg = await asyncio.to_thread(png_to_jpeg, png)
             except TransportError as exc:
+                if cached is not None and time.monotonic() - cached[0] < CAMERA_STALE_S:
+                    return cached[1], {**cached[2], "stale": str(exc)}
                 raise ConsoleError(str(exc)) from None
             except ValueError as exc:
                 raise ConsoleError(f"{key}: {exc}") from None

@@ -619,6 +619,8 @@
             frames += 1;
             image.dataset.frames = String(Number(image.dataset.frames) + 1);
             image.dataset.t = String(meta.t);
+            image.dataset.stale = meta.stale ? "1" : "";  // the last frame, held through a failed call
+            image.title = meta.stale ? `last frame, t=${meta.t}: ${meta.stale}` : "";
           }
         } catch (error) { /* the console is restarting: the link badge says so */ }
       }
