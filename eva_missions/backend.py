@@ -49,6 +49,7 @@ POLL_S = 0.05  # how often liveliness is consulted while waiting
 SLOW_SERVICES_S = {"perception": 4.0, "view_poses": 4.0}
 SEND_GOAL_S = 4.0  # a navigate goal is planned before it is accepted
 SETTLE_S = 2.0  # a backend's keys reach us at most this long after its token
+DUPLICATE_GOAL = "duplicate_goal"  # send_goal's reason for a goal id it knows (protocol.md)
 PLAN_S = 2.0  # srv/plan: one plan on the robot's costmap (tens of ms on vg12)
 
 
@@ -218,8 +219,11 @@ class Backend:
     def _over_link(self, attempt: Callable[[], _T]) -> _T:
         """``attempt()``, a skill's call. With a reconnect grace, "no backend serves this
         key" is tried again until the link is back or the grace is spent, as a tick's
-        call is: the request reached no backend, so repeating it cannot do it twice (a
-        call that timed out may have been served, and is not repeated)."""
+        call is. Such a query got no reply: mostly it reached no backend, but a link
+        that lapsed after the request arrived ends it the same way, so what is retried
+        must bear being done twice (services read; a goal's id makes its second send a
+        ``duplicate_goal``, which :meth:`send_goal` takes as sent). A call that timed
+        out is not repeated."""
         try:
             return attempt()
         except BackendMissing as exc:
@@ -264,7 +268,10 @@ class Backend:
         answer = self._over_link(
             lambda: self.rpc.call(self.keys.action(action, "send_goal"), request, SEND_GOAL_S)
         )
-        if answer.get("accepted"):
+        if answer.get("accepted") or answer.get("reason") == DUPLICATE_GOAL:
+            # The id is new and ours alone: the backend knowing it already means an
+            # earlier try of this very send reached it, and only its answer was lost on
+            # a lapsing link (zenoh then ends the query with no reply, as for no backend).
             return goal_id, None
         return goal_id, Rejected(str(answer.get("reason", "rejected")), answer.get("message"))
 

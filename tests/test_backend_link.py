@@ -97,3 +97,28 @@ def test_connect_rides_out_a_backend_whose_keys_lapse_after_its_token(session: A
         gone.connect(timeout_s=3.0)
     assert 3.0 <= time.monotonic() - started < 4.5
     gone.close()
+
+
+class LostReplyRpc:
+    """Serves the first send_goal but its reply is lost (the link lapsed after the
+    request arrived: zenoh ends the query with no reply); the retry finds the id known."""
+
+    def __init__(self) -> None:
+        self.known: set[str] = set()
+
+    def call(self, key: str, request: Any = None, timeout_s: float | None = None) -> dict:
+        goal_id = request["goal_id"]
+        if goal_id not in self.known:
+            self.known.add(goal_id)
+            raise BackendMissing(f"{key}: no backend serves this key")
+        return {"accepted": False, "reason": "duplicate_goal"}
+
+
+def test_a_goal_whose_acceptance_was_lost_is_not_reported_a_duplicate(session: Any) -> None:
+    """A loaded CI run: follow_route's navigate goal was accepted, the answer lost, the
+    retry answered duplicate_goal and the skill failed with it."""
+    events: list[str] = []
+    backend = _backend(session, LostReplyRpc(), 5.0, events)  # type: ignore[arg-type]
+    goal_id, rejected = backend.send_goal("navigate", {"pose": [1.0, 0.0, 0.0]})
+    assert rejected is None and goal_id.startswith("navigate-")
+    assert events == ["link_lost", "link_restored"]
