@@ -13,7 +13,9 @@ params:
 root:
   sequence:
     - parallel:
-        policy: one   # the survey decides; record_gas runs beside it all the way
+        # the survey decides, its success or its first failure; record_gas, which never
+        # ends by itself, runs beside it all the way
+        policy: {n: 1, failures: 1}
         children:
           - for_each:
               items: $goals

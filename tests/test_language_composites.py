@@ -137,11 +137,48 @@ root:
     assert r.events("goal_cancelled")  # the long one was halted
 
 
+@pytest.mark.parametrize(
+    "policy, expected", [("one", Status.RUNNING), ("{n: 1, failures: 1}", Status.FAILURE)]
+)
+def test_parallel_failures_ends_it_beside_a_child_that_never_ends(
+    tmp_path: Path, policy: str, expected: Status
+) -> None:
+    """gas_survey's shape: the survey fails, the detector log runs for ever. With `one`
+    success stays possible and the parallel runs on (a loaded run's survey failed and
+    its mission never ended); `failures: 1` fails it and halts the log."""
+    m = compile_text(
+        tmp_path,
+        f"""
+mission: p
+root:
+  parallel:
+    policy: {policy}
+    children:
+      - fake_action: {{result: failure, ticks: 2}}
+      - running: {{}}
+""",
+    )
+    r = Runner(m)
+    assert r.run(limit=10) == expected
+
+
 def test_parallel_n_out_of_range_is_a_validation_error(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match="from 1 to 2"):
         compile_text(
             tmp_path,
             "mission: p\nroot:\n  parallel:\n    policy: {n: 3}\n"
+            "    children: [{succeed: {}}, {succeed: {}}]\n",
+        )
+    with pytest.raises(MissionError, match="failures must be an integer from 1 to 2"):
+        compile_text(
+            tmp_path,
+            "mission: p\nroot:\n  parallel:\n    policy: {n: 1, failures: 0}\n"
+            "    children: [{succeed: {}}, {succeed: {}}]\n",
+        )
+    with pytest.raises(MissionError, match="'all', 'one' or"):
+        compile_text(
+            tmp_path,
+            "mission: p\nroot:\n  parallel:\n    policy: {m: 1}\n"
             "    children: [{succeed: {}}, {succeed: {}}]\n",
         )
 

@@ -102,23 +102,29 @@ def build_parallel(compiler: Compiler, body: Node, kind: str, name: str) -> Beha
     children = _children(compiler, children_node, kind)
     if children is None:
         return None
-    n = len(children)
+    n, failures = len(children), None
     if policy is None or (isinstance(policy, ScalarNode) and policy.value == "all"):
         pass
     elif isinstance(policy, ScalarNode) and policy.value == "one":
         n = 1
-    elif isinstance(policy, MapNode) and policy.keys() == ["n"]:
-        value = policy.get("n")
-        assert value is not None
-        v = value.to_python()
-        if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= len(children):
-            compiler.error(value, f"parallel policy n must be an integer from 1 to {len(children)}")
-            return None
-        n = v
+    elif isinstance(policy, MapNode) and policy.keys() and set(policy.keys()) <= {"n", "failures"}:
+        counts = {}
+        for key in ("n", "failures"):
+            value = policy.get(key)
+            if value is None:
+                continue
+            v = value.to_python()
+            if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= len(children):
+                compiler.error(
+                    value, f"parallel policy {key} must be an integer from 1 to {len(children)}"
+                )
+                return None
+            counts[key] = v
+        n, failures = counts.get("n", n), counts.get("failures")
     else:
-        compiler.error(policy, "parallel policy must be 'all', 'one' or {n: N}")
+        compiler.error(policy, "parallel policy must be 'all', 'one' or {n: N, failures: F}")
         return None
-    return Parallel(name, children, n)
+    return Parallel(name, children, n, failures)
 
 
 def build_state_machine(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:

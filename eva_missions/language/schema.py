@@ -207,7 +207,15 @@ def _language_nodes() -> dict[str, Schema]:
                     {
                         "policy": _when(
                             OBJECT,
-                            _obj({"n": _number("integer", 1)}, ["n"]),
+                            {
+                                **_obj(
+                                    {
+                                        "n": _number("integer", 1),
+                                        "failures": _number("integer", 1),
+                                    }
+                                ),
+                                "minProperties": 1,
+                            },
                             {"enum": ["all", "one"]},
                         ),
                         "children": children,
