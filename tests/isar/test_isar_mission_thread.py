@@ -28,7 +28,10 @@ def backend(tmp_path_factory):
     root = tmp_path_factory.mktemp("mission_thread")
     sim = Simulator(root / "sim", world=str(write_world(root / "world")), speed=SPEED)
     session = open_session(connect=[sim.endpoint])
-    backend = Backend(session, "eva", call_timeout_s=CALL_TIMEOUT_S)  # as the adapter's
+    # The adapter's call timeout; and a grace for a loaded test machine's link stalls,
+    # which would otherwise lose this module's one backend for every later test (a
+    # loaded run's pause test ended partially_successful, and the next one never began).
+    backend = Backend(session, "eva", call_timeout_s=CALL_TIMEOUT_S, reconnect_s=20.0)
     probe = SimProbe(sim.endpoint)
     try:
         backend.connect(20.0)
