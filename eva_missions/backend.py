@@ -44,9 +44,9 @@ CLOCK_STALL_S = 1.25  # wall seconds without a clock tick: the backend is hung
 TICK_BUDGET_S = 1.4  # wall seconds a state or step call may take
 POLL_S = 0.05  # how often liveliness is consulted while waiting
 # Services that compute (the detector's snapshot, planning to every view pose) get more
-# than the default call budget on a loaded machine; a hung backend is still noticed by
-# the ticks within 1.5 s.
-SLOW_SERVICES_S = {"perception": 4.0, "view_poses": 4.0}
+# than the default call budget on a loaded machine (a loaded run's ROS 1 bridge took over
+# 4 s for one perception call); a hung backend is still noticed by the ticks in 1.5 s.
+SLOW_SERVICES_S = {"perception": 10.0, "view_poses": 10.0}
 SEND_GOAL_S = 4.0  # a navigate goal is planned before it is accepted
 SETTLE_S = 2.0  # a backend's keys reach us at most this long after its token
 DUPLICATE_GOAL = "duplicate_goal"  # send_goal's reason for a goal id it knows (protocol.md)

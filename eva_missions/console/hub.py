@@ -52,7 +52,7 @@ CAMERA_REUSE_S = 0.1  # a frame fetched this recently is served again to a secon
 # A camera call that fails (the backend busy past the call's timeout, its link lapsing
 # for a moment) serves the last frame instead, marked stale, if it is this recent; an
 # older one is no picture of now, and the request fails.
-CAMERA_STALE_S = 5.0
+CAMERA_STALE_S = 15.0
 JPEG_QUALITY = 80
 TELEOP_SILENCE_S = 1.0  # a driving page sends every 0.1 s; this much silence releases it
 CLIENT_QUEUE = 400  # messages buffered for a slow page before it is dropped

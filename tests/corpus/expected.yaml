@@ -29,7 +29,7 @@ node_not_mapping: {at: '4:7', message: "a node must be a mapping with exactly on
 not_a_mapping: {at: '1:1', message: "a mission file must be a mapping with 'mission' and 'root'"}
 on_failure_bad: {at: '4:22', message: "'on_failure': 'then' must be one of skip, abort, ask_operator, got 'pr"}
 out_of_range: {at: '3:39', message: "'tolerance' must be <= 2 m, got 9"}
-parallel_bad_policy: {at: '3:22', message: "parallel policy must be 'all', 'one' or {n: N}"}
+parallel_bad_policy: {at: '3:22', message: "parallel policy must be 'all', 'one' or {n: N, failures: F}"}
 param_bad_type: {at: '3:6', message: "parameter 'n': unknown type 'widget'"}
 param_default_range: {at: '3:29', message: "default of parameter 'r' must be >= 0.3, got 0.1"}
 retry_negative: {at: '3:18', message: "'retry': 'times' must be >= 0, got -2"}
