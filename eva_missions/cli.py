@@ -368,10 +368,14 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return router_command(args)
     if args.command == "run":
-        from eva_missions.runner import run_command
+        from eva_missions.embedded_sim import early_simulator
 
-        params = dict(parse_param(p) for p in args.param)
-        return run_command(args, params)
+        # The simulator first: it starts on the other core while the executive loads.
+        with early_simulator(args) as sim:
+            from eva_missions.runner import run_command
+
+            params = dict(parse_param(p) for p in args.param)
+            return run_command(args, params, sim)
     if args.command == "watch":
         from eva_missions.watch import watch_command
 

@@ -625,12 +625,12 @@ def connect_fleet(
     """One session for the fleet: the embedded fleet simulator unless ``endpoints`` (a
     fleet simulator, a router the robots' backends reach, or each backend); a Backend
     per robot, each connected (InputError naming the robot that does not answer)."""
+    from eva_missions.embedded_sim import spawn_embedded_sim
     from eva_missions.runner import (
         CONNECT_TIMEOUT_S,
         EMBEDDED_CONNECT_TIMEOUT_S,
         InputError,
         open_executive_session,
-        spawn_embedded_sim,
     )
 
     sim = None

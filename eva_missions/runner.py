@@ -5,10 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import signal
-import subprocess
 import sys
-from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -16,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 from eva_missions.backend import Backend
 from eva_missions.context import Event, MissionContext
 from eva_missions.control import ControlServer
+from eva_missions.embedded_sim import EmbeddedSimulator
 from eva_missions.executive import CANCELLED, SUCCESS, Executive, RunResult
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.journal import JournalError, load_journal, mission_of, route_progress
@@ -27,99 +25,13 @@ from eva_missions.progress import ProgressLine, finish_line, log_lines_wanted, l
 from eva_missions.report.json_report import Report, build_report, write_report
 from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.errors import TransportError
-from eva_missions.transport.session import free_loopback_endpoint, open_session, validate_endpoint
+from eva_missions.transport.session import open_session, validate_endpoint
 
 if TYPE_CHECKING:
     import zenoh
 
 EMBEDDED_CONNECT_TIMEOUT_S = 30.0  # a fresh child process on a slow machine
 CONNECT_TIMEOUT_S = 10.0
-SIM_STOP_TIMEOUT_S = 10.0
-
-
-class EmbeddedSimulator:
-    """The simulator as a child process on a private loopback endpoint.
-
-    Started in its own process group so a Ctrl-C at the terminal reaches only the
-    executive, which then cancels the action and stops the child itself.
-    """
-
-    def __init__(
-        self,
-        world: str | None,
-        robot: str,
-        speed: float | None,
-        seed: int,
-        truth: Path,
-        robots: Sequence[str] | None = None,
-    ) -> None:
-        """``robots``: several robots of a fleet world in this one simulator (each its
-        own backend ``eva/<name>``; ``robot`` is then ignored); see spawn_embedded_sim."""
-        self.endpoint = free_loopback_endpoint()
-        who = ["--robots", ",".join(robots)] if robots else ["--robot", robot]
-        command = [
-            sys.executable,
-            "-m",
-            "sim_backend",
-            "--listen",
-            self.endpoint,
-            *who,
-            "--speed",
-            "max" if speed is None else str(speed),
-            "--seed",
-            str(seed),
-            "--truth",
-            str(truth),
-            "--exit-with-parent",
-        ]
-        if world is not None:
-            command += ["--world", world]
-        self.process = subprocess.Popen(
-            command, stderr=subprocess.PIPE, text=True, start_new_session=True
-        )
-
-    def failure(self) -> str | None:
-        """The child's own error line when it has exited already."""
-        if self.process.poll() is None:
-            return None
-        lines = (self.process.stderr.read() if self.process.stderr else "").strip().splitlines()
-        return lines[-1] if lines else f"simulator exited with status {self.process.returncode}"
-
-    def begin_stop(self) -> None:
-        """Ask the child to stop (it writes its truth and exits) without waiting: the
-        executive writes its report meanwhile, and ``stop()`` then waits."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-
-    def discard(self) -> None:
-        """Kill the child, which then writes nothing: for a run that never started (bad
-        input found while the simulator was starting)."""
-        if self.process.poll() is None:
-            self.process.kill()
-            self.process.wait()
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                self.process.wait(SIM_STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        if self.process.stderr:
-            self.process.stderr.close()
-
-
-def spawn_embedded_sim(
-    world: str, robots: Sequence[str], speed: float, seed: int, truth: Path
-) -> EmbeddedSimulator:
-    """One embedded simulator for the robots ``robots`` of the fleet world ``world``
-    (``robots:``), free-running at ``speed``: each robot is its own backend under
-    ``eva/<name>`` on the returned simulator's ``endpoint``; ``truth`` gets the fleet's
-    ``sim_truth.json`` when it stops (``stop()``). Lockstep needs one robot: the child
-    refuses several without a speed. Its errors (a robot the world lacks, ...) come back
-    as ``failure()`` once it has exited, as for one robot."""
-    return EmbeddedSimulator(world, robots[0], speed, seed, truth, robots=list(robots))
 
 
 def open_executive_session(
@@ -209,9 +121,7 @@ def start_embedded_sim(
 ) -> EmbeddedSimulator:
     """The embedded simulator's child process, started (not yet waited for); ``stack``
     stops it. Its ``sim_truth.json`` goes to ``report_dir`` when it stops."""
-    sim = EmbeddedSimulator(
-        args.world, args.robot, args.speed, args.seed, report_dir / "sim_truth.json"
-    )
+    sim = EmbeddedSimulator.for_command(args, report_dir)
     stack.callback(sim.stop)
     return sim
 
@@ -245,7 +155,11 @@ def connect_backend(
     return session, backend
 
 
-def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
+def run_command(
+    args: argparse.Namespace, params: dict[str, Any], sim: EmbeddedSimulator | None = None
+) -> int:
+    """``eva run``. ``sim``: the embedded simulator, started already by the caller
+    (``embedded_sim.early_simulator``); without it and without --connect one starts here."""
     try:
         resume = _resume_state(args, params)
         if args.mission is None:
@@ -253,9 +167,10 @@ def run_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         report_dir = Path(args.resume or args.report)
         check_backend_arguments(args, "run")
         with ExitStack() as stack:
-            # The simulator starts first: its start-up (imports, the world) runs on the
-            # other core while this process loads the skills and compiles the mission.
-            sim = start_embedded_sim(args, report_dir, stack) if args.connect is None else None
+            if sim is None and args.connect is None:
+                sim = start_embedded_sim(args, report_dir, stack)
+            elif sim is not None:
+                stack.callback(sim.stop)
             try:
                 compiled = compile_mission(args.mission, params)
                 if compiled.library:

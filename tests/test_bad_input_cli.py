@@ -122,3 +122,36 @@ def test_connect_to_nothing_is_a_clear_error_not_a_hang(tmp_path: Path) -> None:
     )
     assert result.returncode == 2
     assert "no backend" in _one_clean_line(result.stderr)
+
+
+def _simulators_of(report: Path) -> list[str]:
+    """Live embedded simulators whose truth file would go to ``report``."""
+    import subprocess
+
+    found = subprocess.run(
+        ["pgrep", "-f", f"sim_backend.*{report}"], capture_output=True, text=True, timeout=10
+    )
+    return found.stdout.split()
+
+
+@pytest.mark.parametrize(
+    ("mission_text", "extra"),
+    [
+        ("mission: x\nroot:\n  sequence: [\n", ()),  # found by the compiler
+        ("mission: x\nroot:\n  wait: {seconds: 1}\n", ("--param", "1bad=2")),  # by cli
+        ("mission: x\nroot:\n  wait: {seconds: 1}\n", ("--tick", "5")),  # by run_command
+    ],
+)
+def test_bad_input_kills_the_simulator_started_for_it(
+    tmp_path: Path, mission_text: str, extra: tuple[str, ...]
+) -> None:
+    # `eva run` starts its embedded simulator first (it loads on the other core); input
+    # found bad afterwards must leave neither the child nor a truth file behind.
+    mission = tmp_path / "m.yaml"
+    mission.write_text(mission_text)
+    report = tmp_path / "report"
+    result = eva("run", str(mission), "--report", str(report), *extra)
+    assert result.returncode == 2, result.stderr
+    _one_clean_line(result.stderr)
+    assert not (report / "sim_truth.json").exists()
+    assert _simulators_of(report) == []

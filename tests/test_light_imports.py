@@ -44,3 +44,9 @@ def test_the_startup_benchmark_runs_and_says_what_it_measured() -> None:
     assert 0 < figures["alive_median_s"] < 30
     assert figures["protocol"]["loads_py_trees"] is False
     assert "start to alive" in backend_startup.tables(figures)["startup"]
+
+
+def test_eva_run_starts_its_simulator_before_it_loads_the_executive() -> None:
+    # cli.main spawns the embedded simulator (embedded_sim) before it imports the runner:
+    # neither may pull in the compiler or the skills, or the child starts that much later.
+    assert _loaded_after("import eva_missions.cli, eva_missions.embedded_sim") == []

@@ -294,7 +294,7 @@ def test_one_robot_of_a_fleet_world_runs_lockstep(fleet_process, tmp_path: Path)
 
 
 def test_embedded_simulator_serves_a_chosen_fleet(tmp_path: Path) -> None:
-    from eva_missions.runner import spawn_embedded_sim
+    from eva_missions.embedded_sim import spawn_embedded_sim
 
     truth = tmp_path / "sim_truth.json"
     sim = spawn_embedded_sim(str(FLEET), ["alpha", "charlie"], 5.0, 0, truth)

@@ -31,6 +31,9 @@ MODES = ("peer", "router", "client")
 # listening) fails after this long unless the file says otherwise (connect/timeout_ms):
 # Eva's default, retrying for ever, would hang a refused tool without a word.
 CLIENT_CONNECT_TIMEOUT_MS = 5000
+# A backend spawned a moment ago listens a few hundred ms later: zenoh's own first retry
+# after 1 s would add most of a second to every embedded run's start-up.
+CONNECT_RETRY = {"period_init_ms": 20, "period_max_ms": 1000, "period_increase_factor": 1.25}
 
 _settings: ZenohSettings | None = None
 
@@ -90,6 +93,7 @@ def session_config(
     # Keep retrying to connect a little while a freshly spawned backend comes up.
     config.insert_json5("connect/timeout_ms", "-1")
     config.insert_json5("connect/exit_on_failure", "false")
+    config.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     return config
 
 
@@ -101,7 +105,12 @@ def eva_defaults(
         "mode": mode,
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "listen": {"endpoints": list(listen)},
-        "connect": {"endpoints": list(connect), "timeout_ms": -1, "exit_on_failure": False},
+        "connect": {
+            "endpoints": list(connect),
+            "timeout_ms": -1,
+            "exit_on_failure": False,
+            "retry": dict(CONNECT_RETRY),
+        },
         "transport": {
             "link": {"tx": {"lease": lease_ms, "keep_alive": 4}},
             "shared_memory": {"enabled": False},
