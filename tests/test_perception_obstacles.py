@@ -546,3 +546,42 @@ def test_integrate_timing() -> None:
         report.append(f"{name}: {cpu_ms:.2f} ms CPU ({wall_ms:.2f} ms wall) per 360-beam scan")
         assert cpu_ms < 5.0, report[-1]
     print("\n" + "\n".join(report))
+
+
+def _square(cx: float, cy: float, half: float, oid: int = 0) -> DetectedObstacle:
+    outline = [(cx - half, cy - half), (cx + half, cy - half), (cx + half, cy + half)]
+    outline.append((cx - half, cy + half))
+    side = 2 * half
+    return DetectedObstacle(oid, cx, cy, side, side, side, outline, 10, 1.0, "rectangle")
+
+
+def test_overlap_share_is_over_the_smaller_outline() -> None:
+    from eva_missions.perception.expected_range import overlap_share
+
+    big, small = _square(0.0, 0.0, 0.2), _square(0.15, 0.0, 0.1)
+    assert overlap_share(big, big) == pytest.approx(1.0)
+    assert overlap_share(big, small) == pytest.approx(0.75, abs=1e-3)  # 3/4 of the small one
+    assert overlap_share(small, big) == pytest.approx(0.75, abs=1e-3)
+    assert overlap_share(big, _square(1.0, 0.0, 0.2)) == 0.0
+    # A cylinder 5 mm from a box: their outlines do not overlap at all.
+    assert overlap_share(_square(0.0, 0.0, 0.1), _square(0.205, 0.0, 0.1)) == 0.0
+
+
+def test_a_kept_obstacle_that_overlaps_one_detected_now_is_absorbed() -> None:
+    er = make_detector("expected_range", room_map())
+    kept = _square(2.0, 2.0, 0.1, oid=1)
+    er._track_cells[1] = np.array([0])
+    er.new_hits.reshape(-1)[0] = 10  # its cell: evidence, and no beam went through it
+    none_reported = np.zeros(er.static.width * er.static.height, dtype=bool)
+    assert er._stale(kept, none_reported, [_square(2.05, 2.0, 0.15)])
+    assert not er._stale(kept, none_reported, [_square(2.5, 2.0, 0.15)])
+
+
+def test_an_obstacle_that_went_away_is_dropped_once_beams_pass_where_it_was() -> None:
+    world = empty_world().add_box(2.5, 2.0, 0.2, 0.2)
+    er = make_detector("expected_range", world.static)
+    drive(world, [er], [(1.5, 1.0), (2.0, 1.0)], seed=11)
+    assert len(er.detect()) == 1  # found, from a short look
+    gone = World(world.static, room_walls())  # the object is taken away
+    drive(gone, [er], [(2.0, 1.0), (3.5, 1.0)], seed=12)
+    assert er.detect() == []

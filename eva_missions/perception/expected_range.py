@@ -31,9 +31,11 @@ through it: :func:`eva_missions.perception.obstacles.removed_objects` reads them
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -52,6 +54,25 @@ from eva_missions.perception.occupancy import (
 )
 from eva_missions.perception.outline import ShapeParams, circle_shape, fit_shape, split_circle
 from eva_missions.perception.scan_matching import MapField, align_scan
+
+
+class _Part(NamedTuple):
+    """One obstacle of a detection, with the cells and points it was fitted to."""
+
+    obstacle: DetectedObstacle
+    cells: np.ndarray
+    points: np.ndarray
+    cluster: int
+
+
+def overlap_share(a: DetectedObstacle, b: DetectedObstacle) -> float:
+    """Area common to the convex hulls of two outlines, over the smaller hull's area."""
+    hulls = [cv2.convexHull(np.asarray(o.outline, dtype=np.float32)) for o in (a, b)]
+    smaller = min(cv2.contourArea(h) for h in hulls)
+    if smaller <= 0.0:
+        return 0.0
+    common, _ = cv2.intersectConvexConvex(hulls[0], hulls[1])
+    return float(common) / smaller
 
 
 @dataclass
@@ -112,6 +133,10 @@ class ExpectedRangeParams:
     merge_max_seen_fraction: float = 0.25
     merge_seen_passes: int = 2
     drop_hit_ratio: float = 0.1
+    # A kept obstacle whose cells beams passed through this many times since it was last
+    # detected, with hits below ``min_hit_ratio`` of those scans, was never there.
+    drop_min_passes: int = 20
+    merge_overlap: float = 0.25  # outlines overlapping by this share of the smaller: one
     split_touching: bool = True  # a cylinder touching another object is two obstacles
     track_gate: float = 0.3
     max_points: int = 400_000
@@ -153,6 +178,7 @@ class ExpectedRangeDetector:
         self._n_points = 0
         self._tracker = Tracker(p.track_gate, keep_lost=True)
         self._track_cells: dict[int, np.ndarray] = {}
+        self._track_counts: dict[int, tuple[float, float]] = {}  # _counts when last found
         self._ratios = np.zeros(p.calibration_keep)
         self._n_ratios = 0
         self.range_scale = 1.0  # measured / true range of this LiDAR, estimated
@@ -371,35 +397,77 @@ class ExpectedRangeDetector:
         plab = np.zeros(len(pts), np.int64)
         plab[inb] = grown[iy[inb], ix[inb]].astype(np.int64)
         flat = labels.ravel()
-        found, cells_of = [], []
-        reported = np.zeros(int(flat.max(initial=0)) + 1, dtype=bool)
+        parts: list[_Part] = []
         for k in np.unique(flat[flat > 0]):
             cells = np.flatnonzero(flat == k)
-            for obstacle in self._obstacles(pts[plab == k], cells):
-                found.append(obstacle)
-                cells_of.append(cells)
-                reported[k] = True
+            group = pts[plab == k]
+            parts += [_Part(o, cells, group, int(k)) for o in self._obstacles(group, cells)]
+        parts = self._merge_overlapping(parts)
+        found = [part.obstacle for part in parts]
+        reported = np.zeros(int(flat.max(initial=0)) + 1, dtype=bool)
+        reported[[part.cluster for part in parts]] = True
         current = self._tracker.update(found)
-        for obstacle, cells in zip(found, cells_of, strict=True):
-            self._track_cells[obstacle.id] = cells
+        for part in parts:
+            self._track_cells[part.obstacle.id] = part.cells
+            self._track_counts[part.obstacle.id] = self._counts(part.cells)
         seen_now = {o.id for o in found}
         for obstacle in current:
-            if obstacle.id not in seen_now and self._stale(obstacle.id, reported[flat]):
+            if obstacle.id not in seen_now and self._stale(obstacle, reported[flat], found):
                 self._tracker.drop(obstacle.id)
                 self._track_cells.pop(obstacle.id, None)
+                self._track_counts.pop(obstacle.id, None)
         return [o for o in current if o.id in self._tracker.tracks]
 
-    def _stale(self, track_id: int, reported_cells: np.ndarray) -> bool:
-        """A kept obstacle not detected now: gone (beams pass where it was) or absorbed
-        (its cells belong to an obstacle detected now, e.g. after two pieces merged)."""
-        cells = self._track_cells.get(track_id)
+    def _counts(self, cells: np.ndarray) -> tuple[float, float]:
+        """Scans of new evidence and of beams passing, summed over ``cells``."""
+        nh = float(self.new_hits.reshape(-1)[cells].sum())
+        return nh, float(self.passes.reshape(-1)[cells].sum())
+
+    def _merge_overlapping(self, parts: list[_Part]) -> list[_Part]:
+        """Obstacles of different clusters whose outlines overlap are one object (two
+        solid objects do not interpenetrate; the faces of one box seen from two sides
+        can make two clusters when pose error put beams into its inside): refit as one."""
+        share = self.params.merge_overlap
+        merged = True
+        while merged:
+            merged = False
+            for a, b in itertools.combinations(range(len(parts)), 2):
+                pa, pb = parts[a], parts[b]
+                if pa.cluster == pb.cluster or overlap_share(pa.obstacle, pb.obstacle) < share:
+                    continue
+                cells = np.union1d(pa.cells, pb.cells)
+                group = np.concatenate([pa.points, pb.points])
+                one = self._obstacle(group, cells)
+                if one is None:
+                    continue
+                rest = [q for i, q in enumerate(parts) if i not in (a, b)]
+                parts = [*rest, _Part(one, cells, group, min(pa.cluster, pb.cluster))]
+                merged = True
+                break
+        return parts
+
+    def _stale(
+        self, obstacle: DetectedObstacle, reported_cells: np.ndarray, found: list[DetectedObstacle]
+    ) -> bool:
+        """A kept obstacle not detected now: gone (beams pass where it was), never there
+        (since it was last detected, beams went through its cells far more often than
+        they ended there: a few scans' evidence at a bad pose), or absorbed (its cells
+        belong to an obstacle detected now, e.g. after two pieces merged, or its outline
+        overlaps one's)."""
+        p = self.params
+        cells = self._track_cells.get(obstacle.id)
         if cells is None or cells.size == 0:
             return False
         if np.any(reported_cells[cells]):
             return True
-        nh = float(self.new_hits.reshape(-1)[cells].sum())
-        npass = float(self.passes.reshape(-1)[cells].sum())
-        return nh / max(nh + npass, 1.0) < self.params.drop_hit_ratio
+        if any(overlap_share(obstacle, other) >= p.merge_overlap for other in found):
+            return True
+        nh, npass = self._counts(cells)
+        if nh / max(nh + npass, 1.0) < p.drop_hit_ratio:
+            return True
+        nh0, npass0 = self._track_counts.get(obstacle.id, (nh, npass))
+        hits, passes = nh - nh0, npass - npass0
+        return passes >= p.drop_min_passes and hits < p.min_hit_ratio * (hits + passes)
 
     def _obstacles(self, pts: np.ndarray, cells: np.ndarray) -> list[DetectedObstacle]:
         """The obstacles of one group: one, or a cylinder and what touches it (two
@@ -509,3 +577,4 @@ class ExpectedRangeDetector:
         self._points, self._n_points = [], 0
         self._tracker = Tracker(self.params.track_gate, keep_lost=True)
         self._track_cells = {}
+        self._track_counts = {}
