@@ -11,7 +11,7 @@ import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK
+from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, leaving_process
 from eva_missions.registry import PluginError
 
 if TYPE_CHECKING:
@@ -361,6 +361,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OK
 
 
+def entry_point() -> int:
+    """The ``eva`` executable: :func:`main`, for a process that then ends."""
+    return leaving_process(main())
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     _use_zenoh_config(args)
     if args.command == "router":
@@ -437,4 +442,4 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(entry_point())

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import sys
+import threading
 from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -277,6 +279,7 @@ def _execute(
 
     backend.on_link = on_link
     previous = cancel_on_signals(executive.request_cancel)
+    threading.Thread(target=_warm_up_report, name="report-warm-up", daemon=True).start()
     try:
         result = executive.run(args.max_time)
     finally:
@@ -300,6 +303,19 @@ def _execute(
     if result.status == SUCCESS:
         return EXIT_OK
     return EXIT_INTERRUPTED if result.status == CANCELLED else EXIT_FAILURE
+
+
+def _warm_up_report() -> None:
+    """Load what report.html needs (Jinja2, the templates, the canvas) while the mission
+    runs, when this process mostly waits on the backend: after the mission the report is
+    all that stands between the operator and the result. Errors surface when it is
+    written."""
+    with contextlib.suppress(Exception):
+        from eva_missions.report.html import environment
+
+        env = environment()
+        for name in env.list_templates():
+            env.get_template(name)
 
 
 def _write_html(report_dir: Path, report: Report) -> None:

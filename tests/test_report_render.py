@@ -442,3 +442,25 @@ def test_report_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert report_command(tmp_path) == 0
     assert capsys.readouterr().out.strip() == str(tmp_path / "report.html")
     assert {"report.html", "map.png", "heatmap.png"} <= {p.name for p in tmp_path.iterdir()}
+
+
+def test_compiled_templates_are_cached_and_render_the_same(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Jinja2's bytecode cache spares each run compiling the templates (half the time
+    # of writing report.html); the page must be the same with and without it.
+    import jinja2
+
+    from eva_missions.report import html
+
+    assert isinstance(html.environment().bytecode_cache, jinja2.FileSystemBytecodeCache)
+    _, cached = write_synthetic_run(tmp_path / "cached")
+    html.environment.cache_clear()
+    monkeypatch.setattr(html, "_bytecode_cache", lambda: None)
+    try:
+        assert html.environment().bytecode_cache is None
+        _, fresh = write_synthetic_run(tmp_path / "fresh")
+    finally:
+        html.environment.cache_clear()
+    strip = str(tmp_path)
+    assert cached.read_text().replace(strip, "") == fresh.read_text().replace(strip, "")

@@ -87,6 +87,16 @@ View = dict[str, Any]
 Facts = list[tuple[str, str]]
 
 
+def _bytecode_cache() -> jinja2.BytecodeCache | None:
+    """Jinja2's cache of compiled templates (its per-user private folder under the temp
+    directory): compiling the four templates was half of writing a report, every run.
+    None where that folder cannot be made safely (the report is then compiled fresh)."""
+    try:
+        return jinja2.FileSystemBytecodeCache()
+    except (OSError, RuntimeError):
+        return None
+
+
 @functools.cache
 def environment() -> jinja2.Environment:
     """The templates of ``eva_missions/report/templates``, autoescaped (every template,
@@ -97,6 +107,7 @@ def environment() -> jinja2.Environment:
         undefined=jinja2.StrictUndefined,
         trim_blocks=True,
         lstrip_blocks=True,
+        bytecode_cache=_bytecode_cache(),
     )
     env.globals.update(collapse_after=COLLAPSE_AFTER, csp=CSP)
     return env
