@@ -63,6 +63,22 @@ class RunResult:
         return ", ".join(parts)
 
 
+DIVERGED, RECOVERED = "localisation_diverged", "localisation_recovered"
+
+
+def divergence_events(was: bool, seen: int, diverged: bool, count: int) -> list[tuple[str, bool]]:
+    """The journal events ``(type, between_ticks)`` of one tick's localisation reading:
+    ``diverged`` and the backend's count of episodes (``divergences``) now, against
+    ``was`` and ``seen`` at the last tick. An episode that began and ended between the
+    two, which the flag alone would hide, is a divergence and a recovery."""
+    unseen = count - seen - (diverged and not was)
+    if unseen > 0 and not diverged and not was:
+        return [(DIVERGED, True), (RECOVERED, True)]
+    if diverged != was:
+        return [(DIVERGED if diverged else RECOVERED, False)]
+    return []
+
+
 class Executive:
     def __init__(
         self,
@@ -82,6 +98,7 @@ class Executive:
         self.control = control
         self.paused = False
         self._diverged = False
+        self._divergences: int | None = None  # the backend's count of episodes, last read
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
         self._cancel = threading.Event()
@@ -300,10 +317,14 @@ class Executive:
         """Divergence of the pose estimate (from the particle spread) is an event, not hidden."""
         localisation: Mapping[str, Any] = self.backend.snapshot.get("localisation") or {}
         diverged = bool(localisation.get("diverged"))
-        if diverged != self._diverged:
-            self._diverged = diverged
-            kind = "localisation_diverged" if diverged else "localisation_recovered"
-            self.ctx.record(kind, None, spread=localisation.get("spread"))
+        count = int(localisation.get("divergences") or 0)
+        if self._divergences is None:  # a backend's episodes before this mission are not its
+            self._divergences = count
+        events = divergence_events(self._diverged, self._divergences, diverged, count)
+        for kind, between_ticks in events:
+            extra = {"between_ticks": True} if between_ticks else {}
+            self.ctx.record(kind, None, spread=localisation.get("spread"), **extra)
+        self._diverged, self._divergences = diverged, max(count, self._divergences)
 
     # -- control over zenoh ----------------------------------------------------------------------
     def _apply_commands(self) -> None:

@@ -61,9 +61,10 @@ class TwistWire(TypedDict):
     angular: float
 
 
-class LocalisationWire(TypedDict):
+class LocalisationWire(TypedDict, total=False):
     spread: float
     diverged: bool
+    divergences: int  # episodes of ``diverged`` since the backend started (the SDK's)
 
 
 class GoalFeedback(TypedDict, total=False):

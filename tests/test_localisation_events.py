@@ -31,3 +31,30 @@ def test_kidnap_during_a_mission_is_reported_as_divergence(
     events = read_json(tmp_path / "report.json")["events"]
     diverged = [e for e in events if e["type"] == "localisation_diverged"]
     assert diverged, [e["type"] for e in events][-20:]
+
+
+def test_a_divergence_between_two_ticks_is_reported() -> None:
+    from eva_missions.executive import DIVERGED, RECOVERED, divergence_events
+
+    assert divergence_events(False, 0, False, 0) == []
+    assert divergence_events(False, 0, True, 1) == [(DIVERGED, False)]
+    assert divergence_events(True, 1, True, 1) == []
+    assert divergence_events(True, 1, False, 1) == [(RECOVERED, False)]
+    # Lost and found again between the ticks: only the count shows it.
+    assert divergence_events(False, 1, False, 2) == [(DIVERGED, True), (RECOVERED, True)]
+    # A backend without a count (a driver of its own) still reports the flag.
+    assert divergence_events(False, 0, True, 0) == [(DIVERGED, False)]
+
+
+def test_the_sdk_counts_every_episode_at_every_step() -> None:
+    from types import SimpleNamespace
+
+    from eva_backend.messages import Localisation
+    from eva_backend.server import BackendServer
+
+    readings = iter([False, True, True, False, True, False, False])
+    driver = SimpleNamespace(localisation=lambda: Localisation(0.1, next(readings)))
+    server = SimpleNamespace(driver=driver, _divergences=0, _diverged=False)
+    for _ in range(7):
+        BackendServer._count_divergence(server)  # type: ignore[arg-type]
+    assert server._divergences == 2 and server._diverged is False

@@ -115,7 +115,8 @@ def test_snapshot_has_every_field(backend_proc, client_of) -> None:
     pose = snapshot["pose"]
     assert {"t", "x", "y", "yaw"} <= set(pose) and len(pose["cov"]) == 9
     assert set(snapshot["velocity"]) == {"linear", "angular"}
-    assert {"spread", "diverged"} <= set(snapshot["localisation"])
+    assert {"spread", "diverged", "divergences"} <= set(snapshot["localisation"])
+    assert snapshot["localisation"]["divergences"] >= 0  # the SDK's latch, every driver
     assert isinstance(snapshot["goals"], dict)
 
 
