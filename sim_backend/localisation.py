@@ -425,8 +425,14 @@ class ParticleFilter:
 
     def spread(self) -> float:
         """Square root of the largest eigenvalue of the xy covariance (m); large = lost."""
-        _, cov = self._weighted_stats()
-        return float(math.sqrt(max(np.linalg.eigvalsh(cov[:2, :2])[-1], 0.0)))
+        if self._stats is None:
+            self._stats = self._compute_stats()
+        cov = self._stats[1]
+        # The 2 x 2 symmetric case in closed form: asked at every step, and numpy's
+        # eigvalsh costs ten times as much for it.
+        a, b, c = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
+        largest = 0.5 * (a + c) + math.hypot(0.5 * (a - c), b)
+        return math.sqrt(max(largest, 0.0))
 
     def _weighted_stats(self) -> tuple[Pose, np.ndarray]:
         """Weighted mean and covariance, cached until the particles or weights change

@@ -353,3 +353,14 @@ def test_deterministic_for_a_seed(vg12):
 def test_invalid_params_rejected(bad):
     with pytest.raises(ValueError):
         MclParams(**bad)
+
+
+def test_spread_is_the_largest_eigenvalue_of_the_xy_covariance() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        m = rng.normal(size=(3, 3))
+        cov = m @ m.T
+        pf = ParticleFilter.__new__(ParticleFilter)
+        pf._stats = (np.zeros(3), cov)
+        expected = float(np.sqrt(np.linalg.eigvalsh(cov[:2, :2])[-1]))
+        assert pf.spread() == pytest.approx(expected, rel=1e-12)
