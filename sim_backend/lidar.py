@@ -593,13 +593,18 @@ class Lidar:
         if not edge.size:
             return ranges, signal
         half = math.radians(self.config.footprint_deg) / 2
-        halves = []
-        for sign in (-1.0, 1.0):
-            c, s = math.cos(sign * half), math.sin(sign * half)
-            ex, ey = dx[edge] * c - dy[edge] * s, dx[edge] * s + dy[edge] * c
-            o = (ox, oy) if np.ndim(ox) == 0 else (np.ravel(ox)[edge], np.ravel(oy)[edge])
-            halves.append(self._cast_detail(*o, ex, ey))
-        (ra, sa), (rb, sb) = halves
+        # Both halves of every edge beam's footprint in one cast (a cast's fixed cost is
+        # most of it for a few dozen rays): the first n rays are the -half ones.
+        c = np.array([math.cos(-half), math.cos(half)])[:, None]
+        s = np.array([math.sin(-half), math.sin(half)])[:, None]
+        ex, ey = (dx[edge] * c - dy[edge] * s).ravel(), (dx[edge] * s + dy[edge] * c).ravel()
+        if np.ndim(ox) == 0:
+            o: tuple[np.ndarray | float, np.ndarray | float] = (ox, oy)
+        else:
+            o = (np.tile(np.ravel(ox)[edge], 2), np.tile(np.ravel(oy)[edge], 2))
+        r2, s2 = self._cast_detail(*o, ex, ey)
+        n = edge.size
+        ra, rb, sa, sb = r2[:n], r2[n:], s2[:n], s2[n:]
         two = np.flatnonzero(np.isfinite(ra) & np.isfinite(rb))
         two = two[np.abs(ra[two] - rb[two]) > _EDGE_GAP]
         if not two.size:
