@@ -72,7 +72,10 @@ def test_unreachable_goal_fails_with_unreachable(tmp_path: Path) -> None:
 
 
 def test_sigint_cancels_the_action_and_writes_a_cancelled_report(tmp_path: Path, eva_run) -> None:
-    run = eva_run("missions/goto.yaml", report=tmp_path)
+    # Real time: the stop is asserted within 0.5 s of backend time, and at --speed 4 that
+    # was 0.125 s of wall time for the cancel to arrive (a loaded CI run's link stall
+    # took 0.45 s: the robot stopped 1.8 sim s after the halt).
+    run = eva_run("missions/goto.yaml", report=tmp_path, speed="1")
     assert run.wait_for("skill_start", 120)  # start-up on a loaded machine
     time.sleep(1.0)
     run.process.send_signal(signal.SIGINT)
