@@ -184,7 +184,9 @@ def test_detect_obstacles_baseline_method_runs_end_to_end(tmp_path: Path) -> Non
 
 def test_halted_gas_check_stops_the_robot(tmp_path: Path, eva_run) -> None:
     mission = _mission(tmp_path, "  sequence:\n    - gas_check: {at: [4.8, -1.0], samples: 5}\n")
-    run = eva_run(str(mission), report=tmp_path / "r")
+    # Real time: at --speed 4 the 0.5 s stop budget below is 0.125 s of wall time for
+    # the pause, the cancel and the stop to cross the links (see test_e2e_goto's SIGINT).
+    run = eva_run(str(mission), report=tmp_path / "r", speed="1")
     assert run.wait_for("skill_start")
     assert eva("pause", "--connect", run.control).returncode == 0
     assert eva("cancel", "--connect", run.control).returncode == 0
