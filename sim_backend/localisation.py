@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -89,6 +90,11 @@ class MclParams:
     fit_floor: float = 0.75  # inject while the mean beam likelihood is below this (0: off)
     diverged_spread: float = 0.5  # m; spread above this means the filter is lost
     diverged_injection: float = 0.15  # injection probability above this also means lost
+    # Beams that went through a mapped wall, at the estimate: a short-term average share
+    # above this also means lost (needs the map's ray caster; see ParticleFilter).
+    diverged_see_through: float = 0.15
+    see_through_margin: float = 0.3  # m, plus 5 % of the expected range, beyond the wall
+    see_through_alpha: float = 0.3  # weight of each sensor update in that average
     laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # LiDAR pose in the robot frame
 
     def __post_init__(self) -> None:
@@ -133,6 +139,14 @@ def compose_pose(a: Pose, d: Pose) -> Pose:
     return (a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], wrap_angle(a[2] + d[2]))
 
 
+class MapCaster(Protocol):
+    """Distances to the first solid cell of the map along rays (``lidar.GridCaster``)."""
+
+    def cast(
+        self, ox: float, oy: float, angles: np.ndarray | None, max_range: float
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 class ParticleFilter:
     """Augmented Monte Carlo localisation against a static grid map.
 
@@ -146,8 +160,13 @@ class ParticleFilter:
         static: GridMap,
         params: MclParams | None = None,
         rng: np.random.Generator | None = None,
+        caster: MapCaster | None = None,
     ) -> None:
+        """``caster`` ray-casts ``static`` (the LiDAR simulator's map caster serves): with
+        it, beams that went through a mapped wall at the estimate count as a sign of
+        being lost (see :attr:`diverged`)."""
         self.map = static
+        self._caster = caster
         self.params = params or MclParams()
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._field = _Field(static, self.params.field_upsample, self.params.likelihood_max_dist)
@@ -202,11 +221,19 @@ class ParticleFilter:
 
         Lost means the belief is spread wider than ``params.diverged_spread``, or the scans
         stopped fitting the particles so that recovery replaces more than
-        ``params.diverged_injection`` of them: right after a kidnap the old, tight cloud is
-        confidently wrong, and only the collapse of the measurement fit shows it.
+        ``params.diverged_injection`` of them, or (with a map caster) more than
+        ``params.diverged_see_through`` of the beams, on a short-term average, went
+        through a mapped wall at the estimate. Right after a kidnap the old, tight cloud
+        is confidently wrong. The fit of the beams the belief explains does not always
+        collapse then, since beam skipping drops the beams that would show it; and the
+        likelihood field, which ignores occlusion, finds a wall near many end points of a
+        wrong pose. A beam through a wall is impossible when the pose is right, whatever
+        unmapped objects stand in the room (they only shorten beams).
         """
-        lost_fit = self.injection_probability > self.params.diverged_injection
-        return lost_fit or self.spread() > self.params.diverged_spread
+        p = self.params
+        lost_fit = self.injection_probability > p.diverged_injection
+        seen_through = self._see_through > p.diverged_see_through
+        return lost_fit or seen_through or self.spread() > p.diverged_spread
 
     # -------------------------------------------------------------- initialisation
     def initialise(self, pose: Pose, std: Pose = (0.05, 0.05, 0.05)) -> None:
@@ -235,6 +262,7 @@ class ParticleFilter:
         self._n_inject = 0
         self._w_slow = 0.0
         self._w_fast = 0.0
+        self._see_through = 0.0  # short-term share of beams through mapped walls
         self._sensor_updates = 0
 
     def _random_poses(self, n: int) -> np.ndarray:
@@ -346,11 +374,25 @@ class ParticleFilter:
         w = np.exp(log_w - log_w.max())
         self._weights = w / w.sum()
         self._stats = None
+        if self._caster is not None:
+            share = self._see_through_share(ranges, angles, range_max)
+            self._see_through += p.see_through_alpha * (share - self._see_through)
         self._sensor_updates += 1
         if self._sensor_updates % p.resample_interval == 0:
             self._n_inject = int(self.rng.binomial(p.n_particles, self.injection_probability))
             neff_low = self.n_eff < p.resample_neff_ratio * p.n_particles
             self._resample_pending = neff_low or self._n_inject > 0
+
+    def _see_through_share(self, ranges: np.ndarray, angles: np.ndarray, range_max: float) -> float:
+        """Share of the beams that reach farther than the map allows at the estimate."""
+        assert self._caster is not None  # only called with one
+        (x, y, yaw), _ = self._weighted_stats()
+        lx, ly, lyaw = self.params.laser_pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        ox, oy = x + c * lx - s * ly, y + s * lx + c * ly
+        expected, _ = self._caster.cast(ox, oy, yaw + lyaw + angles, range_max)
+        beyond = ranges > expected + self.params.see_through_margin + 0.05 * expected
+        return float(np.mean(beyond & np.isfinite(expected)))
 
     def _consistent_beams(self, cells: np.ndarray) -> np.ndarray:
         """Beams that enough of the belief explains (AMCL's beam skipping)."""

@@ -94,7 +94,7 @@ class Simulation:
             wall_reflectivity=world.wall_reflectivity,
         )
         self.odometry = Odometry.from_spec(world.start, world.odometry, self.rng)
-        self.localisation = ParticleFilter(world.grid, rng=self.rng)
+        self.localisation = ParticleFilter(world.grid, rng=self.rng, caster=self.lidar.caster)
         self.localisation.initialise(world.start)
         self.navigator = Navigator(world.grid, self.spec)
         self.gas = gas if gas is not None else GasField(world.gas_leaks, self.rng)

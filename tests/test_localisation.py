@@ -364,3 +364,23 @@ def test_spread_is_the_largest_eigenvalue_of_the_xy_covariance() -> None:
         pf._stats = (np.zeros(3), cov)
         expected = float(np.sqrt(np.linalg.eigvalsh(cov[:2, :2])[-1]))
         assert pf.spread() == pytest.approx(expected, rel=1e-12)
+
+
+def _with_caster(vg12, legs, seed: int, rng_seed: int, world: GridMap | None = None) -> Run:
+    from sim_backend.lidar import GridCaster
+
+    pf = ParticleFilter(
+        vg12, MclParams(), np.random.default_rng(rng_seed), GridCaster.from_map(vg12)
+    )
+    pf.initialise(legs[0][0])
+    return simulate(pf, world if world is not None else vg12, legs, seed=seed)
+
+
+def test_beams_through_walls_stay_rare_when_tracking(vg12):
+    truth = drive(TRACK_ROUTE)
+    assert not any(_with_caster(vg12, [truth], seed=1, rng_seed=11).diverged)
+    world = vg12.copy()  # unmapped boxes only shorten beams
+    for cx, cy in BOXES:
+        ix, iy = world.world_to_cell([cx - BOX_HALF, cx + BOX_HALF], [cy - BOX_HALF, cy + BOX_HALF])
+        world.grid[iy[0] : iy[1] + 1, ix[0] : ix[1] + 1] = OCCUPIED
+    assert not any(_with_caster(vg12, [truth], seed=3, rng_seed=18, world=world).diverged)

@@ -58,3 +58,23 @@ def test_the_sdk_counts_every_episode_at_every_step() -> None:
     for _ in range(7):
         BackendServer._count_divergence(server)  # type: ignore[arg-type]
     assert server._divergences == 2 and server._diverged is False
+
+
+def test_a_kidnap_the_fit_hides_is_flagged_by_beams_through_walls() -> None:
+    # Seed 0, carried off 1 s into a navigate goal: the measurement fit never collapsed
+    # (beam skipping dropped the beams that would show it) and, before beams through
+    # mapped walls counted, the filter stayed "localised" 3 m off for the whole 40 s.
+    from sim_backend.simulator import Simulation
+    from sim_backend.world import load_world
+
+    sim = Simulation(load_world("worlds/vg12/world.yaml"), seed=0)
+    sim.send_goal("g", "navigate", {"pose": [2.75, -0.8]})
+    while sim.t < 1.0:
+        sim.step(0.05)
+    assert not sim.localisation.diverged
+    sim.kidnap((4.5, -2.0, 2.0))
+    flagged = False
+    while sim.t < 21.0 and not flagged:
+        sim.step(0.05)
+        flagged = sim.localisation.diverged
+    assert flagged
