@@ -118,7 +118,7 @@ class FaultProxy:
                 if self._drop and self._rng.random() < self._drop:
                     continue
                 dst.sendall(chunk)
-        except OSError:
+        except (OSError, ValueError):  # ValueError: the other direction closed src (fd -1)
             pass
         finally:
             _close(src)
