@@ -4,6 +4,7 @@ API over a real simulator, and the map and gas conversions."""
 from __future__ import annotations
 
 import base64
+import itertools
 import json
 import math
 import time
@@ -244,11 +245,20 @@ def test_one_page_drives_at_a_time_and_leaving_releases(
             assert _until(b, "teleop") == {"type": "teleop", "driving": True, "mine": False}
             b.send(json.dumps({"type": "takeover", "active": True}))  # refused: a drives
             assert _until(b, "teleop")["mine"] is False
-            for _ in range(10):  # 1 s of commands at 10 Hz, out of bounds: clamped to 0.25
+            # Commands at 10 Hz, out of bounds: clamped to 0.25; b's are ignored. Read
+            # after 1 s, and for up to 5 s more while the commands go on: a loaded CI run
+            # read 0.0 once, the dead-man having stopped the robot through a stall.
+            speeds = []
+            deadline = time.monotonic() + 6.0
+            for k in itertools.count():
                 a.send(json.dumps({"type": "cmd", "linear": 5.0, "angular": 0.0}))
-                b.send(json.dumps({"type": "cmd", "linear": -5.0, "angular": 0.0}))  # ignored
+                b.send(json.dumps({"type": "cmd", "linear": -5.0, "angular": 0.0}))
                 time.sleep(0.1)
-            assert 0.0 < speed() <= 0.25
+                if k >= 9:
+                    speeds.append(speed())
+                    if speeds[-1] > 0.0 or time.monotonic() > deadline:
+                        break
+            assert 0.0 < speeds[-1] <= 0.25 and all(0.0 <= v <= 0.25 for v in speeds)
             a.close()  # the page went away: the console stops the robot at once
             assert _until(b, "teleop") == {"type": "teleop", "driving": False, "mine": False}
             stopped = time.monotonic() + 0.5
