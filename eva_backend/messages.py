@@ -126,13 +126,21 @@ class Twist:
 
 @dataclass(frozen=True)
 class Localisation:
-    """How sure the robot is of its pose: particle spread (m) and whether it has diverged."""
+    """How sure the robot is of its pose: particle spread (m), whether it has diverged,
+    and how many times it has since the driver started (each episode counted where the
+    localisation runs, so that one between two state reads still shows; 0 for a driver
+    that does not count)."""
 
     spread: float = 0.0
     diverged: bool = False
+    divergences: int = 0
 
     def to_wire(self) -> LocalisationWire:
-        return {"spread": _r(self.spread), "diverged": bool(self.diverged)}
+        return {
+            "spread": _r(self.spread),
+            "diverged": bool(self.diverged),
+            "divergences": int(self.divergences),
+        }
 
 
 @dataclass(frozen=True)

@@ -94,8 +94,6 @@ class BackendServer:
         self._token: Any = None
         self._extra: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {}
         self._teleop = False
-        self._divergences = 0  # localisation episodes lost, counted at every step
-        self._diverged = False
         self._teleop_cmd_t = -math.inf
         self._teleop_cmd = (0.0, 0.0)
         self._teleop_moving = False
@@ -210,20 +208,11 @@ class BackendServer:
 
     def _after_step(self) -> None:
         now = self.driver.now()
-        self._count_divergence()
         self.goals.poll(now)
         self._teleop_deadman(now)
         self._watch_executives()
         self._take_scans()
         self._publish_periodic(now)
-
-    def _count_divergence(self) -> None:
-        """Latch every loss of localisation: one that starts and ends between two of an
-        executive's state reads still shows in the snapshot's ``divergences``."""
-        diverged = self.driver.localisation().diverged
-        if diverged and not self._diverged:
-            self._divergences += 1
-        self._diverged = diverged
 
     def _watch_executives(self) -> None:
         active = self.goals.active
@@ -456,7 +445,7 @@ class BackendServer:
             "gas": round(gas.level, 3) if gas else None,
             "gas_t": gas.t if gas else None,
             "teleop": self._teleop,
-            "localisation": {**d.localisation().to_wire(), "divergences": self._divergences},
+            "localisation": d.localisation().to_wire(),
             "goals": {r.goal_id: r.to_wire(plan=False) for r in self.goals.recent(now)},
         }
 

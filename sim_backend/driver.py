@@ -98,7 +98,7 @@ class SimDriver(Driver):
 
     def localisation(self) -> Localisation:
         loc = self.sim.localisation
-        return Localisation(float(loc.spread()), bool(loc.diverged))
+        return Localisation(float(loc.spread()), bool(loc.diverged), self.sim.divergences)
 
     def battery(self) -> BatteryState:
         return BatteryState(self.sim.t, self.sim.battery.level, self.sim.charging)

@@ -96,6 +96,8 @@ class Simulation:
         self.odometry = Odometry.from_spec(world.start, world.odometry, self.rng)
         self.localisation = ParticleFilter(world.grid, rng=self.rng, caster=self.lidar.caster)
         self.localisation.initialise(world.start)
+        self.divergences = 0  # episodes of localisation.diverged so far
+        self._lost = False
         self.navigator = Navigator(world.grid, self.spec)
         self.gas = gas if gas is not None else GasField(world.gas_leaks, self.rng)
         self.gas_sensor = "robot"
@@ -266,6 +268,10 @@ class Simulation:
         pose, cov = self.localisation.estimate()
         self.estimated_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         self.pose_cov = cov
+        lost = self.localisation.diverged
+        if lost and not self._lost:
+            self.divergences += 1  # every episode, also one between two state reads
+        self._lost = lost
 
     def _on_scan(self, scan: dict[str, Any]) -> None:
         pose = self.estimated_pose

@@ -46,18 +46,23 @@ def test_a_divergence_between_two_ticks_is_reported() -> None:
     assert divergence_events(False, 0, True, 0) == [(DIVERGED, False)]
 
 
-def test_the_sdk_counts_every_episode_at_every_step() -> None:
+def test_the_simulator_counts_every_episode_at_every_step() -> None:
     from types import SimpleNamespace
 
-    from eva_backend.messages import Localisation
-    from eva_backend.server import BackendServer
+    import numpy as np
 
+    from sim_backend.simulator import Simulation
+    from sim_backend.world import load_world
+
+    sim = Simulation(load_world("worlds/vg12/world.yaml"), seed=0)
     readings = iter([False, True, True, False, True, False, False])
-    driver = SimpleNamespace(localisation=lambda: Localisation(0.1, next(readings)))
-    server = SimpleNamespace(driver=driver, _divergences=0, _diverged=False)
-    for _ in range(7):
-        BackendServer._count_divergence(server)  # type: ignore[arg-type]
-    assert server._divergences == 2 and server._diverged is False
+    sim.localisation = SimpleNamespace(  # type: ignore[assignment]
+        update=lambda *a: None, estimate=lambda: (np.zeros(3), np.eye(3)), diverged=False
+    )
+    for lost in readings:
+        sim.localisation.diverged = lost
+        sim._localise((0.0, 0.0, 0.0), None)
+    assert sim.divergences == 2 and not sim._lost
 
 
 def test_a_kidnap_the_fit_hides_is_flagged_by_beams_through_walls() -> None:
