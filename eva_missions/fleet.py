@@ -647,7 +647,7 @@ def connect_fleet(
         )
         stack.callback(sim.stop)
         endpoints = [sim.endpoint]
-    session = open_executive_session(endpoints, args.control, "watch")
+    session = open_executive_session(endpoints, args.control, "watch", spawned=sim is not None)
     stack.enter_context(session)
     backends: dict[str, Backend] = {}
     for robot in robots:

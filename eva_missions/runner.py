@@ -37,7 +37,10 @@ CONNECT_TIMEOUT_S = 10.0
 
 
 def open_executive_session(
-    backend_endpoint: str | list[str], control_endpoint: str | None, command: str
+    backend_endpoint: str | list[str],
+    control_endpoint: str | None,
+    command: str,
+    spawned: bool = False,
 ) -> zenoh.Session:
     """Connect to the backend; listen on the control endpoint so that ``eva pause`` and
     friends in another terminal reach this executive. A busy control port (another run has
@@ -47,7 +50,9 @@ def open_executive_session(
     backends = [backend_endpoint] if isinstance(backend_endpoint, str) else backend_endpoint
     if control_endpoint:
         try:
-            return open_session(listen=[control_endpoint], connect=backends, mode="router")
+            return open_session(
+                listen=[control_endpoint], connect=backends, mode="router", fast_retry=spawned
+            )
         except Exception as exc:  # noqa: BLE001 - zenoh raises ZError when the port is taken
             raise InputError(
                 f"eva {command}: --control {control_endpoint}: cannot listen there "
@@ -55,7 +60,7 @@ def open_executive_session(
                 "endpoint, or --control none to run without remote control"
             ) from None
     try:
-        return open_session(connect=backends)
+        return open_session(connect=backends, fast_retry=spawned)
     except Exception as exc:  # noqa: BLE001 - zenoh's ZError: one line, not a traceback
         raise InputError(f"eva {command}: cannot open a zenoh session ({exc})") from None
 
@@ -145,7 +150,7 @@ def connect_backend(
         if sim is None:
             sim = start_embedded_sim(args, report_dir, stack)
         endpoint = sim.endpoint
-    session = open_executive_session(endpoint, args.control, command)
+    session = open_executive_session(endpoint, args.control, command, spawned=sim is not None)
     stack.enter_context(session)
     backend = Backend(session, args.robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
     stack.callback(backend.close)

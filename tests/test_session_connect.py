@@ -25,7 +25,7 @@ LINK_WITHIN_S = 0.3
 def test_a_session_links_soon_after_its_peer_starts_listening() -> None:
     endpoint = free_loopback_endpoint()
     seen: queue.Queue[float] = queue.Queue()
-    with open_session(connect=[endpoint]) as executive:  # nothing listens yet
+    with open_session(connect=[endpoint], fast_retry=True) as executive:  # nothing listens yet
         watch = executive.liveliness().declare_subscriber(
             "eva/test/alive", lambda s: seen.put(time.monotonic())
         )
@@ -45,5 +45,8 @@ def test_a_session_links_soon_after_its_peer_starts_listening() -> None:
 def test_the_retry_starts_short_and_backs_off_to_a_second() -> None:
     assert CONNECT_RETRY["period_init_ms"] <= 50
     assert CONNECT_RETRY["period_max_ms"] == 1000  # a lost remote router: once a second
-    retry = json.loads(session_config(connect=[DEFAULT_ENDPOINT]).get_json("connect/retry"))
-    assert retry == CONNECT_RETRY
+    fast = session_config(connect=[DEFAULT_ENDPOINT], fast_retry=True)
+    assert json.loads(fast.get_json("connect/retry")) == CONNECT_RETRY
+    # Every other link keeps zenoh's own schedule.
+    plain = session_config(connect=[DEFAULT_ENDPOINT])
+    assert json.loads(plain.get_json("connect/retry")) is None

@@ -32,7 +32,9 @@ MODES = ("peer", "router", "client")
 # Eva's default, retrying for ever, would hang a refused tool without a word.
 CLIENT_CONNECT_TIMEOUT_MS = 5000
 # A backend spawned a moment ago listens a few hundred ms later: zenoh's own first retry
-# after 1 s would add most of a second to every embedded run's start-up.
+# after 1 s would add most of a second to every embedded run's start-up. Only a session
+# to a child it has just spawned asks for it (``fast_retry``); every other link keeps
+# zenoh's schedule, under which the suite's loaded runs rode out their link stalls.
 CONNECT_RETRY = {"period_init_ms": 20, "period_max_ms": 1000, "period_increase_factor": 1.25}
 
 _settings: ZenohSettings | None = None
@@ -66,6 +68,7 @@ def session_config(
     connect: Sequence[str] = (),
     lease_ms: int = LEASE_MS,
     mode: str = "peer",
+    fast_retry: bool = False,
 ) -> zenoh.Config:
     """A configuration with only the given endpoints and a short link lease.
 
@@ -93,7 +96,8 @@ def session_config(
     # Keep retrying to connect a little while a freshly spawned backend comes up.
     config.insert_json5("connect/timeout_ms", "-1")
     config.insert_json5("connect/exit_on_failure", "false")
-    config.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
+    if fast_retry:
+        config.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     return config
 
 
@@ -109,7 +113,6 @@ def eva_defaults(
             "endpoints": list(connect),
             "timeout_ms": -1,
             "exit_on_failure": False,
-            "retry": dict(CONNECT_RETRY),
         },
         "transport": {
             "link": {"tx": {"lease": lease_ms, "keep_alive": 4}},
@@ -165,10 +168,15 @@ def open_config(config: zenoh.Config, connect: Sequence[str] = ()) -> zenoh.Sess
 
 
 def open_session(
-    listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer"
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    mode: str = "peer",
+    fast_retry: bool = False,
 ) -> zenoh.Session:
-    """Open a session; close it with ``session.close()`` or use it as a context manager."""
-    return open_config(session_config(listen, connect, mode=mode), connect)
+    """Open a session; close it with ``session.close()`` or use it as a context manager.
+    ``fast_retry``: connecting to a backend this process has just spawned (CONNECT_RETRY)."""
+    config = session_config(listen, connect, mode=mode, fast_retry=fast_retry)
+    return open_config(config, connect)
 
 
 def link_failure(exc: BaseException, connect: Sequence[str] = ()) -> str:
