@@ -29,6 +29,7 @@ from eva_missions.language.budgets import BudgetExceeded
 from eva_missions.language.compiler import CompiledMission
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.transport.errors import TransportError
+from eva_missions.tree_wire import tree_message
 
 SUCCESS, FAILURE, CANCELLED = "SUCCESS", "FAILURE", "CANCELLED"
 PATH_PERIOD_S = 0.5
@@ -79,6 +80,25 @@ def divergence_events(was: bool, seen: int, diverged: bool, count: int) -> list[
     return []
 
 
+class DivergenceWatch:
+    """What the journal has seen of the backend's localisation: the flag and the count
+    of episodes at the last tick. The count is taken as the backend reports it, also
+    when it falls: a restarted backend counts from 0 again, and the episodes it counts
+    from there are new ones."""
+
+    def __init__(self) -> None:
+        self.diverged = False
+        self.count: int | None = None  # None: nothing read yet
+
+    def read(self, diverged: bool, count: int) -> list[tuple[str, bool]]:
+        """This tick's journal events (see :func:`divergence_events`)."""
+        if self.count is None:  # a backend's episodes before this mission are not its
+            self.count = count
+        events = divergence_events(self.diverged, self.count, diverged, count)
+        self.diverged, self.count = diverged, count
+        return events
+
+
 class Executive:
     def __init__(
         self,
@@ -97,8 +117,7 @@ class Executive:
         self.progress = progress
         self.control = control
         self.paused = False
-        self._diverged = False
-        self._divergences: int | None = None  # the backend's count of episodes, last read
+        self._localisation = DivergenceWatch()
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
         self._cancel = threading.Event()
@@ -318,13 +337,9 @@ class Executive:
         localisation: Mapping[str, Any] = self.backend.snapshot.get("localisation") or {}
         diverged = bool(localisation.get("diverged"))
         count = int(localisation.get("divergences") or 0)
-        if self._divergences is None:  # a backend's episodes before this mission are not its
-            self._divergences = count
-        events = divergence_events(self._diverged, self._divergences, diverged, count)
-        for kind, between_ticks in events:
+        for kind, between_ticks in self._localisation.read(diverged, count):
             extra = {"between_ticks": True} if between_ticks else {}
             self.ctx.record(kind, None, spread=localisation.get("spread"), **extra)
-        self._diverged, self._divergences = diverged, max(count, self._divergences)
 
     # -- control over zenoh ----------------------------------------------------------------------
     def _apply_commands(self) -> None:
@@ -483,7 +498,7 @@ class Executive:
         # the tree at each change, and again each second for monitors that join late
         if due or self._tree_changed:
             self._tree_changed = False
-            self.control.publish_tree(self.tree_record())
+            self.control.publish_tree(tree_message(self.tree.root))
         if due:
             self._last_status_t = self.backend.time
             self.control.publish_status(self.status_record())
@@ -545,10 +560,6 @@ class Executive:
             x, y, yaw = self.backend.pose
             self.path.append([round(t, 3), round(x, 4), round(y, 4), round(yaw, 4)])
 
-    # -- views ---------------------------------------------------------------------------
-    def tree_record(self) -> dict[str, Any]:
-        return _node_record(self.tree.root)
-
 
 def _goto_goal(goal: Any) -> list[float] | None:
     """``[x, y]`` or ``[x, y, yaw]`` of finite numbers as floats, else None."""
@@ -558,12 +569,3 @@ def _goto_goal(goal: Any) -> list[float] | None:
         return None
     values = [float(v) for v in goal]
     return values if all(math.isfinite(v) for v in values) else None
-
-
-def _node_record(node: py_trees.behaviour.Behaviour) -> dict[str, Any]:
-    return {
-        "name": node.name,
-        "type": type(node).__name__,
-        "status": node.status.name,
-        "children": [_node_record(child) for child in node.children],
-    }

@@ -46,6 +46,20 @@ def test_a_divergence_between_two_ticks_is_reported() -> None:
     assert divergence_events(False, 0, True, 0) == [(DIVERGED, False)]
 
 
+def test_episodes_after_a_backend_restart_are_reported() -> None:
+    from eva_missions.executive import DIVERGED, RECOVERED, DivergenceWatch
+
+    watch = DivergenceWatch()
+    assert watch.read(False, 3) == []  # episodes before the mission are not its
+    assert watch.read(False, 4) == [(DIVERGED, True), (RECOVERED, True)]
+    assert watch.read(False, 0) == []  # the backend restarted: its count starts again
+    # The restarted backend's first episode, between two ticks: a count that had kept
+    # the highest reading (4) would not show it.
+    assert watch.read(False, 1) == [(DIVERGED, True), (RECOVERED, True)]
+    assert watch.read(True, 2) == [(DIVERGED, False)]
+    assert watch.read(False, 2) == [(RECOVERED, False)]
+
+
 def test_the_simulator_counts_every_episode_at_every_step() -> None:
     from types import SimpleNamespace
 
