@@ -97,8 +97,8 @@ class SimDriver(Driver):
         return Twist(self.sim.body.state.v, self.sim.body.state.w)
 
     def localisation(self) -> Localisation:
-        loc = self.sim.localisation
-        return Localisation(float(loc.spread()), bool(loc.diverged), self.sim.divergences)
+        sim = self.sim
+        return Localisation(float(sim.localisation.spread()), sim.lost, sim.divergences)
 
     def battery(self) -> BatteryState:
         return BatteryState(self.sim.t, self.sim.battery.level, self.sim.charging)

@@ -273,6 +273,12 @@ class Simulation:
             self.divergences += 1  # every episode, also one between two state reads
         self._lost = lost
 
+    @property
+    def lost(self) -> bool:
+        """``localisation.diverged`` as the last filter step read it: only a filter step
+        changes it, and the flag is not cheap to evaluate again."""
+        return self._lost
+
     def _on_scan(self, scan: dict[str, Any]) -> None:
         pose = self.estimated_pose
         args = (scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"])
@@ -349,7 +355,7 @@ class Simulation:
             "teleop": self.teleop_active,
             "localisation": {
                 "spread": round(float(self.localisation.spread()), 4),
-                "diverged": bool(self.localisation.diverged),
+                "diverged": self.lost,
             },
             "goals": {gid: g.record() for gid, g in self.goals.items() if self._recent(g)},
         }
