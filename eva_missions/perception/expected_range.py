@@ -31,7 +31,7 @@ through it: :func:`eva_missions.perception.obstacles.removed_objects` reads them
 
 from __future__ import annotations
 
-import itertools
+import collections
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -428,23 +428,25 @@ class ExpectedRangeDetector:
         solid objects do not interpenetrate; the faces of one box seen from two sides
         can make two clusters when pose error put beams into its inside): refit as one."""
         share = self.params.merge_overlap
-        merged = True
-        while merged:
-            merged = False
-            for a, b in itertools.combinations(range(len(parts)), 2):
-                pa, pb = parts[a], parts[b]
-                if pa.cluster == pb.cluster or overlap_share(pa.obstacle, pb.obstacle) < share:
+        todo = collections.deque(parts)
+        done: list[_Part] = []
+        while todo:  # each merge checks only the merged part against the rest again
+            part = todo.popleft()
+            for i, other in enumerate(done):
+                same = part.cluster == other.cluster
+                if same or overlap_share(part.obstacle, other.obstacle) < share:
                     continue
-                cells = np.union1d(pa.cells, pb.cells)
-                group = np.concatenate([pa.points, pb.points])
+                cells = np.union1d(other.cells, part.cells)
+                group = np.concatenate([other.points, part.points])
                 one = self._obstacle(group, cells)
                 if one is None:
                     continue
-                rest = [q for i, q in enumerate(parts) if i not in (a, b)]
-                parts = [*rest, _Part(one, cells, group, min(pa.cluster, pb.cluster))]
-                merged = True
+                del done[i]
+                todo.append(_Part(one, cells, group, min(part.cluster, other.cluster)))
                 break
-        return parts
+            else:
+                done.append(part)
+        return done
 
     def _stale(
         self, obstacle: DetectedObstacle, reported_cells: np.ndarray, found: list[DetectedObstacle]
