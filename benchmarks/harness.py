@@ -100,13 +100,15 @@ def machine() -> str:
     )
 
 
+# The packages whose modules the processes of the tests and the benchmarks import.
 PROJECT_PACKAGES = ("eva_missions", "eva_backend", "sim_backend", "skills", "eva_ros1", "eva_isar")
 
 
 def compile_project() -> None:
     """Bytecode for the project's modules, as any first run leaves behind: where
     PYTHONDONTWRITEBYTECODE is set (this machine sets it) every process a benchmark
-    starts would otherwise compile the sources again, and count that as start-up."""
+    starts would otherwise compile the sources again, and count that as start-up
+    (tests/conftest.py runs it once before the suite, for the same reason)."""
     import compileall
 
     for package in PROJECT_PACKAGES:

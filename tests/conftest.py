@@ -15,11 +15,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # benchmarks/ is a folder of scripts, not an installed package
 VG12 = ROOT / "worlds" / "vg12" / "world.yaml"
-
-
-# The packages whose modules every child process of the tests imports.
-PROJECT_PACKAGES = ("eva_missions", "eva_backend", "sim_backend", "skills", "eva_ros1", "eva_isar")
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -30,12 +28,11 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     compile the same hundred modules from source again: 0.3 to 0.5 s of CPU each.
     compileall writes the caches regardless; they are what any first run leaves behind.
     """
-    import compileall
+    from benchmarks.harness import compile_project  # the benchmarks' processes need it too
 
     if hasattr(session.config, "workerinput"):  # an xdist worker: the controller did it
         return
-    for package in PROJECT_PACKAGES:
-        compileall.compile_dir(str(ROOT / package), quiet=1)
+    compile_project()
 
 
 # A backend shares the machine with other tests: under load its clock may stall, or its

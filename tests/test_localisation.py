@@ -131,13 +131,19 @@ def tracking_run(vg12) -> Run:
     return simulate(pf, vg12, [truth], seed=1)
 
 
-@pytest.fixture(scope="module")
-def boxes_run(vg12) -> Run:
-    """TRACK_ROUTE with the scans cast in a world that has BOXES; the filter's map has not."""
+def with_boxes(vg12: GridMap) -> GridMap:
+    """vg12 with BOXES in it: the world the scans are cast in, not the filter's map."""
     world = vg12.copy()
     for cx, cy in BOXES:
         ix, iy = world.world_to_cell([cx - BOX_HALF, cx + BOX_HALF], [cy - BOX_HALF, cy + BOX_HALF])
         world.grid[iy[0] : iy[1] + 1, ix[0] : ix[1] + 1] = OCCUPIED
+    return world
+
+
+@pytest.fixture(scope="module")
+def boxes_run(vg12) -> Run:
+    """TRACK_ROUTE with the scans cast in a world that has BOXES; the filter's map has not."""
+    world = with_boxes(vg12)
     truth = drive(TRACK_ROUTE)
     pf = ParticleFilter(vg12, MclParams(), np.random.default_rng(18))
     pf.initialise(truth[0])
@@ -379,8 +385,5 @@ def _with_caster(vg12, legs, seed: int, rng_seed: int, world: GridMap | None = N
 def test_beams_through_walls_stay_rare_when_tracking(vg12):
     truth = drive(TRACK_ROUTE)
     assert not any(_with_caster(vg12, [truth], seed=1, rng_seed=11).diverged)
-    world = vg12.copy()  # unmapped boxes only shorten beams
-    for cx, cy in BOXES:
-        ix, iy = world.world_to_cell([cx - BOX_HALF, cx + BOX_HALF], [cy - BOX_HALF, cy + BOX_HALF])
-        world.grid[iy[0] : iy[1] + 1, ix[0] : ix[1] + 1] = OCCUPIED
+    world = with_boxes(vg12)  # unmapped boxes only shorten beams
     assert not any(_with_caster(vg12, [truth], seed=3, rng_seed=18, world=world).diverged)

@@ -57,6 +57,16 @@ def _wait(predicate, timeout_s: float) -> None:
         time.sleep(0.02)
 
 
+def _story(run: MissionRun) -> str:
+    """What a failed assertion should show: each task's (status, reason, message) and the
+    mission's last journal events (a loaded CI run once ended this one
+    partially_successful, with nothing to say why)."""
+    tasks = {spec.task_id: run.task_status(spec.task_id) for spec in run.specs}
+    events = run.executive.ctx.events[-15:] if run.executive is not None else []
+    tail = [(e.get("type"), e.get("node"), e.get("detail")) for e in events]
+    return f"outcome {run.outcome} ({run.reason}); tasks {tasks}; last events {tail}"
+
+
 def test_pause_and_resume_from_another_thread(backend) -> None:
     backend, probe, root = backend
     tasks = [
@@ -73,7 +83,7 @@ def test_pause_and_resume_from_another_thread(backend) -> None:
     assert run.resume()
     assert run.mission_status() == "in_progress"
     _wait(lambda: not run.running, 90.0)
-    assert run.mission_status() == "successful"
+    assert run.mission_status() == "successful", _story(run)
     assert [run.task_status(t)[0] for t in ("far", "gas")] == ["successful", "successful"]
     state = run.task_state("gas")
     assert state.record is not None and state.record["n"] >= 1
