@@ -348,9 +348,7 @@ class RosSimNode:
         dt = self.sim.t - last[0]
         dx, dy = x - last[1], y - last[2]
         v = (dx * math.cos(last[3]) + dy * math.sin(last[3])) / dt
-        from eva_missions.geometry import wrap_angle  # numpy: not for eva's --help
-
-        return v, wrap_angle(yaw - last[3]) / dt
+        return v, math.remainder(yaw - last[3], math.tau) / dt  # wrapped to [-pi, pi]
 
     def _publish_scan(self, message: dict[str, Any], stamp: Any) -> None:
         from geometry_msgs.msg import PoseWithCovarianceStamped
