@@ -63,8 +63,9 @@ class ControlServer:
     def refuse(query: zenoh.Query, message: str) -> None:
         reply_error(query, message)
 
-    def publish_tree(self, tree: dict[str, Any]) -> None:
-        self._tree.put(protocol.encode({"tree": tree}))
+    def publish_tree(self, message: bytes) -> None:
+        """The tree topic's message, encoded (eva_missions.tree_wire.tree_message)."""
+        self._tree.put(message)
 
     def publish_status(self, status: dict[str, Any]) -> None:
         self._status.put(protocol.encode(status))
