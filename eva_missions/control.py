@@ -64,7 +64,7 @@ class ControlServer:
         reply_error(query, message)
 
     def publish_tree(self, message: bytes) -> None:
-        """The tree topic's message, encoded (eva_missions.tree_wire.tree_message)."""
+        """The tree topic's message, encoded (eva_missions.tree_wire.TreeMessages)."""
         self._tree.put(message)
 
     def publish_status(self, status: dict[str, Any]) -> None:

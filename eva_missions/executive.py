@@ -29,7 +29,7 @@ from eva_missions.language.budgets import BudgetExceeded
 from eva_missions.language.compiler import CompiledMission
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
 from eva_missions.transport.errors import TransportError
-from eva_missions.tree_wire import tree_message
+from eva_missions.tree_wire import TreeMessages
 
 SUCCESS, FAILURE, CANCELLED = "SUCCESS", "FAILURE", "CANCELLED"
 PATH_PERIOD_S = 0.5
@@ -118,6 +118,7 @@ class Executive:
         self.control = control
         self.paused = False
         self._localisation = DivergenceWatch()
+        self._tree_messages = TreeMessages()
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
         self._cancel = threading.Event()
@@ -498,7 +499,7 @@ class Executive:
         # the tree at each change, and again each second for monitors that join late
         if due or self._tree_changed:
             self._tree_changed = False
-            self.control.publish_tree(tree_message(self.tree.root))
+            self.control.publish_tree(self._tree_messages.message(self.tree.root))
         if due:
             self._last_status_t = self.backend.time
             self.control.publish_status(self.status_record())

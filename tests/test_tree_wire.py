@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from py_trees.common import Status
 
 from eva_missions import protocol
-from eva_missions.tree_wire import tree_message, tree_record
+from eva_missions.tree_wire import TreeMessages, tree_record
 
 NAMES = st.text(min_size=0, max_size=12)  # quotes, backslashes, control and non-ASCII too
 
@@ -30,6 +30,7 @@ def _tree(names: list[str]) -> py_trees.composites.Sequence:
 @given(names=st.lists(NAMES, min_size=0, max_size=8), ticks=st.integers(0, 3))
 def test_the_message_is_the_plain_encoding(names: list[str], ticks: int) -> None:
     root = _tree(names)
+    tree_message = TreeMessages().message
     for _ in range(ticks):
         root.tick_once()
         assert tree_message(root) == _plain(root)
@@ -39,6 +40,7 @@ def test_the_message_is_the_plain_encoding(names: list[str], ticks: int) -> None
 
 def test_statuses_renames_and_new_children_are_published_as_they_are_now() -> None:
     root = _tree(["a", "b", "c", "d"])
+    tree_message = TreeMessages().message
     before = tree_message(root)
     root.tick_once()
     assert tree_message(root) != before  # the statuses are read per call
