@@ -199,6 +199,7 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 METHOD = "one route per seed, in process and through eva run"
 RTF_TARGET, RMSE_TARGET = 50.0, 0.05
 OVERHEAD_TARGET_S = 0.8
+LOOP_TARGET, PROCESS_TARGET = 100.0, 60.0  # issue 14: eva run's mission loop, whole process
 
 
 def run(smoke: bool = False) -> dict[str, Any]:
@@ -262,6 +263,19 @@ def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
             "yes" if s["mean_loc_rmse_m"] <= RMSE_TARGET else "no",
         ),
     ]
+    for key, target, what in (
+        ("real_time_factor", LOOP_TARGET, "mission loop"),
+        ("real_time_factor_process", PROCESS_TARGET, "whole process"),
+    ):
+        values = [r[key] for r in figures["eva_run"] if r.get(key)]
+        if values:
+            rows.append(
+                (
+                    f"`eva run` of the route, {what} >= {target:g}x real time (14)",
+                    f"{min(values)}-{max(values)}",
+                    "yes" if min(values) >= target else "no",
+                )
+            )
     overheads = [
         r["startup_s"] + r["report_and_teardown_s"]
         for r in figures["eva_run"]
