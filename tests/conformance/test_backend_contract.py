@@ -53,9 +53,12 @@ def _until_moving(backend: Any, goal_id: str, limit_s: float = 30.0) -> None:
     """Until the robot moves on its goal. How soon is no part of the contract, and a
     loaded machine delays a goal's way through ROS: the limit is generous."""
     end = backend.time + limit_s
+    status = backend.goal_status(goal_id)
     while _speed(backend.advance(0.1)) < 0.05 and backend.time < end:
-        pass
-    assert _speed(backend.snapshot) >= 0.05, f"never moved: {backend.goal_status(goal_id)}"
+        status = backend.goal_status(goal_id) or status
+        if status and status["status"] in protocol.TERMINAL_STATES:
+            break  # ended without moving: its result says why (kept before it ages out)
+    assert _speed(backend.snapshot) >= 0.05, f"never moved: {status}"
 
 
 def _speed(snapshot: dict[str, Any]) -> float:
