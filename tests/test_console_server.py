@@ -467,8 +467,10 @@ def test_a_failed_camera_call_holds_the_last_frame_for_a_while_then_fails() -> N
 
     class Rpc:
         fail = False
+        timeout_s: float | None = None
 
-        def call_raw(self, key: str, payload: bytes) -> tuple[bytes, dict]:
+        def call_raw(self, key: str, payload: bytes, timeout_s: float) -> tuple[bytes, dict]:
+            self.timeout_s = timeout_s
             if self.fail:
                 raise CallTimeout(f"{key}: no answer within 3 s")
             return png, {"t": 12.5, "width": 6}
@@ -477,6 +479,7 @@ def test_a_failed_camera_call_holds_the_last_frame_for_a_while_then_fails() -> N
     hub.rpc = Rpc()  # type: ignore[assignment]
     jpeg, meta = asyncio.run(hub.camera("eva", "rgb"))
     assert jpeg.startswith(b"\xff\xd8") and meta == {"t": 12.5, "width": 6}
+    assert hub.rpc.timeout_s == hub_module.CAMERA_CALL_S  # type: ignore[attr-defined]
     hub.rpc.fail = True  # type: ignore[attr-defined]
 
     def age_the_frame(seconds: float) -> None:

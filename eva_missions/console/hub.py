@@ -53,6 +53,10 @@ CAMERA_REUSE_S = 0.1  # a frame fetched this recently is served again to a secon
 # for a moment) serves the last frame instead, marked stale, if it is this recent; an
 # older one is no picture of now, and the request fails.
 CAMERA_STALE_S = 15.0
+# A frame is rendered and encoded in milliseconds, but an operator's link to the robot
+# may be slow and the robot's computer busy: the first frame of a page has no older one
+# to stand in, and the hub's call timeout (3 s) failed it in a loaded test run.
+CAMERA_CALL_S = 5.0
 JPEG_QUALITY = 80
 TELEOP_SILENCE_S = 1.0  # a driving page sends every 0.1 s; this much silence releases it
 CLIENT_QUEUE = 400  # messages buffered for a slow page before it is dropped
@@ -572,7 +576,9 @@ class Hub:
                 return cached[1], cached[2]
             key = Keys(robot).service(f"camera/{kind}")
             try:
-                png, meta = await asyncio.to_thread(self.rpc.call_raw, key, protocol.encode({}))
+                png, meta = await asyncio.to_thread(
+                    self.rpc.call_raw, key, protocol.encode({}), CAMERA_CALL_S
+                )
                 jpeg = await asyncio.to_thread(png_to_jpeg, png)
             except TransportError as exc:
                 if cached is not None and time.monotonic() - cached[0] < CAMERA_STALE_S:
