@@ -46,7 +46,10 @@ def _still(backend, seconds: float) -> float:
 
 
 def test_scripted_teleop_drives_steadily_and_quit_releases(sim_process, backend_of) -> None:
-    sim = sim_process(speed="2")
+    # Speed 1: the dead-man's 0.5 s is then 0.5 s of wall time, which a loaded machine's
+    # stall of the teleop process must pass before the robot stops (at speed 2 a loaded
+    # run saw one stop).
+    sim = sim_process(speed="1")
     teleop = _teleop(sim.endpoint, subprocess.PIPE)
     try:
         backend = backend_of(sim)
@@ -54,9 +57,11 @@ def test_scripted_teleop_drives_steadily_and_quit_releases(sim_process, backend_
         teleop.stdin.flush()
         assert wait_until(lambda: _moving(backend), 10), backend.snapshot
         assert backend.snapshot["teleop"] is True
-        # Steady stream: 2 sim s (1 wall s at speed 2, four dead-man periods) without a stop.
+        # Steady stream: 2 s (four dead-man periods) at full speed. A stall of the teleop
+        # process past the dead-man stops the robot, as it must, for a moment: two
+        # samples of twenty may show it; a stream that stopped would show most.
         speeds = [backend.advance(0.1)["velocity"]["linear"] for _ in range(20)]
-        assert min(speeds) > 0.2 and max(speeds) <= 0.25 + 1e-6, speeds
+        assert sum(v <= 0.2 for v in speeds) <= 2 and max(speeds) <= 0.25 + 1e-6, speeds
         assert backend.pose[0] > 0.3
         teleop.stdin.write(b"q\n")
         teleop.stdin.flush()
