@@ -50,6 +50,7 @@ CHECKPOINTS: list[tuple[float, float]] = [
 SAMPLE_S = 0.1  # truth/estimate comparison at 10 Hz
 CAMERA_PERIOD_S = 1.0
 GOAL_TIMEOUT_S = 180.0  # sim seconds per checkpoint before the run gives up on it
+TICK_S = 0.1  # the executive's tick, one srv/step each in eva run's lockstep loop
 
 
 def route_goals(start: tuple[float, float]) -> list[tuple[float, float, float]]:
@@ -66,12 +67,14 @@ def route_goals(start: tuple[float, float]) -> list[tuple[float, float, float]]:
     return poses
 
 
-def run_route(seed: int, world_path: Path | None = None) -> dict[str, Any]:
-    """Drive the whole route once in process; the figures of the module docstring."""
+def run_route(seed: int, world_path: Path | None = None, photos: bool = True) -> dict[str, Any]:
+    """Drive the whole route once in process; the figures of the module docstring
+    (``photos=False``: no camera, the simulation's own cost as ``eva run`` of the route
+    pays it)."""
     world = load_world(world_path or ROOT / "worlds" / "vg12" / "world.yaml")
     sim = Simulation(world, seed=seed)
     sq_err: list[float] = []
-    worst, reached, next_photo, photos = 0.0, 0, CAMERA_PERIOD_S, 0
+    worst, reached, next_photo, photos_taken = 0.0, 0, CAMERA_PERIOD_S, 0
     wall0, cpu0 = time.perf_counter(), time.process_time()
     for i, goal in enumerate(route_goals(world.start[:2])):
         gid = f"cp{i}"
@@ -86,9 +89,9 @@ def run_route(seed: int, world_path: Path | None = None) -> dict[str, Any]:
             err = math.hypot(ex - tx, ey - ty)
             sq_err.append(err * err)
             worst = max(worst, err)
-            if sim.t + 1e-9 >= next_photo:
+            if photos and sim.t + 1e-9 >= next_photo:
                 camera.encode_png(camera.render_rgb(world.grid, world.obstacles, sim.body.pose))
-                photos += 1
+                photos_taken += 1
                 next_photo += CAMERA_PERIOD_S
         reached += sim.goals[gid].status == protocol.SUCCEEDED
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
@@ -105,7 +108,7 @@ def run_route(seed: int, world_path: Path | None = None) -> dict[str, Any]:
         "loc_max_error_m": round(worst, 4),
         "collisions": sim.body.collisions,
         "distance_m": round(sim.body.distance, 2),
-        "photos": photos,
+        "photos": photos_taken,
     }
 
 
@@ -206,11 +209,17 @@ def run(smoke: bool = False) -> dict[str, Any]:
     """Seeds 0, 1, 2 in process and through ``eva run`` (smoke: seed 0 in process)."""
     seeds = [0] if smoke else [0, 1, 2]
     runs = [run_route(s) for s in seeds]
+    for r in runs:  # the same route without the camera: what a tick of eva run steps
+        bare = run_route(r["seed"], photos=False)
+        r["step_ms_per_tick"] = round(1e3 * bare["wall_time_s"] / (bare["sim_time_s"] / TICK_S), 3)
     result: dict[str, Any] = {
         "world": "worlds/vg12/world.yaml",
         "in_process": {"runs": runs, **_summary(runs)},
     }
     result["eva_run"] = [] if smoke else [run_eva(s) for s in seeds]
+    for r in result["eva_run"]:
+        if r.get("wall_time_s"):
+            r["loop_ms_per_tick"] = round(1e3 * r["wall_time_s"] / (r["sim_time_s"] / TICK_S), 3)
     return result
 
 
@@ -234,6 +243,11 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
         eva_cell("real_time_factor"),
     )
     row("the same, whole process with start-up and teardown", eva_cell("real_time_factor_process"))
+    row(
+        "per 0.1 s tick: the simulation's own step, no camera, in process (ms)",
+        lambda r: str(r.get("step_ms_per_tick", "-")),
+    )
+    row("per 0.1 s tick: `eva run`'s mission loop (ms)", eva_cell("loop_ms_per_tick"))
     row("start-up: process start to the first journal event (s)", eva_cell("startup_s"))
     row("report and teardown: `mission_end` to exit (s)", eva_cell("report_and_teardown_s"))
     row(
