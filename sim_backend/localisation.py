@@ -90,6 +90,10 @@ class MclParams:
     fit_floor: float = 0.75  # inject while the mean beam likelihood is below this (0: off)
     diverged_spread: float = 0.5  # m; spread above this means the filter is lost
     diverged_injection: float = 0.15  # injection probability above this also means lost
+    # After an initialisation the fit test waits until the fit has reached fit_floor or
+    # this many sensor updates have passed (two time constants of w_fast): a fresh
+    # cloud fits worse than a converged one without being lost.
+    fit_grace_updates: int = 20
     # Beams that went through a mapped wall, at the estimate: a short-term average share
     # above this also means lost (needs the map's ray caster; see ParticleFilter).
     diverged_see_through: float = 0.15
@@ -108,6 +112,8 @@ class MclParams:
             raise ValueError("sigma_hit and likelihood_max_dist must be > 0")
         if self.z_hit < 0 or self.z_rand < 0 or self.z_hit + self.z_rand <= 0:
             raise ValueError("z_hit and z_rand must be >= 0 and not both 0")
+        if self.fit_grace_updates < 0:
+            raise ValueError("fit_grace_updates must be >= 0")
         for name in ("fit_floor", "beam_skip_threshold", "beam_skip_max_fraction"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"{name} must be in [0, 1]")
@@ -228,10 +234,15 @@ class ParticleFilter:
         collapse then, since beam skipping drops the beams that would show it; and the
         likelihood field, which ignores occlusion, finds a wall near many end points of a
         wrong pose. A beam through a wall is impossible when the pose is right, whatever
-        unmapped objects stand in the room (they only shorten beams).
+        unmapped objects stand in the room (they only shorten beams). The fit test
+        counts once the filter has settled after an initialisation (the fit reached
+        ``params.fit_floor``, or ``params.fit_grace_updates`` sensor updates passed): a
+        fresh cloud explains the scans less well than a converged one, and flagged the
+        first seconds of some routes as lost.
         """
         p = self.params
-        lost_fit = self.injection_probability > p.diverged_injection
+        settled = self._fit_settled or self._sensor_updates >= p.fit_grace_updates
+        lost_fit = settled and self.injection_probability > p.diverged_injection
         seen_through = self._see_through > p.diverged_see_through
         return lost_fit or seen_through or self.spread() > p.diverged_spread
 
@@ -264,6 +275,7 @@ class ParticleFilter:
         self._w_fast = 0.0
         self._see_through = 0.0  # short-term share of beams through mapped walls
         self._sensor_updates = 0
+        self._fit_settled = False  # the fit has reached fit_floor since this reset
 
     def _random_poses(self, n: int) -> np.ndarray:
         """``n`` poses uniform over the FREE cells (each cell equally likely, uniform in it)."""
@@ -411,9 +423,11 @@ class ParticleFilter:
         p = self.params
         if self._w_slow <= 0.0:  # first measurement: start both averages at it
             self._w_slow = self._w_fast = w_avg
-            return
-        self._w_slow += p.recovery_alpha_slow * (w_avg - self._w_slow)
-        self._w_fast += p.recovery_alpha_fast * (w_avg - self._w_fast)
+        else:
+            self._w_slow += p.recovery_alpha_slow * (w_avg - self._w_slow)
+            self._w_fast += p.recovery_alpha_fast * (w_avg - self._w_fast)
+        if self._w_fast >= p.fit_floor:
+            self._fit_settled = True
 
     def _endpoints(self, ranges: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(n, beams)`` map x and y of every beam end point of every particle."""

@@ -97,3 +97,36 @@ def test_a_kidnap_the_fit_hides_is_flagged_by_beams_through_walls() -> None:
         sim.step(0.05)
         flagged = sim.localisation.diverged
     assert flagged
+
+
+def test_a_fresh_cloud_is_not_lost_while_it_converges() -> None:
+    # Seed 3, the first leg of the inspection route: the cloud of the initialisation
+    # (0.05 m, 0.05 rad) fits the scans worse than the fit floor for its first 5 s, and
+    # the fit test had flagged the robot lost from 0.8 s to 5.6 s though it never was.
+    from sim_backend.simulator import Simulation
+    from sim_backend.world import load_world
+
+    sim = Simulation(load_world("worlds/vg12/world.yaml"), seed=3)
+    sim.send_goal("g", "navigate", {"pose": [1.0, -2.3]})
+    lost_at = []
+    while sim.t < 8.0:
+        sim.step(0.05)
+        if sim.lost:
+            lost_at.append(sim.t)
+    assert lost_at == [] and sim.divergences == 0
+    assert sim.localisation._fit_settled  # the fit did reach the floor: the test counts
+
+
+def test_a_wrong_initialisation_is_flagged_within_the_grace() -> None:
+    # The grace holds back the fit test only: the simulator's filter started 3 m from
+    # the robot is flagged by its beams through mapped walls at once.
+    from sim_backend.simulator import Simulation
+    from sim_backend.world import load_world
+
+    sim = Simulation(load_world("worlds/vg12/world.yaml"), seed=0)
+    sim.localisation.initialise((4.5, -2.0, 2.0))
+    sim.send_goal("g", "navigate", {"pose": [1.0, -2.3]})
+    while sim.t < 5.0 and not sim.lost:
+        sim.step(0.05)
+    assert sim.lost, sim.t
+    assert sim.localisation._sensor_updates < sim.localisation.params.fit_grace_updates
