@@ -5,8 +5,9 @@ executive publishes the tree at every status change, so a large tree's message i
 every tick: :class:`TreeMessages` writes it from JSON fragments cached for each node
 (its name and type, escaped once) with only the statuses filled in per call, several times
 faster than building the dicts and encoding them. Its bytes are exactly those of
-``protocol.encode({"tree": tree_record(root)})``; children are read live, so a subtree
-that changes its children (``for_each``) is published as it is now.
+``protocol.encode({"tree": tree_record(root)})``. Children are read at each message, so a
+composite whose children changed is published as it is now (a compiled mission's tree
+is fixed; a tree built by hand need not be).
 """
 
 from __future__ import annotations
@@ -38,8 +39,7 @@ class TreeMessages:
     Each node's fragment is kept here, not on the node: an attribute added to a node
     after its construction makes CPython give up the node class's shared attribute
     table for it, and every later tick of that node pays for it. Fragments are held
-    as long as this object is (the executive's: the mission), nodes a ``for_each``
-    made and dropped included.
+    as long as this object is (the executive's: for its mission's tree).
     """
 
     def __init__(self) -> None:
