@@ -214,3 +214,22 @@ def test_fleet_sim_benchmark_smoke() -> None:
     assert abs(sum(figures["profile"]["shares"].values()) - 1.0) < 0.01
     assert "three robots" in fleet_sim.tables(figures)["rtf"]
     assert fleet_sim.summary(figures)[0][2] in ("yes", "no", "per CPU second only")
+
+
+def test_localisation_benchmark_smoke() -> None:
+    from benchmarks import localisation
+
+    figures = localisation.run(smoke=True)  # one kidnap at 0.3 s, one leg of the route
+    for variant in localisation.VARIANTS:
+        v = figures["variants"][variant]
+        (kidnap,) = v["kidnaps"]
+        assert not kidnap["lost_before"], kidnap
+        (leg,) = v["routes"]
+        assert leg["reached"] == "1/1" and leg["episodes"] == 0, leg
+    # Within the smoke's 5 s only the wall test catches it (the fit test is still in
+    # its grace after the initialisation).
+    (kidnap,) = figures["variants"][localisation.VARIANTS[0]]["kidnaps"]
+    assert kidnap["flagged_after_s"] is not None, kidnap
+    table = localisation.tables(figures)["kidnaps"]
+    assert "| beams through walls | 0 of 1 | 1/1 |" in table, table
+    assert localisation.summary(figures)[0][1].startswith("1/1 kidnaps")
