@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
@@ -65,8 +66,12 @@ def kidnap(
     sim.send_goal("g", "navigate", {"pose": list(KIDNAP_GOAL)})
     while sim.t < after_s:
         sim.step(STEP_S)
-    case: dict[str, Any] = {"seed": seed, "after_s": after_s, "lost_before": sim.lost}
-    case["flagged_after_s"] = None
+    case: dict[str, Any] = {
+        "seed": seed,
+        "after_s": after_s,
+        "lost_before": sim.lost,
+        "flagged_after_s": None,
+    }
     if sim.lost:
         return case
     sim.kidnap(KIDNAP_TO)
@@ -128,13 +133,14 @@ def _measured(kidnaps: list[dict[str, Any]]) -> int:
 
 def tables(figures: dict[str, Any]) -> dict[str, str]:
     lines = [
-        "| filter | flagged lost before the kidnap | kidnaps flagged within 40 s | "
+        "| filter | flagged lost before the kidnap | "
+        f"kidnaps flagged within {FLAG_WITHIN_S:g} s | "
         "time to flag, median / worst | false episodes on the routes | route steps flagged |",
         "|---|---|---|---|---|---|",
     ]
     for variant, v in figures["variants"].items():
         found = sorted(_flagged(v["kidnaps"]))
-        when = f"{found[len(found) // 2]:g} / {found[-1]:g} s" if found else "-"
+        when = f"{statistics.median(found):g} / {found[-1]:g} s" if found else "-"
         episodes = sum(r["episodes"] for r in v["routes"])
         share = sum(r["flagged_share"] for r in v["routes"]) / max(len(v["routes"]), 1)
         before = len(v["kidnaps"]) - _measured(v["kidnaps"])

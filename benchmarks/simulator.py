@@ -211,7 +211,7 @@ def run(smoke: bool = False) -> dict[str, Any]:
     runs = [run_route(s) for s in seeds]
     for r in runs:  # the same route without the camera: what a tick of eva run steps
         bare = run_route(r["seed"], photos=False)
-        r["step_ms_per_tick"] = round(1e3 * bare["wall_time_s"] / (bare["sim_time_s"] / TICK_S), 3)
+        r["step_ms_per_tick"] = _ms_per_tick(bare["wall_time_s"], bare["sim_time_s"])
     result: dict[str, Any] = {
         "world": "worlds/vg12/world.yaml",
         "in_process": {"runs": runs, **_summary(runs)},
@@ -219,8 +219,13 @@ def run(smoke: bool = False) -> dict[str, Any]:
     result["eva_run"] = [] if smoke else [run_eva(s) for s in seeds]
     for r in result["eva_run"]:
         if r.get("wall_time_s"):
-            r["loop_ms_per_tick"] = round(1e3 * r["wall_time_s"] / (r["sim_time_s"] / TICK_S), 3)
+            r["loop_ms_per_tick"] = _ms_per_tick(r["wall_time_s"], r["sim_time_s"])
     return result
+
+
+def _ms_per_tick(wall_s: float, sim_s: float) -> float:
+    """Wall milliseconds per executive tick of sim time."""
+    return round(1e3 * wall_s / (sim_s / TICK_S), 3)
 
 
 def tables(figures: dict[str, Any]) -> dict[str, str]:

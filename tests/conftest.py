@@ -28,10 +28,10 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     compile the same hundred modules from source again: 0.3 to 0.5 s of CPU each.
     compileall writes the caches regardless; they are what any first run leaves behind.
     """
-    from benchmarks.harness import compile_project  # the benchmarks' processes need it too
-
     if hasattr(session.config, "workerinput"):  # an xdist worker: the controller did it
         return
+    from benchmarks.harness import compile_project  # the benchmarks' processes need it too
+
     compile_project()
 
 
