@@ -5,12 +5,12 @@ first independent gas sample, anywhere on a 50 m x 30 m deck patrolled by three 
 The deck is a generated map (0.05 m cells): a hall crowded with a grid of equipment
 blocks (2 m x 1.5 m, aisles of 2 m and 3 m).
 Three robots patrol its thirds, each a loop of four checkpoints (``eva watch
-missions/patrol.yaml missions/gas_alarm_response.yaml --robots alpha,bravo,charlie``,
-the fleet simulator embedded, free-running). Each trial puts one leak with a detector
-beside it at a seeded random free place of the deck; the detector alarms about 5 s into
-the run, while the robots are somewhere on their loops. ``watch.json`` gives the robot
-chosen, its planned ETA and ``response_time_s`` (alarm raised to the response mission's
-``gas_first_sample``).
+missions/patrol.yaml missions/gas_alarm_response.yaml --robots alpha,bravo,charlie
+--reconnect-s 10``, the fleet simulator embedded, free-running). Each trial puts one leak
+with a detector beside it at a seeded random free place of the deck; the detector alarms
+about 5 s into the run, while the robots are somewhere on their loops. ``watch.json``
+gives the robot chosen, its planned ETA and ``response_time_s`` (alarm raised to the
+response mission's ``gas_first_sample``).
 """
 
 from __future__ import annotations
@@ -38,6 +38,10 @@ METHOD = "one eva watch run per trial (seeded leak positions)"
 TARGET_S = 60.0
 WIDTH_M, HEIGHT_M, RES = 50.0, 30.0, 0.05
 SPEED = "4"
+# Seconds a robot's backend may stop answering before the fleet gives it up (as the soak
+# runs a day): on a loaded machine one state call of the three-robot simulator can miss
+# its 1.4 s budget, and without a grace that robot is lost for the rest of the trial.
+RECONNECT_S = "10"
 ROBOTS = {
     "alpha": ([2.0, 15.0], [[2.0, 6.0], [14.0, 6.0], [14.0, 24.0], [2.0, 24.0]]),
     "bravo": ([18.0, 15.0], [[18.0, 6.0], [30.0, 6.0], [30.0, 24.0], [18.0, 24.0]]),
@@ -126,6 +130,8 @@ def run_trial(leak: tuple[float, float], duration: float) -> dict[str, Any]:
             str(report),
             "--control",
             free_loopback_endpoint(),
+            "--reconnect-s",
+            RECONNECT_S,
         ]
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
         path = report / "watch.json"
@@ -145,6 +151,8 @@ def run_trial(leak: tuple[float, float], duration: float) -> dict[str, Any]:
         "response_s": alarm.get("response_time_s"),
         "outcome": alarm.get("outcome"),
         "robot_collisions": len(truth.get("robot_collisions", [])),
+        "lost": [e["robot"] for e in record["events"] if e["type"] == "backend_lost"],
+        "alarms_raised": len(record["alarms"]),
     }
 
 
@@ -164,6 +172,7 @@ def run(smoke: bool = False) -> dict[str, Any]:
         },
         "within_target": sum(1 for t in times if t <= TARGET_S),
         "robot_collisions": sum(r.get("robot_collisions", 0) for r in results),
+        "robots_lost": sum(len(r.get("lost", [])) for r in results),
     }
 
 
@@ -182,7 +191,7 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
         f"Answered {figures['answered']} of {len(figures['trials'])}; response mean "
         f"{response['mean']} s, max {response['max']} s; "
         f"{figures['within_target']} within {TARGET_S:g} s; collisions between "
-        f"robots: {figures['robot_collisions']}."
+        f"robots: {figures['robot_collisions']}; robots lost: {figures.get('robots_lost', '-')}."
     )
     return {"trials": "\n".join(rows)}
 

@@ -197,6 +197,7 @@ def test_fleet_response_benchmark_smoke() -> None:
 
     figures = fleet_response.run(smoke=True)  # one trial on the generated deck
     (trial,) = figures["trials"]
+    assert trial.get("lost") == [] and trial.get("alarms_raised") == 1, trial
     assert trial.get("robot") in fleet_response.ROBOTS, trial
     assert figures["robot_collisions"] == 0
     assert "planned ETA" in fleet_response.tables(figures)["trials"]

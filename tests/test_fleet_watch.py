@@ -184,6 +184,9 @@ def test_three_robots_in_one_world_the_nearest_answers_and_none_collide(tmp_path
             str(report),
             "--control",
             free_loopback_endpoint(),
+            # a loaded machine's missed state call is not a lost robot (that is the test above)
+            "--reconnect-s",
+            "10",
         ],
         cwd=ROOT,
         capture_output=True,
