@@ -493,6 +493,15 @@ class Lidar:
         cfg = self.config
         return np.where(ranges < cfg.near_range, self.bias_offset, self.bias_scale * ranges)
 
+    def beam_times(self) -> np.ndarray | None:
+        """When each beam of a scan is taken, in seconds from the scan's stamp (``<= 0``),
+        or None when a scan is taken at one instant (see :meth:`_beam_rays`). This is the
+        scanner's timing, which the robot's own software knows."""
+        cfg = self.config
+        if not cfg.realistic or not cfg.sweep:
+            return None
+        return -(np.arange(cfg.beams) + 1.0) / cfg.beams * cfg.sweep / cfg.rate_hz
+
     def scan(self, pose: Pose, velocity: tuple[float, float] | None = None) -> np.ndarray:
         """One measured scan (float32) stamped at ``pose``, with limits applied.
 
@@ -540,7 +549,8 @@ class Lidar:
         if not cfg.sweep or (v == 0.0 and w == 0.0):
             c, s = math.cos(yaw), math.sin(yaw)
             return x, y, c * self._cos - s * self._sin, s * self._cos + c * self._sin
-        tau = -(np.arange(cfg.beams) + 1.0) / cfg.beams * cfg.sweep / cfg.rate_hz
+        tau = self.beam_times()
+        assert tau is not None  # realistic, with a sweep
         heading = yaw + w * tau
         if abs(w) > 1e-9:
             bx = x + v / w * (np.sin(heading) - math.sin(yaw))

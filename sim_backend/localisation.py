@@ -20,6 +20,14 @@ The filter tracks the robot pose ``(x, y, yaw)`` in the map frame of a static
   obstacle at a checkpoint, a person) and is left out for every particle; without it a
   0.4 m box next to the route pulled the estimate 2-3 m away in tests. When nearly all
   beams would be skipped the filter is lost rather than occluded, and all are used.
+* **De-skewing** -- a rotating LiDAR takes its beams one after another while the robot
+  moves (the LDS-01 turns once in 0.2 s; at 1.5 rad/s the heading changes by 0.3 rad
+  within one scan). Given :class:`ScanMotion` (each beam's time before the scan's
+  stamp and the twist odometry measured meanwhile), every beam's end point is moved
+  into the frame of the stamped pose before it is weighed, as motion-compensating
+  LiDAR odometry does. Without it the scans of a robot turning in place fitted the
+  map so badly that recovery injected random particles, and on a deck of look-alike
+  aisles one of them took over 12 m from the robot.
 * **Resampling** -- low-variance (systematic) resampling when the effective sample
   size drops below ``resample_neff_ratio * n_particles`` or when random particles are
   due to be injected. It is deferred to the start
@@ -53,6 +61,33 @@ Pose = tuple[float, float, float]
 
 # Below this translation the direction of travel (rot1) is meaningless (AMCL uses the same).
 _MIN_TRANS_FOR_HEADING = 0.01
+
+
+@dataclass(frozen=True)
+class ScanMotion:
+    """How the robot moved while a scan was taken.
+
+    ``beam_times[i]`` is when beam ``i`` was taken, in seconds from the scan's stamp
+    (``<= 0``: before it); ``v`` (m/s) and ``w`` (rad/s) are the twist odometry measured
+    meanwhile, taken as constant over the scan. Only measured quantities: the scanner's
+    timing and the robot's odometry.
+    """
+
+    beam_times: np.ndarray
+    v: float
+    w: float
+
+    def beam_frames(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, y, yaw)`` of the robot when beams ``index`` were taken, in the frame of the
+        stamped pose (the constant twist run backwards, as the scan was distorted)."""
+        tau = np.asarray(self.beam_times, float)[index]
+        heading = self.w * tau
+        if abs(self.w) > 1e-9:
+            x = self.v / self.w * np.sin(heading)
+            y = self.v / self.w * (1.0 - np.cos(heading))
+        else:
+            x, y = self.v * tau, np.zeros_like(tau)
+        return x, y, heading
 
 
 @dataclass(frozen=True)
@@ -296,6 +331,7 @@ class ParticleFilter:
         angle_min: float,
         angle_increment: float,
         range_max: float,
+        motion: ScanMotion | None = None,
     ) -> bool:
         """Feed the current odometry pose and (optionally) a scan; True if a sensor update ran.
 
@@ -304,7 +340,8 @@ class ParticleFilter:
         initialisation): the particles are moved by the accumulated odometry change
         and, when ``ranges`` has at least one valid beam, weighted by the scan. Beam
         ``i`` points at ``angle_min + i * angle_increment`` in the LiDAR frame, which
-        sits at ``params.laser_pose`` in the robot frame.
+        sits at ``params.laser_pose`` in the robot frame. With ``motion`` the beams are
+        de-skewed into the frame of the pose the scan is stamped at.
         """
         odom = (float(odom_pose[0]), float(odom_pose[1]), float(odom_pose[2]))
         self._odom_last = odom
@@ -324,7 +361,7 @@ class ParticleFilter:
             return False
         if self._resample_pending:
             self._resample()
-        self._weigh(*beams, range_max)
+        self._weigh(*beams, range_max, motion)
         return True
 
     def _moved_enough(self, odom: Pose) -> bool:
@@ -354,8 +391,9 @@ class ParticleFilter:
 
     def _select_beams(
         self, ranges: np.ndarray, angle_min: float, angle_increment: float, range_max: float
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """Up to ``beams_used`` valid (range, angle) pairs, evenly spread; None if no valid beam."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Up to ``beams_used`` valid beams, evenly spread, as (ranges, angles, indices);
+        None if no beam is valid."""
         valid = np.isfinite(ranges) & (ranges >= self.params.range_min) & (ranges < range_max)
         index = np.flatnonzero(valid)
         if index.size == 0:
@@ -363,13 +401,21 @@ class ParticleFilter:
         if index.size > self.params.beams_used:
             pick = np.linspace(0, index.size - 1, self.params.beams_used).round().astype(int)
             index = index[pick]
-        return ranges[index], angle_min + index * angle_increment
+        return ranges[index], angle_min + index * angle_increment, index
 
-    def _weigh(self, ranges: np.ndarray, angles: np.ndarray, range_max: float) -> None:
+    def _weigh(
+        self,
+        ranges: np.ndarray,
+        angles: np.ndarray,
+        index: np.ndarray,
+        range_max: float,
+        motion: ScanMotion | None,
+    ) -> None:
         """Likelihood-field weighting, the w_slow / w_fast averages and the resampling decision."""
         p = self.params
         log_table, table = self._tables_for(range_max)
-        cells = self._field.flat_index(*self._endpoints(ranges, angles))  # (n, beams)
+        frames = motion.beam_frames(index) if motion is not None else None
+        cells = self._field.flat_index(*self._endpoints(ranges, angles, frames))  # (n, beams)
         keep = self._consistent_beams(cells)
         log_lik = log_table[cells[:, keep]].sum(axis=1)
         x, y = self._particles[:, 0], self._particles[:, 1]
@@ -387,7 +433,7 @@ class ParticleFilter:
         self._weights = w / w.sum()
         self._stats = None
         if self._caster is not None:
-            share = self._see_through_share(ranges, angles, range_max)
+            share = self._see_through_share(ranges, angles, range_max, frames)
             self._see_through += p.see_through_alpha * (share - self._see_through)
         self._sensor_updates += 1
         if self._sensor_updates % p.resample_interval == 0:
@@ -395,11 +441,22 @@ class ParticleFilter:
             neff_low = self.n_eff < p.resample_neff_ratio * p.n_particles
             self._resample_pending = neff_low or self._n_inject > 0
 
-    def _see_through_share(self, ranges: np.ndarray, angles: np.ndarray, range_max: float) -> float:
+    def _see_through_share(
+        self,
+        ranges: np.ndarray,
+        angles: np.ndarray,
+        range_max: float,
+        frames: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    ) -> float:
         """Share of the beams that reach farther than the map allows at the estimate."""
         assert self._caster is not None  # only called with one
         (x, y, yaw), _ = self._weighted_stats()
         lx, ly, lyaw = self.params.laser_pose
+        if frames is not None:  # each beam from where the robot was when it was taken
+            fx, fy, fyaw = frames
+            fc, fs = np.cos(fyaw), np.sin(fyaw)
+            lx, ly = fx + fc * lx - fs * ly, fy + fs * lx + fc * ly
+            angles = angles + fyaw
         c, s = math.cos(yaw), math.sin(yaw)
         ox, oy = x + c * lx - s * ly, y + s * lx + c * ly
         expected, _ = self._caster.cast(ox, oy, yaw + lyaw + angles, range_max)
@@ -429,12 +486,22 @@ class ParticleFilter:
         if self._w_fast >= p.fit_floor:
             self._fit_settled = True
 
-    def _endpoints(self, ranges: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(n, beams)`` map x and y of every beam end point of every particle."""
+    def _endpoints(
+        self,
+        ranges: np.ndarray,
+        angles: np.ndarray,
+        frames: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(n, beams)`` map x and y of every beam end point of every particle; ``frames``
+        (see :meth:`ScanMotion.beam_frames`) de-skews them."""
         # cos(yaw + a) by the sum formula: n + beams trig calls instead of n * beams.
         c, s = np.cos(self._particles[:, 2:3]), np.sin(self._particles[:, 2:3])
         lx, ly, lyaw = self.params.laser_pose
         bx, by = lx + ranges * np.cos(angles + lyaw), ly + ranges * np.sin(angles + lyaw)
+        if frames is not None:  # from the robot frame of each beam to that of the stamp
+            fx, fy, fyaw = frames
+            fc, fs = np.cos(fyaw), np.sin(fyaw)
+            bx, by = fx + fc * bx - fs * by, fy + fs * bx + fc * by
         ex = self._particles[:, 0:1] + c * bx - s * by
         ey = self._particles[:, 1:2] + s * bx + c * by
         return ex, ey

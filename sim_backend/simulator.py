@@ -21,7 +21,7 @@ from sim_backend.battery import Battery
 from sim_backend.gas import GasField
 from sim_backend.geometry import Obstacle, rasterise
 from sim_backend.lidar import Lidar
-from sim_backend.localisation import ParticleFilter
+from sim_backend.localisation import ParticleFilter, ScanMotion, relative_pose
 from sim_backend.navigation import Navigator
 from sim_backend.odometry import Odometry
 from sim_backend.robot import Body
@@ -96,6 +96,8 @@ class Simulation:
         self.odometry = Odometry.from_spec(world.start, world.odometry, self.rng)
         self.localisation = ParticleFilter(world.grid, rng=self.rng, caster=self.lidar.caster)
         self.localisation.initialise(world.start)
+        self._beam_times = self.lidar.beam_times()
+        self._odom_at_scan: np.ndarray | None = None  # odometry when the last scan was stamped
         self.divergences = 0  # episodes of localisation.diverged so far
         self._lost = False
         self.navigator = Navigator(world.grid, self.spec)
@@ -256,14 +258,17 @@ class Simulation:
             "ranges": ranges,
         }
 
-    def _localise(
-        self, odom: np.ndarray | tuple[float, float, float], scan: dict[str, Any] | None
-    ) -> None:
+    def _localise(self, odom: np.ndarray, scan: dict[str, Any] | None) -> None:
         if scan is None:
             self.localisation.update(odom, None, 0.0, 0.0, 0.0)
         else:
             self.localisation.update(
-                odom, scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"]
+                odom,
+                scan["ranges"],
+                scan["angle_min"],
+                scan["angle_increment"],
+                scan["range_max"],
+                self._scan_motion(odom),
             )
         pose, cov = self.localisation.estimate()
         self.estimated_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
@@ -272,6 +277,17 @@ class Simulation:
         if lost and not self._lost:
             self.divergences += 1  # every episode, also one between two state reads
         self._lost = lost
+
+    def _scan_motion(self, odom: np.ndarray) -> ScanMotion | None:
+        """The scan's timing and the twist odometry measured over the last scan period
+        (the robot's own view of how it moved while the head turned), for de-skewing."""
+        previous, self._odom_at_scan = self._odom_at_scan, odom
+        if self._beam_times is None or previous is None:
+            return None
+        dx, dy, dyaw = relative_pose(tuple(previous), tuple(odom))
+        heading = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-6 else 0.0
+        forward = math.copysign(math.hypot(dx, dy), math.cos(heading))
+        return ScanMotion(self._beam_times, forward / SCAN_PERIOD_S, dyaw / SCAN_PERIOD_S)
 
     @property
     def lost(self) -> bool:
