@@ -195,4 +195,5 @@ def test_halted_gas_check_stops_the_robot(tmp_path: Path, eva_run) -> None:
     report = read_json(tmp_path / "r" / "report.json")
     halted = _events(report, "skill_halted")
     stopped = _events(report, "robot_stopped")
-    assert halted and stopped and stopped[0]["t"] - halted[0]["t"] <= 0.5
+    story = [(e["t"], e["type"], e.get("detail")) for e in report["events"] if e["t"] >= 0.1]
+    assert halted and stopped and stopped[0]["t"] - halted[0]["t"] <= 0.5, story
