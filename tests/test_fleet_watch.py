@@ -68,6 +68,17 @@ def _watch(report: Path, sims: dict[str, SimProcess], *extra: str) -> subprocess
     )
 
 
+def _story(watch: subprocess.Popen[str], report: Path) -> str:
+    """Why b never answered: what the watch printed and recorded, and the run folders."""
+    if watch.poll() is None:
+        watch.kill()
+    _, stderr = watch.communicate()
+    folders = sorted(p.name for p in report.iterdir()) if report.exists() else []
+    record = report / "watch.json"
+    events = read_json(record).get("events", [])[-15:] if record.exists() else "no watch.json"
+    return f"b never answered; folders {folders}; events {events}; stderr {stderr[-1500:]}"
+
+
 def _finish(watch: subprocess.Popen[str], timeout: float = 180) -> tuple[int, str]:
     try:
         _, stderr = watch.communicate(timeout=timeout)
@@ -86,7 +97,8 @@ def test_the_nearest_robot_answers_and_a_lost_one_is_replaced(tmp_path: Path) ->
     watch = _watch(report, sims, "--duration", "150")
     try:
         b_run = report / "alarm-01-gd-1-b"
-        assert wait_until(lambda: (b_run / "events.jsonl").exists(), 120), "b never answered"
+        answered = wait_until(lambda: (b_run / "events.jsonl").exists(), 120)
+        assert answered, _story(watch, report)
         time.sleep(1.0)  # b is on its way
         os.kill(sims["b"].process.pid, signal.SIGKILL)
         killed_at = time.monotonic()
