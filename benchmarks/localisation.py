@@ -7,8 +7,11 @@ wall at the estimate count as a sign of being lost) and for the same filter with
 (spread and measurement fit alone), in one run:
 
 * **kidnaps**: a ``navigate`` goal toward (2.75, -0.8); at time ``t_k`` into it the
-  robot is carried to (4.5, -2.0, yaw 2.0) without telling localisation; flagged when
-  ``diverged`` turns true within 40 s after. Seeds 0 and 1, eight ``t_k`` each.
+  robot is carried to (4.5, -2.0, yaw 2.0) without telling localisation; flagged when,
+  within 40 s after, ``diverged`` turns true or the simulator counts an episode (a
+  relocalisation: the estimate jumped to the robot at once, the flag never rose). That
+  is what the executive journals as ``localisation_diverged``. Seeds 0 and 1, eight
+  ``t_k`` each.
 * **false alarms**: the inspection route of ``benchmarks/simulator.py`` driven normally,
   seeds 0-3: the divergence episodes the simulator counted, and the share of 0.05 s
   steps flagged. The filter should not cry wolf while it tracks.
@@ -59,9 +62,9 @@ def simulation(world: World, seed: int, variant: str) -> Simulation:
 def kidnap(
     world: World, seed: int, after_s: float, variant: str, within_s: float
 ) -> dict[str, Any]:
-    """``flagged_after_s``: seconds from the kidnap to the first ``diverged`` (None if
-    not within ``within_s``). A filter already flagged at the kidnap (``lost_before``)
-    says nothing about the kidnap: that case is not measured."""
+    """``flagged_after_s``: seconds from the kidnap to the first ``diverged`` or counted
+    episode (None if not within ``within_s``). A filter already flagged at the kidnap
+    (``lost_before``) says nothing about the kidnap: that case is not measured."""
     sim = simulation(world, seed, variant)
     sim.send_goal("g", "navigate", {"pose": list(KIDNAP_GOAL)})
     while sim.t < after_s:
@@ -75,11 +78,12 @@ def kidnap(
     if sim.lost:
         return case
     sim.kidnap(KIDNAP_TO)
-    kidnapped_at = sim.t
+    kidnapped_at, episodes = sim.t, sim.divergences
     while sim.t < kidnapped_at + within_s:
         sim.step(STEP_S)
-        if sim.lost:
+        if sim.lost or sim.divergences > episodes:
             case["flagged_after_s"] = round(sim.t - kidnapped_at, 2)
+            case["relocalised"] = not sim.lost
             break
     return case
 
@@ -144,9 +148,10 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
         episodes = sum(r["episodes"] for r in v["routes"])
         share = sum(r["flagged_share"] for r in v["routes"]) / max(len(v["routes"]), 1)
         before = len(v["kidnaps"]) - _measured(v["kidnaps"])
+        jumps = sum(1 for k in v["kidnaps"] if k.get("relocalised"))
         lines.append(
             f"| {variant} | {before} of {len(v['kidnaps'])} | "
-            f"{len(found)}/{_measured(v['kidnaps'])} | {when} | "
+            f"{len(found)}/{_measured(v['kidnaps'])} ({jumps} by a relocalisation) | {when} | "
             f"{episodes} on {len(v['routes'])} routes | {100 * share:.2f} % |"
         )
     return {"kidnaps": "\n".join(lines)}

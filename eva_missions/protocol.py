@@ -64,7 +64,7 @@ class TwistWire(TypedDict):
 class LocalisationWire(TypedDict, total=False):
     spread: float
     diverged: bool
-    divergences: int  # episodes of ``diverged`` since the driver started (0: not counted)
+    divergences: int  # episodes of lost localisation since the driver started (0: not counted)
 
 
 class GoalFeedback(TypedDict, total=False):

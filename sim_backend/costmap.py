@@ -35,6 +35,7 @@ from eva_missions.geometry import wrap_angles
 from eva_missions.gridmap import FREE, UNKNOWN, GridMap
 from eva_missions.perception.occupancy import veiled_beams
 from eva_missions.robot import WAFFLE_PI, RobotSpec
+from sim_backend.scan_motion import ScanMotion
 
 LETHAL = 254
 NO_INFORMATION = 255
@@ -234,8 +235,13 @@ class Costmap:
         angle_min: float,
         angle_increment: float,
         range_max: float,
+        motion: ScanMotion | None = None,
     ) -> None:
         """Clear free space along each beam, then mark its return, in the dynamic layer.
+
+        With ``motion`` the scan is de-skewed: each return is placed from where the robot
+        was when its beam was taken, and the beams clear along their true headings (their
+        origins' few centimetres of travel are left out of the clearing).
 
         A finite range below ``range_max`` is a return: cells up to one cell short of it
         are cleared and its cell is marked (when within ``obstacle_range`` and not
@@ -254,10 +260,15 @@ class Costmap:
         free_len = np.where(hit, r - self.resolution, min(range_max, self.raytrace_range))
         free_len[veiled] = 0.0
         free_len = np.minimum(free_len, self.raytrace_range)
-        cleared = self._clear_beams(x, y, yaw, angle_min, angle_increment, free_len)
+        skew0, skew_per_beam = motion.heading_skew(r.size) if motion is not None else (0.0, 0.0)
+        cleared = self._clear_beams(
+            x, y, yaw, angle_min + skew0, angle_increment + skew_per_beam, free_len
+        )
         seen = np.flatnonzero(hit & (r <= self.obstacle_range))
-        angles, rr = yaw + angle_min + angle_increment * seen, r[seen]
-        marked = self._mark(x + rr * np.cos(angles), y + rr * np.sin(angles), rr)
+        marked = self._mark(
+            *self._returns(x, y, yaw, angle_min + angle_increment * seen, r[seen], seen, motion),
+            r[seen],
+        )
         # A cell cleared and marked again by the same scan has not changed.
         width = self.shape[1]
         cleared_flat = cleared[0] * width + cleared[1]
@@ -299,6 +310,24 @@ class Costmap:
         ix1, iy1 = self.world_to_cell(x + radius, y + radius)
         ny, nx = self.shape
         return (slice(max(iy0, 0), min(iy1 + 1, ny)), slice(max(ix0, 0), min(ix1 + 1, nx)))
+
+    @staticmethod
+    def _returns(
+        x: float,
+        y: float,
+        yaw: float,
+        angles: np.ndarray,
+        ranges: np.ndarray,
+        index: np.ndarray,
+        motion: ScanMotion | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Map x, y of the returns of beams ``index`` (at ``angles`` in the robot frame)."""
+        if motion is None:
+            return x + ranges * np.cos(yaw + angles), y + ranges * np.sin(yaw + angles)
+        fx, fy, fyaw = motion.beam_frames(index)
+        bx, by = fx + ranges * np.cos(angles + fyaw), fy + ranges * np.sin(angles + fyaw)
+        c, s = math.cos(yaw), math.sin(yaw)
+        return x + c * bx - s * by, y + s * bx + c * by
 
     def _clear_beams(
         self,

@@ -56,38 +56,12 @@ import numpy as np
 
 from eva_missions.geometry import wrap_angle, wrap_angles
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
+from sim_backend.scan_motion import ScanMotion
 
 Pose = tuple[float, float, float]
 
 # Below this translation the direction of travel (rot1) is meaningless (AMCL uses the same).
 _MIN_TRANS_FOR_HEADING = 0.01
-
-
-@dataclass(frozen=True)
-class ScanMotion:
-    """How the robot moved while a scan was taken.
-
-    ``beam_times[i]`` is when beam ``i`` was taken, in seconds from the scan's stamp
-    (``<= 0``: before it); ``v`` (m/s) and ``w`` (rad/s) are the twist odometry measured
-    meanwhile, taken as constant over the scan. Only measured quantities: the scanner's
-    timing and the robot's odometry.
-    """
-
-    beam_times: np.ndarray
-    v: float
-    w: float
-
-    def beam_frames(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(x, y, yaw)`` of the robot when beams ``index`` were taken, in the frame of the
-        stamped pose (the constant twist run backwards, as the scan was distorted)."""
-        tau = np.asarray(self.beam_times, float)[index]
-        heading = self.w * tau
-        if abs(self.w) > 1e-9:
-            x = self.v / self.w * np.sin(heading)
-            y = self.v / self.w * (1.0 - np.cos(heading))
-        else:
-            x, y = self.v * tau, np.zeros_like(tau)
-        return x, y, heading
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ from eva_missions.robot import WAFFLE_PI, RobotSpec
 from sim_backend.controller import ControllerParams, PurePursuit
 from sim_backend.costmap import Costmap
 from sim_backend.planner import PlannerParams, check_goal, path_cost, plan
+from sim_backend.scan_motion import ScanMotion
 
 Pose = Sequence[float]
 RECOVERY_KINDS = ("clear_costmap", "spin", "wait", "back_up")
@@ -199,9 +200,11 @@ class Navigator:
         angle_min: float,
         angle_increment: float,
         range_max: float,
+        motion: ScanMotion | None = None,
     ) -> None:
-        """Feed one LiDAR scan taken at ``pose`` into the costmap's obstacle layer."""
-        self.costmap.update_from_scan(pose, ranges, angle_min, angle_increment, range_max)
+        """Feed one LiDAR scan stamped at ``pose`` into the costmap's obstacle layer
+        (de-skewed with ``motion``)."""
+        self.costmap.update_from_scan(pose, ranges, angle_min, angle_increment, range_max, motion)
 
     def start(
         self, goal: tuple[float, float, float | None], tolerance: float, pose: Pose

@@ -21,10 +21,11 @@ from sim_backend.battery import Battery
 from sim_backend.gas import GasField
 from sim_backend.geometry import Obstacle, rasterise
 from sim_backend.lidar import Lidar
-from sim_backend.localisation import ParticleFilter, ScanMotion, relative_pose
+from sim_backend.localisation import ParticleFilter, relative_pose
 from sim_backend.navigation import Navigator
 from sim_backend.odometry import Odometry
 from sim_backend.robot import Body
+from sim_backend.scan_motion import ScanMotion
 from sim_backend.world import World
 
 STEP_S = 0.05  # physics and control step
@@ -34,6 +35,10 @@ GAS_PERIOD_S = 0.5  # robot detector at 2 Hz
 SITE_PERIOD_S = 1.0  # mounted detectors at 1 Hz
 TRUTH_PERIOD_S = 0.1
 TELEOP_DEADMAN_S = 0.5
+# An estimate that moves this much farther in one step than odometry did was wrong
+# before it: the filter relocalised (a kidnap it found again at once). That counts as an
+# episode of lost localisation, as the diverged flag does (docs/protocol.md).
+RELOCALISED_M = 0.5
 RESULT_RETENTION_S = 5.0  # results stay in snapshots this long; `result` serves them after
 
 
@@ -98,6 +103,7 @@ class Simulation:
         self.localisation.initialise(world.start)
         self._beam_times = self.lidar.beam_times()
         self._odom_at_scan: np.ndarray | None = None  # odometry when the last scan was stamped
+        self._odom_at_estimate: np.ndarray | None = None  # odometry at the last estimate
         self.divergences = 0  # episodes of localisation.diverged so far
         self._lost = False
         self.navigator = Navigator(world.grid, self.spec)
@@ -180,12 +186,13 @@ class Simulation:
         self._steps += 1
         odom = self.odometry.update(prev_true, self.body.pose)
         self.battery.update(dt, self.body.state.v, self.body.state.w, self.charging)
-        scan = None
+        scan = motion = None
         if self._due(SCAN_PERIOD_S):
             scan = self._scan()
-        self._localise(odom, scan)
+            motion = self._scan_motion(odom)
+        self._localise(odom, scan, motion)
         if scan is not None:
-            self._on_scan(scan)
+            self._on_scan(scan, motion)
         if self._due(POSE_PERIOD_S):
             self.outbox.append(("pose", self._pose_message()))
             self.outbox.append(("odom", self.odometry.to_message(self.t)))
@@ -258,7 +265,9 @@ class Simulation:
             "ranges": ranges,
         }
 
-    def _localise(self, odom: np.ndarray, scan: dict[str, Any] | None) -> None:
+    def _localise(
+        self, odom: np.ndarray, scan: dict[str, Any] | None, motion: ScanMotion | None
+    ) -> None:
         if scan is None:
             self.localisation.update(odom, None, 0.0, 0.0, 0.0)
         else:
@@ -268,15 +277,26 @@ class Simulation:
                 scan["angle_min"],
                 scan["angle_increment"],
                 scan["range_max"],
-                self._scan_motion(odom),
+                motion,
             )
         pose, cov = self.localisation.estimate()
+        before = self.estimated_pose
         self.estimated_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         self.pose_cov = cov
         lost = self.localisation.diverged
-        if lost and not self._lost:
+        jumped = self._relocalised(before, odom)
+        if (lost and not self._lost) or (jumped and not lost):
             self.divergences += 1  # every episode, also one between two state reads
         self._lost = lost
+
+    def _relocalised(self, before: tuple[float, float, float], odom: np.ndarray) -> bool:
+        """Whether the estimate jumped by more than RELOCALISED_M beyond odometry's motion
+        since the last step."""
+        previous, self._odom_at_estimate = self._odom_at_estimate, odom
+        if previous is None:
+            return False
+        moved = math.dist(previous[:2], odom[:2])
+        return math.dist(before[:2], self.estimated_pose[:2]) - moved > RELOCALISED_M
 
     def _scan_motion(self, odom: np.ndarray) -> ScanMotion | None:
         """The scan's timing and the twist odometry measured over the last scan period
@@ -295,10 +315,10 @@ class Simulation:
         changes it, and the flag is not cheap to evaluate again."""
         return self._lost
 
-    def _on_scan(self, scan: dict[str, Any]) -> None:
+    def _on_scan(self, scan: dict[str, Any], motion: ScanMotion | None) -> None:
         pose = self.estimated_pose
         args = (scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"])
-        self.navigator.update_scan(pose, *args)
+        self.navigator.update_scan(pose, *args, motion)
         std = self.pose_std
         for listener in self.scan_listeners:
             listener(pose, scan, std, abs(self.body.state.w))

@@ -75,8 +75,30 @@ def test_the_simulator_counts_every_episode_at_every_step() -> None:
     )
     for lost in readings:
         sim.localisation.diverged = lost
-        sim._localise((0.0, 0.0, 0.0), None)
+        sim._localise(np.zeros(3), None, None)
     assert sim.divergences == 2 and not sim._lost
+
+
+def test_a_relocalisation_counts_as_an_episode_though_the_flag_never_rose() -> None:
+    # A kidnap the filter finds again within one step (a random particle lands at the
+    # robot in a small room): the estimate jumps, the flag never rises. Driving 0.2 m in
+    # one step with the estimate following is no jump.
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from sim_backend.simulator import Simulation
+    from sim_backend.world import load_world
+
+    sim = Simulation(load_world("worlds/vg12/world.yaml"), seed=0)
+    estimates = [(0.0, 0.0), (0.2, 0.0), (4.6, -2.0), (4.62, -2.0)]
+    sim.localisation = SimpleNamespace(  # type: ignore[assignment]
+        update=lambda *a: None, estimate=lambda: (np.zeros(3), np.eye(3)), diverged=False
+    )
+    for odom_x, (x, y) in zip([0.0, 0.2, 0.25, 0.27], estimates, strict=True):
+        sim.localisation.estimate = lambda x=x, y=y: (np.array([x, y, 0.0]), np.eye(3))
+        sim._localise(np.array([odom_x, 0.0, 0.0]), None, None)
+    assert sim.divergences == 1 and not sim.lost
 
 
 def test_a_kidnap_the_fit_hides_is_flagged_by_beams_through_walls() -> None:

@@ -13,7 +13,8 @@ import numpy as np
 from benchmarks import fleet_response
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
 from sim_backend.lidar import Lidar, LidarConfig
-from sim_backend.localisation import ParticleFilter, ScanMotion
+from sim_backend.localisation import ParticleFilter
+from sim_backend.scan_motion import ScanMotion
 from sim_backend.simulator import Simulation
 from sim_backend.world import load_world
 
@@ -117,3 +118,38 @@ def test_turning_in_place_keeps_the_estimate_on_the_robot(tmp_path: Path) -> Non
     without = _turn_errors(tmp_path / "b", deskew=False)
     assert max(with_deskew) < 0.05, with_deskew
     assert max(without) > 0.08, without  # the test shows what de-skewing mends
+
+
+def test_heading_skew_is_the_frames_heading_as_a_line() -> None:
+    times = -(np.arange(360) + 1.0) / 360 * 0.2
+    motion = ScanMotion(times, v=0.1, w=-1.2)
+    offset, per_beam = motion.heading_skew(360)
+    _, _, yaw = motion.beam_frames(np.arange(360))
+    assert np.allclose(offset + per_beam * np.arange(360), yaw)
+
+
+def _phantom_cells(tmp_path: Path, deskew: bool) -> int:
+    """Most cells the costmap marked, at any moment, that the map does not explain: every
+    obstacle of this world is on its map, so each is a phantom. The robot turns from
+    east to south on the deck and drives 1 m."""
+    tmp_path.mkdir()
+    fleet_response.write_deck(tmp_path)
+    (tmp_path / "world.yaml").write_text(
+        "version: 1\nname: deck\nmap: map.yaml\nrobot: {start: [18.0, 15.0, 0.0]}\n"
+    )
+    sim = Simulation(load_world(str(tmp_path / "world.yaml")), seed=[0, 1])
+    if not deskew:  # the costmap as it was: every beam from the stamped pose
+        update = sim.navigator.update_scan
+        sim.navigator.update_scan = lambda pose, *scan: update(pose, *scan[:4])  # type: ignore[method-assign]
+    sim.send_goal("g", "navigate", {"pose": [18.0, 14.0, -1.57]})
+    peak = 0
+    for _ in range(100):
+        sim.step(0.1)
+        peak = max(peak, int(sim.navigator.costmap.dynamic.sum()))
+    assert sim.goals["g"].status == "succeeded"
+    return peak
+
+
+def test_a_turn_leaves_no_phantom_obstacles_in_the_costmap(tmp_path: Path) -> None:
+    assert _phantom_cells(tmp_path / "a", deskew=True) == 0
+    assert _phantom_cells(tmp_path / "b", deskew=False) > 20  # what de-skewing mends

@@ -1,0 +1,44 @@
+"""How the robot moved while a rotating LiDAR took a scan: the beams' times and the
+odometry's twist, for de-skewing (the particle filter and the costmap both use it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ScanMotion:
+    """How the robot moved while a scan was taken.
+
+    ``beam_times[i]`` is when beam ``i`` was taken, in seconds from the scan's stamp
+    (``<= 0``: before it); ``v`` (m/s) and ``w`` (rad/s) are the twist odometry measured
+    meanwhile, taken as constant over the scan. Only measured quantities: the scanner's
+    timing and the robot's odometry.
+    """
+
+    beam_times: np.ndarray
+    v: float
+    w: float
+
+    def beam_frames(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, y, yaw)`` of the robot when beams ``index`` were taken, in the frame of the
+        stamped pose (the constant twist run backwards, as the scan was distorted)."""
+        tau = np.asarray(self.beam_times, float)[index]
+        heading = self.w * tau
+        if abs(self.w) > 1e-9:
+            x = self.v / self.w * np.sin(heading)
+            y = self.v / self.w * (1.0 - np.cos(heading))
+        else:
+            x, y = self.v * tau, np.zeros_like(tau)
+        return x, y, heading
+
+    def heading_skew(self, beams: int) -> tuple[float, float]:
+        """``(offset, per_beam)``: the heading change at beam ``k`` of a ``beams``-beam scan
+        is ``offset + per_beam * k``. Exact for a head that turns at a constant rate (beam
+        times linear in the index); the costmap's clearing, which works by angle, uses it."""
+        if beams < 2:
+            return float(self.w * self.beam_times[0]) if beams else 0.0, 0.0
+        first, last = float(self.beam_times[0]), float(self.beam_times[beams - 1])
+        return self.w * first, self.w * (last - first) / (beams - 1)
