@@ -232,5 +232,5 @@ def test_localisation_benchmark_smoke() -> None:
     (kidnap,) = figures["variants"][localisation.VARIANTS[0]]["kidnaps"]
     assert kidnap["flagged_after_s"] is not None, kidnap
     table = localisation.tables(figures)["kidnaps"]
-    assert "| beams through walls | 0 of 1 | 1/1 |" in table, table
+    assert "| beams through walls | 0 of 1 | 1/1 (0 by a relocalisation) |" in table, table
     assert localisation.summary(figures)[0][1].startswith("1/1 kidnaps")
