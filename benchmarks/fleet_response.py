@@ -191,7 +191,7 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
         f"Answered {figures['answered']} of {len(figures['trials'])}; response mean "
         f"{response['mean']} s, max {response['max']} s; "
         f"{figures['within_target']} within {TARGET_S:g} s; collisions between "
-        f"robots: {figures['robot_collisions']}; robots lost: {figures.get('robots_lost', '-')}."
+        f"robots: {figures['robot_collisions']}; robots lost: {figures['robots_lost']}."
     )
     return {"trials": "\n".join(rows)}
 

@@ -35,7 +35,7 @@ from eva_missions.geometry import wrap_angles
 from eva_missions.gridmap import FREE, UNKNOWN, GridMap
 from eva_missions.perception.occupancy import veiled_beams
 from eva_missions.robot import WAFFLE_PI, RobotSpec
-from sim_backend.scan_motion import ScanMotion
+from sim_backend.scan_motion import ScanMotion, to_stamp
 
 LETHAL = 254
 NO_INFORMATION = 255
@@ -324,8 +324,8 @@ class Costmap:
         """Map x, y of the returns of beams ``index`` (at ``angles`` in the robot frame)."""
         if motion is None:
             return x + ranges * np.cos(yaw + angles), y + ranges * np.sin(yaw + angles)
-        fx, fy, fyaw = motion.beam_frames(index)
-        bx, by = fx + ranges * np.cos(angles + fyaw), fy + ranges * np.sin(angles + fyaw)
+        local = ranges * np.cos(angles), ranges * np.sin(angles)
+        bx, by = to_stamp(motion.beam_frames(index), *local)
         c, s = math.cos(yaw), math.sin(yaw)
         return x + c * bx - s * by, y + s * bx + c * by
 

@@ -56,7 +56,7 @@ import numpy as np
 
 from eva_missions.geometry import wrap_angle, wrap_angles
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
-from sim_backend.scan_motion import ScanMotion
+from sim_backend.scan_motion import Frames, ScanMotion, to_stamp
 
 Pose = tuple[float, float, float]
 
@@ -155,10 +155,15 @@ def compose_pose(a: Pose, d: Pose) -> Pose:
 
 
 class MapCaster(Protocol):
-    """Distances to the first solid cell of the map along rays (``lidar.GridCaster``)."""
+    """Distances to the first solid cell of the map along rays (``lidar.GridCaster``),
+    from one origin or one per ray (a de-skewed scan's)."""
 
     def cast(
-        self, ox: float, oy: float, angles: np.ndarray | None, max_range: float
+        self,
+        ox: np.ndarray | float,
+        oy: np.ndarray | float,
+        angles: np.ndarray | None,
+        max_range: float,
     ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
@@ -420,19 +425,19 @@ class ParticleFilter:
         ranges: np.ndarray,
         angles: np.ndarray,
         range_max: float,
-        frames: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        frames: Frames | None,
     ) -> float:
         """Share of the beams that reach farther than the map allows at the estimate."""
         assert self._caster is not None  # only called with one
         (x, y, yaw), _ = self._weighted_stats()
         lx, ly, lyaw = self.params.laser_pose
+        bx: np.ndarray | float = lx
+        by: np.ndarray | float = ly
         if frames is not None:  # each beam from where the robot was when it was taken
-            fx, fy, fyaw = frames
-            fc, fs = np.cos(fyaw), np.sin(fyaw)
-            lx, ly = fx + fc * lx - fs * ly, fy + fs * lx + fc * ly
-            angles = angles + fyaw
+            bx, by = to_stamp(frames, lx, ly)
+            angles = angles + frames[2]
         c, s = math.cos(yaw), math.sin(yaw)
-        ox, oy = x + c * lx - s * ly, y + s * lx + c * ly
+        ox, oy = x + c * bx - s * by, y + s * bx + c * by
         expected, _ = self._caster.cast(ox, oy, yaw + lyaw + angles, range_max)
         beyond = ranges > expected + self.params.see_through_margin + 0.05 * expected
         return float(np.mean(beyond & np.isfinite(expected)))
@@ -464,7 +469,7 @@ class ParticleFilter:
         self,
         ranges: np.ndarray,
         angles: np.ndarray,
-        frames: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        frames: Frames | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(n, beams)`` map x and y of every beam end point of every particle; ``frames``
         (see :meth:`ScanMotion.beam_frames`) de-skews them."""
@@ -473,9 +478,7 @@ class ParticleFilter:
         lx, ly, lyaw = self.params.laser_pose
         bx, by = lx + ranges * np.cos(angles + lyaw), ly + ranges * np.sin(angles + lyaw)
         if frames is not None:  # from the robot frame of each beam to that of the stamp
-            fx, fy, fyaw = frames
-            fc, fs = np.cos(fyaw), np.sin(fyaw)
-            bx, by = fx + fc * bx - fs * by, fy + fs * bx + fc * by
+            bx, by = to_stamp(frames, bx, by)
         ex = self._particles[:, 0:1] + c * bx - s * by
         ey = self._particles[:, 1:2] + s * bx + c * by
         return ex, ey

@@ -7,6 +7,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+Frames = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def to_stamp(
+    frames: Frames, x: np.ndarray | float, y: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points ``(x, y)``, each in the robot frame of its beam (``frames``, from
+    :meth:`ScanMotion.beam_frames`), in the robot frame of the scan's stamp."""
+    fx, fy, fyaw = frames
+    c, s = np.cos(fyaw), np.sin(fyaw)
+    return fx + c * x - s * y, fy + s * x + c * y
+
 
 @dataclass(frozen=True)
 class ScanMotion:
@@ -22,7 +34,7 @@ class ScanMotion:
     v: float
     w: float
 
-    def beam_frames(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def beam_frames(self, index: np.ndarray) -> Frames:
         """``(x, y, yaw)`` of the robot when beams ``index`` were taken, in the frame of the
         stamped pose (the constant twist run backwards, as the scan was distorted)."""
         tau = np.asarray(self.beam_times, float)[index]

@@ -305,8 +305,7 @@ class Simulation:
         if self._beam_times is None or previous is None:
             return None
         dx, dy, dyaw = relative_pose(tuple(previous), tuple(odom))
-        heading = math.atan2(dy, dx) if math.hypot(dx, dy) > 1e-6 else 0.0
-        forward = math.copysign(math.hypot(dx, dy), math.cos(heading))
+        forward = math.copysign(math.hypot(dx, dy), dx)  # negative when reversing
         return ScanMotion(self._beam_times, forward / SCAN_PERIOD_S, dyaw / SCAN_PERIOD_S)
 
     @property

@@ -1,6 +1,6 @@
-"""De-skewing in the particle filter: a rotating LiDAR's beams, taken one after another
-while the robot turns, are moved into the frame of the scan's stamp before they are
-weighed (sim_backend/localisation.py, ScanMotion)."""
+"""De-skewing in the particle filter and the costmap: a rotating LiDAR's beams, taken one
+after another while the robot turns, are moved into the frame of the scan's stamp before
+they are used (sim_backend/scan_motion.py)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from test_lidar_model import QUIET, STANDARD
 
 from benchmarks import fleet_response
 from eva_missions.gridmap import FREE, OCCUPIED, GridMap
@@ -19,16 +20,7 @@ from sim_backend.simulator import Simulation
 from sim_backend.world import load_world
 
 # The datasheet LDS-01 with every error source off but the turning head.
-SWEEPING = replace(
-    LidarConfig.preset("standard"),
-    noise_std=0.0,
-    noise_frac=0.0,
-    bias_std=0.0,
-    bias_frac_std=0.0,
-    return_at_max=1.0,
-    footprint_deg=0.0,
-    range_resolution=0.0,
-)
+SWEEPING = replace(QUIET, sweep=STANDARD.sweep)
 
 
 def box_room() -> GridMap:
@@ -91,15 +83,21 @@ def test_an_instant_scanner_has_no_beam_times() -> None:
     assert Lidar(box_room(), config=LidarConfig.preset("ideal"), rng=0).beam_times() is None
 
 
+def deck_robot(folder: Path) -> Simulation:
+    """The fleet benchmark's deck of look-alike aisles, one robot at (18, 15) facing east;
+    seed [0, 1] is the unit whose skewed scans pulled the estimate off in a turn."""
+    folder.mkdir()
+    fleet_response.write_deck(folder)
+    (folder / "world.yaml").write_text(
+        "version: 1\nname: deck\nmap: map.yaml\nrobot: {start: [18.0, 15.0, 0.0]}\n"
+    )
+    return Simulation(load_world(str(folder / "world.yaml")), seed=[0, 1])
+
+
 def _turn_errors(tmp_path: Path, deskew: bool) -> list[float]:
     """Pose errors of a robot that turns from east to south in a hall of look-alike
     aisles (the fleet benchmark's deck) and drives 1 m, one per 0.5 s."""
-    tmp_path.mkdir()
-    fleet_response.write_deck(tmp_path)
-    (tmp_path / "world.yaml").write_text(
-        "version: 1\nname: deck\nmap: map.yaml\nrobot: {start: [18.0, 15.0, 0.0]}\n"
-    )
-    sim = Simulation(load_world(str(tmp_path / "world.yaml")), seed=[0, 1])
+    sim = deck_robot(tmp_path)
     if not deskew:
         sim._beam_times = None  # the filter as it was: every beam from the stamped pose
     sim.send_goal("g", "navigate", {"pose": [18.0, 14.0, -1.57]})
@@ -132,12 +130,7 @@ def _phantom_cells(tmp_path: Path, deskew: bool) -> int:
     """Most cells the costmap marked, at any moment, that the map does not explain: every
     obstacle of this world is on its map, so each is a phantom. The robot turns from
     east to south on the deck and drives 1 m."""
-    tmp_path.mkdir()
-    fleet_response.write_deck(tmp_path)
-    (tmp_path / "world.yaml").write_text(
-        "version: 1\nname: deck\nmap: map.yaml\nrobot: {start: [18.0, 15.0, 0.0]}\n"
-    )
-    sim = Simulation(load_world(str(tmp_path / "world.yaml")), seed=[0, 1])
+    sim = deck_robot(tmp_path)
     if not deskew:  # the costmap as it was: every beam from the stamped pose
         update = sim.navigator.update_scan
         sim.navigator.update_scan = lambda pose, *scan: update(pose, *scan[:4])  # type: ignore[method-assign]
