@@ -33,6 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # run as a plain script from anywhere
 
 from eva_missions import protocol  # noqa: E402
+from eva_missions.transport.session import free_loopback_endpoint  # noqa: E402
 from sim_backend import camera  # noqa: E402
 from sim_backend.simulator import Simulation  # noqa: E402
 from sim_backend.world import load_world  # noqa: E402
@@ -131,8 +132,10 @@ def run_eva(seed: int) -> dict[str, Any]:
                 tmp,
                 "--seed",
                 str(seed),
+                # The control endpoint of a plain `eva run` (a router session), on a
+                # free port so that the run cannot meet another executive's.
                 "--control",
-                "none",
+                free_loopback_endpoint(),
             ],
             cwd=ROOT,
             stdout=subprocess.DEVNULL,

@@ -16,10 +16,13 @@ from eva_missions.transport.session import (
     session_config,
 )
 
-# zenoh's open returns after 0.5 s when nothing listens, and its default next try is 1 s
-# after the first: a backend listening as the open returns is linked ~0.5 s later (0.49
-# measured), with CONNECT_RETRY in 0.01-0.02 s. The margin is for a loaded machine.
+# zenoh's default next try is 1 s after the first: a backend listening as the open
+# returns is linked ~0.5 s later (0.49 measured), with CONNECT_RETRY in 0.01-0.02 s.
+# The margin is for a loaded machine.
 LINK_WITHIN_S = 0.3
+# A router's open (an executive with its control endpoint) waited out zenoh's scouting
+# delay, 0.5 s, though scouting is off; it now returns in a few milliseconds.
+OPEN_WITHIN_S = 0.25
 
 
 def test_a_session_links_soon_after_its_peer_starts_listening() -> None:
@@ -50,3 +53,15 @@ def test_the_retry_starts_short_and_backs_off_to_a_second() -> None:
     # Every other link keeps zenoh's own schedule.
     plain = session_config(connect=[DEFAULT_ENDPOINT])
     assert json.loads(plain.get_json("connect/retry")) is None
+
+
+def test_an_executive_router_session_opens_without_the_scouting_delay() -> None:
+    backend_endpoint, control_endpoint = free_loopback_endpoint(), free_loopback_endpoint()
+    with open_session(listen=[backend_endpoint]):
+        for connect in ([backend_endpoint], [free_loopback_endpoint()]):  # up, not up yet
+            started = time.monotonic()
+            with open_session(
+                listen=[control_endpoint], connect=connect, mode="router", fast_retry=True
+            ):
+                opened = time.monotonic() - started
+            assert opened < OPEN_WITHIN_S, (connect, opened)

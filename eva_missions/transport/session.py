@@ -86,6 +86,10 @@ def session_config(
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("scouting/gossip/enabled", "false")
+    # With scouting off there is nobody to scout for, yet a router's open waits out the
+    # scouting delay (500 ms by default) before it returns: half a second of every
+    # `eva run` with its control endpoint. Links come up by connect/endpoints.
+    config.insert_json5("scouting/delay", "0")
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
     config.insert_json5("transport/link/tx/lease", str(lease_ms))
@@ -107,7 +111,7 @@ def eva_defaults(
     """What ``session_config`` sets, as zenoh's nested settings."""
     return {
         "mode": mode,
-        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
         "listen": {"endpoints": list(listen)},
         "connect": {
             "endpoints": list(connect),
