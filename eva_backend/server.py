@@ -42,7 +42,14 @@ from eva_backend.messages import (
 )
 from eva_missions import protocol
 from eva_missions.protocol import Keys, MapWire, Snapshot, WorldInfo
-from eva_missions.transport.rpc import Inbox, reply, reply_bytes, reply_error, request_of
+from eva_missions.transport.rpc import (
+    LOCKSTEP_SPIN_S,
+    Inbox,
+    reply,
+    reply_bytes,
+    reply_error,
+    request_of,
+)
 
 log = logging.getLogger("eva.backend")
 
@@ -173,7 +180,9 @@ class BackendServer:
 
     def _run_lockstep(self) -> None:
         while not self.stop_event.is_set():
-            item = self.inbox.get(0.1)
+            # The executive's next request comes a tick later: poll for it a moment
+            # before blocking (LOCKSTEP_SPIN_S, eva_missions.transport.rpc).
+            item = self.inbox.get(0.1, spin_s=LOCKSTEP_SPIN_S)
             if item is not None:
                 self._handle(*item)
             self._watch_executives()

@@ -21,7 +21,7 @@ from eva_missions import protocol
 from eva_missions.protocol import GoalState, Keys, Snapshot, WorldInfo
 from eva_missions.transport.errors import BackendLost, BackendMissing, CallTimeout
 from eva_missions.transport.liveliness import LivelinessWatch
-from eva_missions.transport.rpc import RpcClient
+from eva_missions.transport.rpc import LOCKSTEP_SPIN_S, RpcClient
 
 _T = TypeVar("_T")
 
@@ -177,7 +177,9 @@ class Backend:
         return self.snapshot
 
     def _tick_call(self, service: str, request: dict[str, Any]) -> Snapshot:
-        return _snapshot(self.rpc.call(self.keys.service(service), request, TICK_BUDGET_S))
+        # A lockstep step is the loop's turn handed over: poll for its answer a moment.
+        spin = LOCKSTEP_SPIN_S if service == "step" else 0.0
+        return _snapshot(self.rpc.call(self.keys.service(service), request, TICK_BUDGET_S, spin))
 
     def _wait_clock(self, target: float) -> None:
         last_tick = time.monotonic()

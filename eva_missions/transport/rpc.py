@@ -3,11 +3,22 @@
 A call that finds no queryable at all returns at once in zenoh: that is reported as
 ``BackendMissing``; a queryable that does not answer in time is ``CallTimeout``.
 ``ConsolidationMode.NONE`` delivers the reply as soon as it arrives.
+
+**Spinning.** A lockstep loop hands the turn back and forth: the executive waits while
+the simulator steps, the simulator while the executive ticks, a millisecond or two each
+way. Blocking for that long lets the (virtual) core go idle, and each wake-up then costs
+more than the wait: measured on the 2-core CI machine, the simulator's own step took 1.5
+ms per tick under ``eva run`` against 1.0 ms in a loop that never waits. Both sides of
+lockstep therefore poll for up to ``LOCKSTEP_SPIN_S`` (``spin_s``) before they block,
+yielding the CPU between polls (``os.sched_yield``: on a busy machine the other runnable
+work goes first, and the GIL is free for zenoh's callbacks). Free-running waits and every
+other call block at once.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import queue
 import time
 from collections.abc import Iterable, Mapping
@@ -19,6 +30,9 @@ from eva_missions import protocol
 from eva_missions.transport.errors import BackendMissing, CallTimeout, RemoteError
 
 DEFAULT_TIMEOUT_S = 2.0
+# How long a lockstep wait polls before it blocks: longer than a step or a tick of the
+# route takes (1-2 ms), short enough that a stalled peer costs little CPU.
+LOCKSTEP_SPIN_S = 0.004
 
 
 class Declared(Protocol):
@@ -33,9 +47,14 @@ class RpcClient:
         self.timeout_s = timeout_s
 
     def call_raw(
-        self, key: str, payload: bytes = b"", timeout_s: float | None = None
+        self,
+        key: str,
+        payload: bytes = b"",
+        timeout_s: float | None = None,
+        spin_s: float = 0.0,
     ) -> tuple[bytes, dict[str, Any]]:
-        """Send one query; return the first reply's payload and its JSON attachment."""
+        """Send one query; return the first reply's payload and its JSON attachment.
+        ``spin_s``: poll that long for the reply before blocking (lockstep)."""
         timeout = self.timeout_s if timeout_s is None else timeout_s
         started = time.monotonic()
         replies = self._session.get(
@@ -45,7 +64,8 @@ class RpcClient:
             target=zenoh.QueryTarget.BEST_MATCHING,
             timeout=timeout,
         )
-        for reply in replies:
+        reply = _first_reply(replies, spin_s)
+        if reply is not None:
             if reply.ok is None:
                 error = reply.err.payload.to_bytes().decode(errors="replace")
                 if error == "Timeout":  # zenoh's own answer when the timeout passes first
@@ -59,10 +79,30 @@ class RpcClient:
         raise BackendMissing(f"{key}: no backend serves this key (is the backend running?)")
 
     def call(
-        self, key: str, request: Mapping[str, Any] | None = None, timeout_s: float | None = None
+        self,
+        key: str,
+        request: Mapping[str, Any] | None = None,
+        timeout_s: float | None = None,
+        spin_s: float = 0.0,
     ) -> dict[str, Any]:
-        payload, _ = self.call_raw(key, protocol.encode(request or {}), timeout_s)
+        payload, _ = self.call_raw(key, protocol.encode(request or {}), timeout_s, spin_s)
         return protocol.decode(payload)
+
+
+def _first_reply(replies: Any, spin_s: float) -> Any:
+    """The first reply of a query's handler, or None once it closed without one; polled
+    for up to ``spin_s``, then waited for."""
+    if spin_s > 0:
+        deadline = time.monotonic() + spin_s
+        while time.monotonic() < deadline:
+            try:
+                reply = replies.try_recv()
+            except zenoh.ZError:  # closed and empty: no reply will come
+                return None
+            if reply is not None:
+                return reply
+            os.sched_yield()
+    return next(iter(replies), None)
 
 
 class Inbox:
@@ -94,7 +134,19 @@ class Inbox:
         """Items waiting: a loop that is behind has heard from peers it has not read yet."""
         return self._queue.qsize()
 
-    def get(self, timeout_s: float | None) -> tuple[str, Any] | None:
+    def get(self, timeout_s: float | None, spin_s: float = 0.0) -> tuple[str, Any] | None:
+        """The next item, waiting up to ``timeout_s`` (None or 0: not at all), of which
+        the first ``spin_s`` polling (lockstep; see the module docstring)."""
+        if spin_s > 0 and timeout_s:
+            deadline = time.monotonic() + min(spin_s, timeout_s)
+            while time.monotonic() < deadline:
+                try:
+                    return self._queue.get_nowait()
+                except queue.Empty:
+                    os.sched_yield()
+            timeout_s -= spin_s
+            if timeout_s <= 0:
+                return None
         try:
             return self._queue.get(timeout=timeout_s) if timeout_s else self._queue.get_nowait()
         except queue.Empty:
