@@ -19,6 +19,7 @@ import argparse
 import cProfile
 import json
 import math
+import os
 import platform
 import pstats
 import subprocess
@@ -33,6 +34,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # run as a plain script from anywhere
 
 from eva_missions import protocol  # noqa: E402
+from eva_missions.transport.rpc import LOCKSTEP_SPIN_S, SPIN_ENV  # noqa: E402
 from eva_missions.transport.session import free_loopback_endpoint  # noqa: E402
 from sim_backend import camera  # noqa: E402
 from sim_backend.simulator import Simulation  # noqa: E402
@@ -113,11 +115,14 @@ def run_route(seed: int, world_path: Path | None = None, photos: bool = True) ->
     }
 
 
-def run_eva(seed: int) -> dict[str, Any]:
+def run_eva(seed: int, spin: bool = True) -> dict[str, Any]:
     """``eva run missions/route.yaml`` through the real protocol; its report's figures,
     and where the process's wall time goes: start-up (process start to the journal's
     first event), the mission loop, and report and teardown (the journal's
-    ``mission_end`` to the process's exit), found by watching the journal every 2 ms."""
+    ``mission_end`` to the process's exit), found by watching the journal every 2 ms
+    (reading only what was appended: the watcher must not take the CPU the run needs).
+    ``spin=False``: lockstep's waits block at once (``EVA_LOCKSTEP_SPIN_S=0``), for the
+    comparison."""
     with tempfile.TemporaryDirectory() as tmp:
         journal = Path(tmp) / "events.jsonl"
         wall0 = time.perf_counter()
@@ -138,17 +143,23 @@ def run_eva(seed: int) -> dict[str, Any]:
                 free_loopback_endpoint(),
             ],
             cwd=ROOT,
+            env={**os.environ, SPIN_ENV: str(LOCKSTEP_SPIN_S if spin else 0.0)},
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
         )
         first = ended = None
+        seen = b""  # the journal read so far: each poll reads only what was appended
         while proc.poll() is None:
-            text = journal.read_text() if journal.exists() else ""
-            if first is None and text:
-                first = time.perf_counter()
-            if ended is None and '"mission_end"' in text:
-                ended = time.perf_counter()
+            if ended is None and journal.exists():
+                before = len(seen)
+                with journal.open("rb") as handle:
+                    handle.seek(before)
+                    seen += handle.read()
+                if first is None and seen:
+                    first = time.perf_counter()
+                if seen.find(b'"mission_end"', max(before - 16, 0)) >= 0:
+                    ended = time.perf_counter()
             time.sleep(0.002)
         exited = time.perf_counter()
         stderr = proc.stderr.read() if proc.stderr else ""
@@ -202,7 +213,10 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-METHOD = "one route per seed, in process and through eva run"
+METHOD = (
+    "one route per seed, in process and through eva run, each seed's eva run also with "
+    "lockstep's waits blocking at once, right after"
+)
 RTF_TARGET, RMSE_TARGET = 50.0, 0.05
 OVERHEAD_TARGET_S = 0.8
 LOOP_TARGET, PROCESS_TARGET = 100.0, 60.0  # issue 14: eva run's mission loop, whole process
@@ -219,8 +233,11 @@ def run(smoke: bool = False) -> dict[str, Any]:
         "world": "worlds/vg12/world.yaml",
         "in_process": {"runs": runs, **_summary(runs)},
     }
-    result["eva_run"] = [] if smoke else [run_eva(s) for s in seeds]
-    for r in result["eva_run"]:
+    result["eva_run"], result["eva_run_no_spin"] = [], []
+    for s in [] if smoke else seeds:  # interleaved, so that both see the same machine
+        result["eva_run"].append(run_eva(s))
+        result["eva_run_no_spin"].append(run_eva(s, spin=False))
+    for r in result["eva_run"] + result["eva_run_no_spin"]:
         if r.get("wall_time_s"):
             r["loop_ms_per_tick"] = _ms_per_tick(r["wall_time_s"], r["sim_time_s"])
     return result
@@ -234,6 +251,7 @@ def _ms_per_tick(wall_s: float, sim_s: float) -> float:
 def tables(figures: dict[str, Any]) -> dict[str, str]:
     runs = figures["in_process"]["runs"]
     eva = {r["seed"]: r for r in figures["eva_run"]}
+    no_spin = {r["seed"]: r for r in figures.get("eva_run_no_spin", [])}
     head = "| figure | " + " | ".join(f"seed {r['seed']}" for r in runs) + " |"
     lines = [head, "|---|" + "---|" * len(runs)]
 
@@ -256,6 +274,20 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
         lambda r: str(r.get("step_ms_per_tick", "-")),
     )
     row("per 0.1 s tick: `eva run`'s mission loop (ms)", eva_cell("loop_ms_per_tick"))
+
+    def spin_gain(r: dict[str, Any]) -> str:
+        on, off = eva.get(r["seed"], {}), no_spin.get(r["seed"], {})
+        if not on.get("real_time_factor") or not off.get("real_time_factor"):
+            return "-"
+        return (
+            f"{off['real_time_factor']} ({on['real_time_factor'] / off['real_time_factor']:.2f}x)"
+        )
+
+    row(
+        "mission loop with lockstep's waits blocking at once (`EVA_LOCKSTEP_SPIN_S=0`; "
+        "gain of the spin)",
+        spin_gain,
+    )
     row("start-up: process start to the first journal event (s)", eva_cell("startup_s"))
     row("report and teardown: `mission_end` to exit (s)", eva_cell("report_and_teardown_s"))
     row(

@@ -43,8 +43,8 @@ from eva_backend.messages import (
 from eva_missions import protocol
 from eva_missions.protocol import Keys, MapWire, Snapshot, WorldInfo
 from eva_missions.transport.rpc import (
-    LOCKSTEP_SPIN_S,
     Inbox,
+    lockstep_spin_s,
     reply,
     reply_bytes,
     reply_error,
@@ -179,10 +179,11 @@ class BackendServer:
             self.close()
 
     def _run_lockstep(self) -> None:
+        spin = lockstep_spin_s()
         while not self.stop_event.is_set():
             # The executive's next request comes a tick later: poll for it a moment
-            # before blocking (LOCKSTEP_SPIN_S, eva_missions.transport.rpc).
-            item = self.inbox.get(0.1, spin_s=LOCKSTEP_SPIN_S)
+            # before blocking (eva_missions.transport.rpc, "Spinning").
+            item = self.inbox.get(0.1, spin_s=spin)
             if item is not None:
                 self._handle(*item)
             self._watch_executives()

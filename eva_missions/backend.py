@@ -21,7 +21,7 @@ from eva_missions import protocol
 from eva_missions.protocol import GoalState, Keys, Snapshot, WorldInfo
 from eva_missions.transport.errors import BackendLost, BackendMissing, CallTimeout
 from eva_missions.transport.liveliness import LivelinessWatch
-from eva_missions.transport.rpc import LOCKSTEP_SPIN_S, RpcClient
+from eva_missions.transport.rpc import RpcClient, lockstep_spin_s
 
 _T = TypeVar("_T")
 
@@ -68,6 +68,7 @@ class Backend:
         self.session = session
         self.keys = Keys(robot)
         self.rpc = RpcClient(session, call_timeout_s)
+        self._spin_s: float | None = None  # lockstep's poll (read at the first step)
         self.reconnect_s = max(0.0, float(reconnect_s))
         self.on_link = on_link
         self.liveliness = LivelinessWatch(session, self.keys.alive)
@@ -178,7 +179,11 @@ class Backend:
 
     def _tick_call(self, service: str, request: dict[str, Any]) -> Snapshot:
         # A lockstep step is the loop's turn handed over: poll for its answer a moment.
-        spin = LOCKSTEP_SPIN_S if service == "step" else 0.0
+        spin = 0.0
+        if service == "step":
+            if self._spin_s is None:  # the commands that step checked the setting already
+                self._spin_s = lockstep_spin_s()
+            spin = self._spin_s
         return _snapshot(self.rpc.call(self.keys.service(service), request, TICK_BUDGET_S, spin))
 
     def _wait_clock(self, target: float) -> None:

@@ -276,6 +276,16 @@ ZENOH_COMMANDS = (
 )  # fmt: skip
 
 
+def _check_spin_setting() -> None:
+    """``$EVA_LOCKSTEP_SPIN_S`` (eva_missions.transport.rpc): a bad value is bad input."""
+    from eva_missions.transport.rpc import lockstep_spin_s
+
+    try:
+        lockstep_spin_s()
+    except ValueError as exc:
+        raise UsageError(f"eva: {exc}") from None
+
+
 def _use_zenoh_config(args: argparse.Namespace) -> None:
     """Apply ``--zenoh-config`` (or ``$EVA_ZENOH_CONFIG``) to the sessions of this process."""
     from eva_missions.transport.config_file import ZenohConfigError, resolve_path
@@ -368,6 +378,7 @@ def entry_point() -> int:
 
 def _dispatch(args: argparse.Namespace) -> int:
     _use_zenoh_config(args)
+    _check_spin_setting()
     if args.command == "router":
         from eva_missions.router import router_command
 

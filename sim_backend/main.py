@@ -249,9 +249,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="eva sim", description="Run the 2D simulator backend.")
     add_sim_arguments(parser)
     args = parser.parse_args(argv)
+    from eva_missions.transport.rpc import lockstep_spin_s
+
     try:
         use_zenoh_config(args.zenoh_config)  # only the option: an embedded simulator is private
-    except ZenohConfigError as exc:
+        lockstep_spin_s()
+    except (ZenohConfigError, ValueError) as exc:
         print(f"eva sim: {exc}", file=sys.stderr)
         return 2
     return run(args)

@@ -4,6 +4,9 @@ a spinning wait leaves the GIL to zenoh's callbacks."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -13,7 +16,14 @@ import pytest
 
 from eva_missions import protocol
 from eva_missions.transport.errors import BackendMissing, CallTimeout
-from eva_missions.transport.rpc import LOCKSTEP_SPIN_S, Inbox, RpcClient, reply
+from eva_missions.transport.rpc import (
+    LOCKSTEP_SPIN_S,
+    SPIN_ENV,
+    Inbox,
+    RpcClient,
+    lockstep_spin_s,
+    reply,
+)
 from eva_missions.transport.session import free_loopback_endpoint, open_session
 
 SPIN_S = 0.05  # long enough that every answer below comes while the wait still polls
@@ -28,6 +38,35 @@ def session() -> Iterator[Any]:
 def test_the_spin_is_a_few_milliseconds() -> None:
     # Longer than a step or a tick (1-2 ms), short enough to cost little when stalled.
     assert 0.001 <= LOCKSTEP_SPIN_S <= 0.01
+
+
+def test_the_environment_sets_or_turns_off_the_spin(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(SPIN_ENV, raising=False)
+    assert lockstep_spin_s() == LOCKSTEP_SPIN_S
+    monkeypatch.setenv(SPIN_ENV, "0")
+    assert lockstep_spin_s() == 0.0
+    monkeypatch.setenv(SPIN_ENV, "0.002")
+    assert lockstep_spin_s() == 0.002
+    for bad in ("fast", "-1", "nan", "5"):
+        monkeypatch.setenv(SPIN_ENV, bad)
+        with pytest.raises(ValueError, match=SPIN_ENV):
+            lockstep_spin_s()
+
+
+@pytest.mark.parametrize("command", [["eva_missions.cli", "run"], ["sim_backend"]])
+def test_a_bad_spin_setting_is_bad_input(command: list[str], tmp_path: Any) -> None:
+    args = ["missions/route.yaml", "--report", str(tmp_path / "r")] if "run" in command else []
+    done = subprocess.run(
+        [sys.executable, "-m", *command, *args],
+        env={**os.environ, SPIN_ENV: "fast"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and SPIN_ENV in lines[0] and "Traceback" not in done.stderr
+    assert not (tmp_path / "r").exists()  # nothing ran
 
 
 def test_a_spinning_call_gets_the_answer_served_from_zenoh_callbacks(session: Any) -> None:

@@ -9,15 +9,18 @@ the simulator steps, the simulator while the executive ticks, a millisecond or t
 way. Blocking for that long lets the (virtual) core go idle, and each wake-up then costs
 more than the wait: measured on the 2-core CI machine, the simulator's own step took 1.5
 ms per tick under ``eva run`` against 1.0 ms in a loop that never waits. Both sides of
-lockstep therefore poll for up to ``LOCKSTEP_SPIN_S`` (``spin_s``) before they block,
+lockstep therefore poll for up to ``lockstep_spin_s()`` (``spin_s``) before they block,
 yielding the CPU between polls (``os.sched_yield``: on a busy machine the other runnable
 work goes first, and the GIL is free for zenoh's callbacks). Free-running waits and every
-other call block at once.
+other call block at once. ``EVA_LOCKSTEP_SPIN_S=0`` in the environment turns it off (a
+machine where the CPU a wait burns matters more than the run's speed; the benchmark's
+comparison).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
 import time
@@ -33,6 +36,24 @@ DEFAULT_TIMEOUT_S = 2.0
 # How long a lockstep wait polls before it blocks: longer than a step or a tick of the
 # route takes (1-2 ms), short enough that a stalled peer costs little CPU.
 LOCKSTEP_SPIN_S = 0.004
+SPIN_ENV = "EVA_LOCKSTEP_SPIN_S"
+MAX_SPIN_S = 0.1
+
+
+def lockstep_spin_s() -> float:
+    """How long a lockstep wait polls: ``$EVA_LOCKSTEP_SPIN_S`` seconds where it is set
+    (0 to MAX_SPIN_S; 0 blocks at once), else LOCKSTEP_SPIN_S. ValueError (one line)
+    for another value: the commands check it before they start."""
+    text = os.environ.get(SPIN_ENV)
+    if text is None or not text.strip():
+        return LOCKSTEP_SPIN_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 <= value <= MAX_SPIN_S:
+        raise ValueError(f"{SPIN_ENV}={text!r}: seconds from 0 to {MAX_SPIN_S:g}")
+    return value
 
 
 class Declared(Protocol):
