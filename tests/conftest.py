@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -123,6 +124,20 @@ class SimProcess:
             stderr=subprocess.PIPE,
             text=True,
         )
+
+    def wait_listening(self, timeout: float = 60.0) -> None:
+        """Until the simulator accepts connections on its endpoint, as robots are up
+        before an operator starts a watch over them: a loaded machine can take seconds to
+        start several, longer than zenoh's retries to link them give a watch."""
+        host, port = self.endpoint.split("/", 1)[1].rsplit(":", 1)
+
+        def listening() -> bool:
+            if self.process.poll() is not None:
+                raise AssertionError(f"simulator exited: {self.process.stderr.read()[-500:]}")
+            with socket.socket() as probe:
+                return probe.connect_ex((host, int(port))) == 0
+
+        assert wait_until(listening, timeout), f"simulator not listening on {self.endpoint}"
 
     def stop(self) -> None:
         if self.process.poll() is None:

@@ -34,6 +34,8 @@ def _fleet(tmp_path: Path, starts: dict[str, str]) -> dict[str, SimProcess]:
             body += DETECTOR
         world = write_world(tmp_path / f"world-{robot}", body)
         sims[robot] = SimProcess(world, SPEED, ("--robot", robot))
+    for sim in sims.values():
+        sim.wait_listening()
     return sims
 
 
