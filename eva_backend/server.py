@@ -179,11 +179,13 @@ class BackendServer:
             self.close()
 
     def _run_lockstep(self) -> None:
-        spin = lockstep_spin_s()
+        spin, answered = lockstep_spin_s(), False
         while not self.stop_event.is_set():
-            # The executive's next request comes a tick later: poll for it a moment
-            # before blocking (eva_missions.transport.rpc, "Spinning").
-            item = self.inbox.get(0.1, spin_s=spin)
+            # Right after an answer the executive's next request comes within a tick:
+            # poll for it a moment before blocking (eva_missions.transport.rpc,
+            # "Spinning"). An idle server blocks at once.
+            item = self.inbox.get(0.1, spin_s=spin if answered else 0.0)
+            answered = item is not None
             if item is not None:
                 self._handle(*item)
             self._watch_executives()
