@@ -1,6 +1,7 @@
 """Lockstep waits poll for a moment before they block (eva_missions.transport.rpc,
-"Spinning"): the answer still comes, a missing or silent peer still fails as before, and
-a spinning wait leaves the GIL to zenoh's callbacks."""
+"Spinning"): answers that zenoh's callbacks queue while both sides poll still come, in
+order; a missing or silent peer still fails as before; a wait still ends at its timeout.
+That the poll makes lockstep faster is measured, not tested (benchmarks/simulator.py)."""
 
 from __future__ import annotations
 
