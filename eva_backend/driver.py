@@ -109,6 +109,13 @@ class Driver(ABC):
         with each lockstep request, and every ``dt`` of wall time / speed when free);
         a real robot's time passes by itself and it does nothing."""
 
+    def settle(self) -> None:  # noqa: B027 - optional hook
+        """Finish work that :meth:`advance` may leave for later because no state the
+        server reads depends on it (the simulator's costmap update from its last scan).
+        A lockstep server calls this right after answering ``srv/step``, so that the
+        work runs while the executive ticks; a driver must still give the same results
+        when it is never called. Default: nothing."""
+
     # -- state ------------------------------------------------------------------------
     @abstractmethod
     def pose(self) -> Pose:

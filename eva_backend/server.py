@@ -289,6 +289,8 @@ class BackendServer:
             return
         self._advance(dt)
         reply(query, self.snapshot())
+        # The executive ticks now; work the answer did not need runs meanwhile.
+        self.driver.settle()
 
     def _action(self, action: str, part: str, query: zenoh.Query) -> None:
         request = request_of(query)
@@ -514,7 +516,8 @@ class BackendServer:
         scans = self.driver.take_scans()
         if not scans:
             return
-        own_costmap = self.driver.costmap() is None and self._own_costmap is not None
+        # (_own_costmap first: asking the driver for its costmap would settle it early)
+        own_costmap = self._own_costmap is not None and self.driver.costmap() is None
         for scan in scans:
             if self._perception is not None:
                 self._perception.on_scan(scan)

@@ -46,7 +46,7 @@ class _SimGoal(MotionGoal):
         navigator's path as ``plan`` (the same array until it replans)."""
         goal = self._sim.goals[self._id]
         feedback = goal.feedback.copy()
-        path = self._sim.navigator.path
+        path = self._sim.planned_path
         if self._action == "navigate" and self._sim.motion_goal == self._id and path is not None:
             feedback["plan"] = path  # type: ignore[typeddict-item]  # an array; the SDK lists it
         return Progress(goal.status, feedback, goal.result.copy())
@@ -87,6 +87,9 @@ class SimDriver(Driver):
     def advance(self, dt: float) -> None:
         self.sim.step(dt)
         self._drain_outbox()
+
+    def settle(self) -> None:
+        self.sim.settle()
 
     def pose(self) -> Pose:
         x, y, yaw = self.sim.estimated_pose

@@ -106,7 +106,9 @@ class Simulation:
         self._odom_at_estimate: np.ndarray | None = None  # odometry at the last estimate
         self.divergences = 0  # episodes of localisation.diverged so far
         self._lost = False
-        self.navigator = Navigator(world.grid, self.spec)
+        self._navigator = Navigator(world.grid, self.spec)
+        # The last scan's costmap update, until the navigator is next used (see settle).
+        self._unsettled_scan: tuple[Any, ...] | None = None
         self.gas = gas if gas is not None else GasField(world.gas_leaks, self.rng)
         self.gas_sensor = "robot"
         self.site_detectors = True
@@ -166,6 +168,31 @@ class Simulation:
     def kidnap(self, pose: tuple[float, float, float]) -> None:
         """Move the true robot without telling localisation (tests of recovery)."""
         self.body.teleport(pose)
+
+    @property
+    def navigator(self) -> Navigator:
+        """The navigator, its costmap holding every scan taken so far."""
+        if self._unsettled_scan is not None:
+            self.settle()
+        return self._navigator
+
+    @property
+    def planned_path(self) -> np.ndarray | None:
+        """The navigator's current path (None when it has none). Read without
+        :meth:`settle`: a scan changes the costmap, and the path only when the
+        navigator next steps."""
+        return self._navigator.path
+
+    def settle(self) -> None:
+        """Put the last scan into the navigator's costmap now.
+
+        A scan's costmap update waits until the navigator is next used or this is
+        called: nothing else reads the costmap, so the results are the same either way.
+        It lets a lockstep server answer ``srv/step`` first and update the costmap
+        while the executive ticks (``eva_backend.server``)."""
+        scan, self._unsettled_scan = self._unsettled_scan, None
+        if scan is not None:
+            self._navigator.update_scan(*scan)
 
     # -- time ---------------------------------------------------------------------------
     def step(self, duration: float) -> None:
@@ -317,7 +344,8 @@ class Simulation:
     def _on_scan(self, scan: dict[str, Any], motion: ScanMotion | None) -> None:
         pose = self.estimated_pose
         args = (scan["ranges"], scan["angle_min"], scan["angle_increment"], scan["range_max"])
-        self.navigator.update_scan(pose, *args, motion)
+        self.settle()  # an idle robot's navigator is not used between scans
+        self._unsettled_scan = (pose, *args, motion)
         std = self.pose_std
         for listener in self.scan_listeners:
             listener(pose, scan, std, abs(self.body.state.w))
