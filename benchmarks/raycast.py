@@ -4,9 +4,10 @@ per-beam Python loop (Amanatides-Woo grid traversal plus analytic obstacle tests
 Both cast the same 360-beam scans (range 3.5 m) from the same poses among the same
 world obstacles (the brief's boxes and cylinder, a chair leg, a low object the LiDAR
 cannot see), and the script checks that they agree. Times are the best of several
-repeats of process CPU time, to be fair on a loaded machine.
+repeats of process CPU time, to be fair on a loaded machine, the vectorised casts taken
+in turn so that their figures come from the same moments.
 
-    python benchmarks/raycast.py [--poses 200] [--repeats 5] [--json]
+    python benchmarks/raycast.py [--poses 200] [--repeats 15] [--json]
 """
 
 from __future__ import annotations
@@ -128,11 +129,19 @@ def _loop_obstacle(ob, x, y, angle) -> float:
 def best_time(fn, repeats: int) -> float:
     """Best CPU time of this process over ``repeats`` runs of ``fn`` (seconds). CPU time
     rather than wall time, so that other load on a shared machine counts less."""
-    best = math.inf
+    return best_times([fn], repeats)[0]
+
+
+def best_times(fns, repeats: int) -> list[float]:
+    """:func:`best_time` of each of ``fns``, their runs taken in turn (one of each per
+    repeat): the machine's speed drifts over seconds here, and figures compared with
+    each other should come from the same moments."""
+    best = [math.inf] * len(fns)
     for _ in range(repeats):
-        start = time.process_time()
-        fn()
-        best = min(best, time.process_time() - start)
+        for i, fn in enumerate(fns):
+            start = time.process_time()
+            fn()
+            best[i] = min(best[i], time.process_time() - start)
     return best
 
 
@@ -146,15 +155,16 @@ def measure(n_poses: int, repeats: int, loop_poses: int) -> dict:
         for pose in poses:
             lidar.true_ranges(pose)
 
-    t_scan = best_time(scans, repeats)
-    t_batch = best_time(lambda: lidar.cast(poses[:, 0], poses[:, 1], poses[:, 2]), repeats)
     walls = type(lidar)(static, [], lidar.config)  # the grid caster alone
 
     def wall_scans() -> None:
         for pose in poses:
             walls.true_ranges(pose)
 
-    t_walls = best_time(wall_scans, repeats)
+    def batch() -> None:
+        lidar.cast(poses[:, 0], poses[:, 1], poses[:, 2])
+
+    t_scan, t_batch, t_walls = best_times([scans, batch, wall_scans], repeats)
     few = poses[:loop_poses]
     loop_ranges: list[list[float]] = []
     t_loop = best_time(
@@ -186,13 +196,14 @@ def measure(n_poses: int, repeats: int, loop_poses: int) -> dict:
     }
 
 
-METHOD = "best of 5 repeats of process CPU time"
+METHOD = "best of 15 repeats of process CPU time, the three vectorised casts taken in turn"
 TARGET_RAYS_PER_S = 1e6
+REPEATS = 15  # the speed here drifts over seconds: many short repeats find its best
 
 
 def run(smoke: bool = False) -> dict:
     """The default measurement (smoke: 10 poses, one repeat)."""
-    return measure(10, 1, 2) if smoke else measure(200, 5, 10)
+    return measure(10, 1, 2) if smoke else measure(200, REPEATS, 10)
 
 
 def tables(figures: dict) -> dict[str, str]:
@@ -231,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=int, default=200, help="scans for the vectorised caster")
     parser.add_argument("--loop-poses", type=int, default=10, help="scans for the Python loop")
-    parser.add_argument("--repeats", type=int, default=5, help="best of this many repeats")
+    parser.add_argument("--repeats", type=int, default=REPEATS, help="best of this many repeats")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(argv)
     result = measure(args.poses, args.repeats, min(args.loop_poses, args.poses))
