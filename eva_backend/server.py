@@ -571,7 +571,8 @@ class BackendServer:
         publisher.put(protocol.encode(build()))
 
     def _publish_clock(self) -> None:
-        self._publishers["clock"].put(protocol.encode({"t": self.driver.now()}))
+        # A lockstep executive steps instead of listening: often nobody does.
+        self._put("clock", lambda: {"t": self.driver.now()})
 
 
 def _warm_up() -> None:
