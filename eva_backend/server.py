@@ -290,7 +290,13 @@ class BackendServer:
         self._advance(dt)
         reply(query, self.snapshot())
         # The executive ticks now; work the answer did not need runs meanwhile.
-        self.driver.settle()
+        self._settle()
+
+    def _settle(self) -> None:
+        try:
+            self.driver.settle()
+        except Exception:  # noqa: BLE001 - the step is answered: a driver bug is logged
+            log.exception("driver settle after srv/step failed")
 
     def _action(self, action: str, part: str, query: zenoh.Query) -> None:
         request = request_of(query)

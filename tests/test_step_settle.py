@@ -5,6 +5,7 @@ next used or ``settle()`` is called, with the same results either way; the serve
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Iterator
@@ -68,13 +69,17 @@ def _cells_near(sim: Simulation, xy: tuple[float, float]) -> tuple[slice, slice]
 
 
 class _SlowSettling(SimDriver):
-    """The simulator's driver, whose settle takes SETTLE_S and notes when it ended."""
+    """The simulator's driver, whose settle takes SETTLE_S and notes when it ended
+    (or fails, with ``broken``)."""
 
     def __init__(self) -> None:
         super().__init__(Simulation(load_world(VG12), seed=0))
         self.settled_at: list[float] = []
+        self.broken = False
 
     def settle(self) -> None:
+        if self.broken:
+            raise RuntimeError("a bug in settle")
         time.sleep(SETTLE_S)
         super().settle()
         self.settled_at.append(time.monotonic())
@@ -123,3 +128,15 @@ def test_the_server_answers_a_step_before_it_settles(served: Any) -> None:
     assert len(driver.settled_at) == 1 and time.monotonic() >= driver.settled_at[0]
     assert driver.settled_at[0] - started >= SETTLE_S
     assert state["t"] == pytest.approx(0.2)
+
+
+def test_a_failing_settle_is_logged_and_the_server_goes_on(
+    served: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    driver, client = served
+    driver.broken = True
+    with caplog.at_level(logging.ERROR, logger="eva.backend"):
+        answer = client.call(KEYS.service("step"), {"dt": 0.1})
+        state = client.call(KEYS.service("state"), {})
+    assert answer["t"] == pytest.approx(0.1) and state["t"] == pytest.approx(0.1)
+    assert "settle after srv/step failed" in caplog.text
