@@ -168,6 +168,12 @@ class BackendServer:
         clock: the driver's ``advance`` is called, then goals, dead-men, publications)."""
         self._advance(dt)
 
+    def stop(self) -> None:
+        """Make :meth:`run` return now, from any thread or a signal handler (setting
+        ``stop_event`` alone ends it within the loop's next wait, up to 0.1 s)."""
+        self.stop_event.set()
+        self.inbox.wake()
+
     def run(self) -> None:
         self.start()
         try:

@@ -202,7 +202,7 @@ class FleetDriver(SimDriver):
         """The fleet writes the truth of all robots (``Fleet.write_truth``)."""
 
 
-class _WakingQueue(queue.Queue[tuple[str, Any]]):
+class _WakingQueue(queue.SimpleQueue[tuple[str, Any]]):
     def __init__(self, wake: threading.Event) -> None:
         super().__init__()
         self._wake = wake

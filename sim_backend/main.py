@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     with session:
         server = BackendServer(driver, session, robot, args.speed)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: server.stop_event.set())
+            signal.signal(sig, lambda *_: server.stop())
         if args.exit_with_parent:
             _watch_parent(server.stop_event)
         server.run()

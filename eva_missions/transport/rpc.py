@@ -126,16 +126,21 @@ def _first_reply(replies: Any, spin_s: float) -> Any:
     return next(iter(replies), None)
 
 
+_WAKE: tuple[str, Any] = ("", None)  # queued by Inbox.wake: not an item
+
+
 class Inbox:
     """Queryables and subscribers whose callbacks only enqueue; one thread drains them.
 
     Each item is ``(name, query_or_sample)``. The owner replies to queries itself and
     calls ``query.drop()`` when done (replying later than the callback is allowed).
+    :meth:`wake` ends a waiting :meth:`get` at once; it may be called from a signal
+    handler (the queue is a ``queue.SimpleQueue``, whose ``put`` is reentrant).
     """
 
     def __init__(self, session: zenoh.Session) -> None:
         self._session = session
-        self._queue: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._queue: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._entities: list[Declared] = []
 
     def serve(self, name: str, key: str) -> None:
@@ -157,7 +162,12 @@ class Inbox:
 
     def get(self, timeout_s: float | None, spin_s: float = 0.0) -> tuple[str, Any] | None:
         """The next item, waiting up to ``timeout_s`` (None or 0: not at all), of which
-        the first ``spin_s`` polling (lockstep; see the module docstring)."""
+        the first ``spin_s`` polling (lockstep; see the module docstring). None also when
+        :meth:`wake` was called."""
+        item = self._next(timeout_s, spin_s)
+        return None if item is _WAKE else item
+
+    def _next(self, timeout_s: float | None, spin_s: float) -> tuple[str, Any] | None:
         if spin_s > 0 and timeout_s:
             deadline = time.monotonic() + min(spin_s, timeout_s)
             while time.monotonic() < deadline:
@@ -172,6 +182,10 @@ class Inbox:
             return self._queue.get(timeout=timeout_s) if timeout_s else self._queue.get_nowait()
         except queue.Empty:
             return None
+
+    def wake(self) -> None:
+        """End the wait of a :meth:`get` now (or the next one's, if none waits)."""
+        self._queue.put(_WAKE)
 
     def drain(self) -> Iterable[tuple[str, Any]]:
         while True:
