@@ -24,7 +24,7 @@ from sim_backend.geometry import Obstacle
 from sim_backend.simulator import Simulation
 from sim_backend.world import load_world
 
-SETTLE_S = 0.4  # how long the slow driver below takes to settle
+SETTLE_S = 1.0  # how long the slow driver below takes to settle: far longer than a step
 KEYS = Keys("eva")
 
 # Boxes all around the start, each seen by the LiDAR only while the robot faces it.
@@ -87,6 +87,10 @@ class _SlowSettling(SimDriver):
 
 @pytest.fixture
 def served() -> Iterator[tuple[_SlowSettling, RpcClient]]:
+    # What the server's warm-up thread imports (scipy: a quarter of a second, holding the
+    # GIL), imported now: the server's first answers are then not slowed by it here.
+    import scipy.sparse.csgraph  # noqa: F401
+
     endpoint = free_loopback_endpoint()
     driver = _SlowSettling()
     with open_session(listen=[endpoint]) as server_session:
