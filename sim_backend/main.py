@@ -137,10 +137,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     with session:
         server = BackendServer(driver, session, robot, args.speed)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: server.stop())
-        if args.exit_with_parent:
-            _watch_parent(server.stop_event)
+        _on_signals(server.stop, args)
         server.run()
     return 0
 
@@ -196,18 +193,15 @@ def _run_fleet(
         else:
             print(f"eva sim: cannot listen on {listen[0]}: {exc}", file=sys.stderr)
         return 2
-    stop: threading.Event
     try:
         with session:
             if args.speed is None:  # one robot (check_fleet_speed): its srv/step steps all
                 drivers[0].steps_fleet = True
                 server = BackendServer(drivers[0], session, names[0], None)
-                stop = server.stop_event
-                _on_signals(stop.set, args)
+                _on_signals(server.stop, args)
                 server.run()
             else:
                 loop = FleetLoop(fleet, drivers, session, args.speed)
-                stop = loop.stop_event
                 _on_signals(loop.stop, args)
                 loop.run()
     finally:

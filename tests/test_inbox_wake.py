@@ -12,12 +12,10 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import VG12, SimProcess
+from conftest import VG12
 
 from eva_backend.server import BackendServer
-from eva_missions.protocol import Keys
-from eva_missions.transport.errors import TransportError
-from eva_missions.transport.rpc import Inbox, RpcClient
+from eva_missions.transport.rpc import Inbox
 from eva_missions.transport.session import free_loopback_endpoint, open_session
 from sim_backend.driver import SimDriver
 from sim_backend.simulator import Simulation
@@ -83,31 +81,16 @@ def test_stopping_a_server_wakes_its_loop_s_wait(session: Any) -> None:
     assert time.monotonic() - started < LONG_S / 5
 
 
-def test_a_simulator_stops_soon_after_sigterm(tmp_path: Any) -> None:
+def test_a_serving_simulator_exits_cleanly_on_sigterm(
+    tmp_path: Any, sim_process: Any, backend_of: Any
+) -> None:
+    # Its handler calls BackendServer.stop; that the exit is then quick is measured
+    # (benchmarks/simulator.py, report and teardown), not timed here.
     truth = tmp_path / "truth.json"
-    sim = SimProcess(VG12, extra=("--truth", str(truth)))
-    try:
-        sim.wait_listening()
-        _wait_answering(sim.endpoint)  # its signal handlers are set once it serves
-        started = time.monotonic()
-        sim.process.send_signal(signal.SIGTERM)
-        code = sim.process.wait(30.0)
-        took = time.monotonic() - started
-    finally:
-        sim.stop()
-    assert code == 0 and truth.exists()
-    assert took < 5.0, took  # a bound for a loaded machine; the benchmark measures it
-
-
-def _wait_answering(endpoint: str) -> None:
-    with open_session(connect=[endpoint], fast_retry=True) as client_session:
-        client = RpcClient(client_session, timeout_s=1.0)
-        deadline = time.monotonic() + 30.0
-        while True:
-            try:
-                client.call(Keys("eva").service("state"), {})
-                return
-            except TransportError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.05)
+    sim = sim_process(extra=("--truth", str(truth)))
+    backend_of(sim)  # it serves, so its signal handlers are set
+    started = time.monotonic()
+    sim.process.send_signal(signal.SIGTERM)
+    assert sim.process.wait(30.0) == 0
+    assert time.monotonic() - started < 5.0  # no hang, on a loaded machine too
+    assert truth.exists()

@@ -16,6 +16,7 @@ import pytest
 from conftest import VG12
 
 from eva_backend.server import BackendServer
+from eva_missions.backend import Backend
 from eva_missions.protocol import Keys
 from eva_missions.transport.rpc import RpcClient
 from eva_missions.transport.session import free_loopback_endpoint, open_session
@@ -99,25 +100,16 @@ def served() -> Iterator[tuple[_SlowSettling, RpcClient]]:
         thread.start()
         try:
             with open_session(connect=[endpoint], fast_retry=True) as client_session:
-                client = RpcClient(client_session, timeout_s=5.0)
-                _wait_served(client)
-                yield driver, client
+                backend = Backend(client_session, call_timeout_s=5.0)
+                backend.connect(10.0)  # until it serves
+                try:
+                    yield driver, backend.rpc
+                finally:
+                    backend.close()
         finally:
             server.stop_event.set()
             thread.join(5.0)
     assert not thread.is_alive()
-
-
-def _wait_served(client: RpcClient) -> None:
-    deadline = time.monotonic() + 10.0
-    while True:
-        try:
-            client.call(KEYS.service("state"), {}, timeout_s=1.0)
-            return
-        except Exception:  # noqa: BLE001 - not linked yet
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.05)
 
 
 def test_the_server_answers_a_step_before_it_settles(served: Any) -> None:
