@@ -24,8 +24,8 @@ import math
 import os
 import queue
 import time
-from collections.abc import Iterable, Mapping
-from typing import Any, Protocol
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, Protocol, TypeVar
 
 import zenoh
 
@@ -110,20 +110,37 @@ class RpcClient:
         return protocol.decode(payload)
 
 
+_T = TypeVar("_T")
+_CLOSED = object()  # what a poll returns when nothing more will come
+
+
+def spin_poll(poll: Callable[[], _T | None], spin_s: float) -> _T | None:
+    """``poll()`` again and again for up to ``spin_s`` until it returns something (the
+    lockstep spin of the module docstring); None when the time ran out. The CPU is
+    yielded between polls."""
+    deadline = time.monotonic() + spin_s
+    while time.monotonic() < deadline:
+        item = poll()
+        if item is not None:
+            return item
+        os.sched_yield()
+    return None
+
+
 def _first_reply(replies: Any, spin_s: float) -> Any:
     """The first reply of a query's handler, or None once it closed without one; polled
     for up to ``spin_s``, then waited for."""
-    if spin_s > 0:
-        deadline = time.monotonic() + spin_s
-        while time.monotonic() < deadline:
-            try:
-                reply = replies.try_recv()
-            except zenoh.ZError:  # closed and empty: no reply will come
-                return None
-            if reply is not None:
-                return reply
-            os.sched_yield()
-    return next(iter(replies), None)
+
+    def poll() -> Any:
+        try:
+            return replies.try_recv()
+        except zenoh.ZError:  # closed and empty: no reply will come
+            return _CLOSED
+
+    reply = spin_poll(poll, spin_s) if spin_s > 0 else None
+    if reply is _CLOSED:
+        return None
+    return reply if reply is not None else next(iter(replies), None)
 
 
 _WAKE: tuple[str, Any] = ("", None)  # queued by Inbox.wake: not an item
@@ -169,17 +186,20 @@ class Inbox:
 
     def _next(self, timeout_s: float | None, spin_s: float) -> tuple[str, Any] | None:
         if spin_s > 0 and timeout_s:
-            deadline = time.monotonic() + min(spin_s, timeout_s)
-            while time.monotonic() < deadline:
-                try:
-                    return self._queue.get_nowait()
-                except queue.Empty:
-                    os.sched_yield()
+            item = spin_poll(self._poll, min(spin_s, timeout_s))
+            if item is not None:
+                return item
             timeout_s -= spin_s
             if timeout_s <= 0:
                 return None
         try:
             return self._queue.get(timeout=timeout_s) if timeout_s else self._queue.get_nowait()
+        except queue.Empty:
+            return None
+
+    def _poll(self) -> tuple[str, Any] | None:
+        try:
+            return self._queue.get_nowait()
         except queue.Empty:
             return None
 
