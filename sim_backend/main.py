@@ -22,6 +22,8 @@ from eva_missions.transport.session import (
 )
 
 if TYPE_CHECKING:
+    import zenoh
+
     from sim_backend.world import World
 
 PARENT_POLL_S = 0.5
@@ -127,19 +129,27 @@ def run(args: argparse.Namespace) -> int:
         Simulation(world, seed=args.seed), args.truth, args.test_services, args.sdk_motion
     )
     driver.deadman_policy = args.on_executive_lost
-    try:
-        session = open_session(listen=listen, connect=connect)
-    except Exception as exc:  # zenoh raises ZError for a port in use and the like
-        if not listen:
-            print(f"eva sim: {link_failure(exc, connect)}", file=sys.stderr)
-        else:
-            print(f"eva sim: cannot listen on {listen[0]}: {exc}", file=sys.stderr)
+    session = _open_session(listen, connect)
+    if session is None:
         return 2
     with session:
         server = BackendServer(driver, session, robot, args.speed)
         _on_signals(server.stop, args)
         server.run()
     return 0
+
+
+def _open_session(listen: list[str], connect: list[str]) -> zenoh.Session | None:
+    """The simulator's session; None, with the reason on stderr, when it cannot open
+    (a port in use, nobody to connect to)."""
+    try:
+        return open_session(listen=listen, connect=connect)
+    except Exception as exc:  # zenoh raises ZError for a port in use and the like
+        if not listen:
+            print(f"eva sim: {link_failure(exc, connect)}", file=sys.stderr)
+        else:
+            print(f"eva sim: cannot listen on {listen[0]}: {exc}", file=sys.stderr)
+        return None
 
 
 def _fleet_names(args: argparse.Namespace, world: World) -> list[str] | None:
@@ -185,13 +195,8 @@ def _run_fleet(
     drivers = [FleetDriver(fleet, n, args.test_services, args.sdk_motion) for n in names]
     for driver in drivers:
         driver.deadman_policy = args.on_executive_lost
-    try:
-        session = open_session(listen=listen, connect=connect)
-    except Exception as exc:  # zenoh raises ZError for a port in use and the like
-        if not listen:
-            print(f"eva sim: {link_failure(exc, connect)}", file=sys.stderr)
-        else:
-            print(f"eva sim: cannot listen on {listen[0]}: {exc}", file=sys.stderr)
+    session = _open_session(listen, connect)
+    if session is None:
         return 2
     try:
         with session:
