@@ -97,6 +97,24 @@ class Alarm:
     trigger: int  # index of the mission/trigger pair that fired
     record: dict[str, Any] = field(default_factory=dict)
 
+    def open_record(self, mission: str, **assignment: Any) -> dict[str, Any]:
+        """Start this alarm's record (``record``, also returned): what raised it, then
+        ``assignment`` (a fleet's robot and choice), then the outcome fields, filled in
+        as the response runs, and the mission that answers it."""
+        self.record = {
+            "detector": self.detector,
+            "position": self.position,
+            "raised_at": self.raised_at,
+            "level": round(self.level, 3),
+            **assignment,
+            "outcome": None,
+            "measured_level": None,
+            "response_time_s": None,
+            "report": None,
+            "mission": mission,
+        }
+        return self.record
+
     def params(self) -> dict[str, Any]:
         """What the triggered mission sees as its ``alarm`` parameter."""
         return {

@@ -262,21 +262,9 @@ class FleetWatcher:
         self._event(kind, None, detector=alarm.detector, level=alarm.level)
         if not accepted:
             return
-        alarm.record = {
-            "detector": alarm.detector,
-            "position": alarm.position,
-            "raised_at": alarm.raised_at,
-            "level": round(alarm.level, 3),
-            "robot": None,
-            "chosen": None,
-            "reassignments": [],
-            "outcome": None,
-            "measured_level": None,
-            "response_time_s": None,
-            "report": None,
-            "mission": self.triggered[alarm.trigger].path,
-        }
-        self.record.alarms.append(alarm.record)
+        mission = self.triggered[alarm.trigger].path
+        record = alarm.open_record(mission, robot=None, chosen=None, reassignments=[])
+        self.record.alarms.append(record)
         self._publish(alarm.record, "queued")
 
     def _publish(self, record: dict[str, Any], state: str) -> None:

@@ -236,18 +236,7 @@ class Watcher:
             level=alarm.level,
         )
         if accepted:
-            alarm.record = {
-                "detector": alarm.detector,
-                "position": alarm.position,
-                "raised_at": alarm.raised_at,
-                "level": round(alarm.level, 3),
-                "outcome": None,
-                "measured_level": None,
-                "response_time_s": None,
-                "report": None,
-                "mission": self.triggered[alarm.trigger].path,
-            }
-            self.alarms.append(alarm.record)
+            self.alarms.append(alarm.open_record(self.triggered[alarm.trigger].path))
             self._publish_alarm(alarm.record, "queued")
 
     def _publish_alarm(self, record: dict[str, Any], state: str) -> None:

@@ -65,6 +65,19 @@ def test_queue_serves_the_highest_level_and_deduplicates() -> None:
     assert queue.push(Alarm("a", [0, 0], 30.0, 3.0, 0))
 
 
+def test_an_alarm_record_starts_open_with_the_assignment_before_the_outcome() -> None:
+    alarm = Alarm("gd-2", [1.0, 2.0], 41.23456, 7.5, 0)
+    record = alarm.open_record("missions/respond.yaml", robot=None, reassignments=[])
+    assert record is alarm.record
+    assert list(record) == [
+        "detector", "position", "raised_at", "level", "robot", "reassignments",
+        "outcome", "measured_level", "response_time_s", "report", "mission",
+    ]  # fmt: skip
+    assert record["level"] == 41.235 and record["raised_at"] == 7.5
+    assert record["outcome"] is None and record["mission"] == "missions/respond.yaml"
+    assert list(Alarm("gd-3", [0, 0], 1.0, 0.0, 0).open_record("m.yaml"))[4] == "outcome"
+
+
 def test_silent_detectors() -> None:
     watch = DetectorWatch([GasAlarmTrigger()])
     watch.sample("gd-1", [0, 0], 1.0, 3.0)
