@@ -37,6 +37,7 @@ if str(ROOT) not in sys.path:
 
 from eva_missions.protocol import TERMINAL_STATES  # noqa: E402
 from sim_backend.fleet import Fleet  # noqa: E402
+from sim_backend.simulator import Simulation  # noqa: E402
 from sim_backend.world import load_world  # noqa: E402
 
 WORLD = ROOT / "worlds" / "vg12_fleet" / "world.yaml"
@@ -104,7 +105,7 @@ def in_process(names: list[str], sim_s: float) -> dict[str, Any]:
 _PARTS = {
     ("simulator.py", "_scan"): "LiDAR scan (walls, obstacles, the other robots)",
     ("simulator.py", "_localise"): "particle filter",
-    ("simulator.py", "_on_scan"): "costmap update from the scan",
+    ("simulator.py", "settle"): "costmap update from the scan",
     ("simulator.py", "_command"): "navigation: replanning, controller, recoveries",
     ("robot.py", "step"): "body: motion, wall and robot contacts",
     ("simulator.py", "send_goal"): "first plan of each goal",
@@ -116,11 +117,24 @@ def profile(sim_s: float) -> dict[str, Any]:
     fleet = Fleet(load_world(WORLD))
     patrol = Patrol(fleet)
     profiler = cProfile.Profile()
-    profiler.enable()
-    while fleet.t < sim_s - 1e-9:
-        patrol.tick()
-        fleet.step(0.5)
-    profiler.disable()
+    # Each scan goes into the costmap at once (``Simulation.settle``), not when the
+    # navigator is next used, so that the update is timed apart from navigation: the
+    # same work, and the same results, as the deferred update a lockstep server makes.
+    on_scan = Simulation._on_scan
+
+    def on_scan_settled(sim: Simulation, scan: dict[str, Any], motion: Any) -> None:
+        on_scan(sim, scan, motion)
+        sim.settle()
+
+    Simulation._on_scan = on_scan_settled  # type: ignore[method-assign,assignment]
+    try:
+        profiler.enable()
+        while fleet.t < sim_s - 1e-9:
+            patrol.tick()
+            fleet.step(0.5)
+        profiler.disable()
+    finally:
+        Simulation._on_scan = on_scan  # type: ignore[method-assign]
     stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
     cum = {(os.path.basename(f), fn): ct for (f, _, fn), (_, _, _, ct, _) in stats.items()}
     total = cum.get(("fleet.py", "step"), 0.0) + cum.get(("fleet_sim.py", "tick"), 0.0)
