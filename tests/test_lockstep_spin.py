@@ -24,6 +24,7 @@ from eva_missions.transport.rpc import (
     RpcClient,
     lockstep_spin_s,
     reply,
+    spin_poll,
 )
 from eva_missions.transport.session import free_loopback_endpoint, open_session
 
@@ -34,6 +35,15 @@ SPIN_S = 0.05  # long enough that every answer below comes while the wait still 
 def session() -> Iterator[Any]:
     with open_session(listen=[free_loopback_endpoint()]) as opened:
         yield opened
+
+
+def test_spin_poll_returns_the_first_item_polled_or_none_at_its_deadline() -> None:
+    polls = iter([None, None, "answer", "later"])
+    assert spin_poll(lambda: next(polls), 5.0) == "answer"
+    assert next(polls) == "later"  # no poll after the one that answered
+    started = time.monotonic()
+    assert spin_poll(lambda: None, 0.02) is None
+    assert 0.02 <= time.monotonic() - started < 2.0
 
 
 def test_the_spin_is_a_few_milliseconds() -> None:
