@@ -10,7 +10,6 @@ the state. Skills read the latest snapshot and never wait on the wall clock.
 from __future__ import annotations
 
 import itertools
-import queue
 import time
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
@@ -19,6 +18,7 @@ import zenoh
 
 from eva_missions import protocol
 from eva_missions.protocol import GoalState, Keys, Snapshot, WorldInfo
+from eva_missions.transport.clock_watch import ClockWatch
 from eva_missions.transport.errors import BackendLost, BackendMissing, CallTimeout
 from eva_missions.transport.liveliness import LivelinessWatch
 from eva_missions.transport.rpc import RpcClient, lockstep_spin_s
@@ -42,7 +42,7 @@ class Rejected(str):
 # counts too.
 CLOCK_STALL_S = 1.25  # wall seconds without a clock tick: the backend is hung
 TICK_BUDGET_S = 1.4  # wall seconds a state or step call may take
-POLL_S = 0.05  # how often liveliness is consulted while waiting
+POLL_S = 0.05  # how often a lost link is tried again within the reconnect grace
 # Services that compute (the detector's snapshot, planning to every view pose) get more
 # than the default call budget on a loaded machine (a loaded run's ROS 1 bridge took over
 # 4 s for one perception call); a hung backend is still noticed by the ticks in 1.5 s.
@@ -71,11 +71,13 @@ class Backend:
         self._spin_s: float | None = None  # lockstep's poll (read at the first step)
         self.reconnect_s = max(0.0, float(reconnect_s))
         self.on_link = on_link
-        self.liveliness = LivelinessWatch(session, self.keys.alive)
+        # A liveliness change wakes a wait on the clock, which otherwise sleeps until
+        # its time comes (ClockWatch).
+        self._clock = ClockWatch()
+        self.liveliness = LivelinessWatch(session, self.keys.alive, self._clock.nudge)
         self.snapshot: Snapshot = {}
         self.lockstep = False
         self.info: WorldInfo = {}
-        self._clock: queue.Queue[float] = queue.Queue()
         self._clock_sub: zenoh.Subscriber[None] | None = None
         self._goal_ids = itertools.count(1)
         # goal ids are unique across executives: this session's zenoh id names them
@@ -103,7 +105,7 @@ class Backend:
         if not self.lockstep:
             self._clock_sub = self.session.declare_subscriber(
                 self.keys.clock,
-                lambda s: self._clock.put(protocol.decode(s.payload.to_bytes())["t"]),
+                lambda s: self._clock.heard(protocol.decode(s.payload.to_bytes())["t"]),
             )
         self.snapshot = _snapshot(self._first_call("state", deadline))
 
@@ -143,7 +145,7 @@ class Backend:
             self._link("link_lost", {"grace_s": self.reconnect_s})
             if watch.wait_alive(self.reconnect_s):
                 self._link("link_restored", {"after_s": round(time.monotonic() - lost_at, 3)})
-                self._drain_clock()
+                self._clock.forget()
                 self.snapshot = _snapshot(self.call("state", {"owner": self.owner}))
                 return
         raise BackendLost(f"backend of robot '{self.keys.robot}' is gone (liveliness lost)")
@@ -151,13 +153,6 @@ class Backend:
     def _link(self, event: str, detail: dict[str, Any]) -> None:
         if self.on_link is not None:
             self.on_link(event, detail)
-
-    def _drain_clock(self) -> None:
-        while True:
-            try:
-                self._clock.get_nowait()
-            except queue.Empty:
-                return
 
     # -- time ---------------------------------------------------------------------------
     @property
@@ -187,20 +182,19 @@ class Backend:
         return _snapshot(self.rpc.call(self.keys.service(service), request, TICK_BUDGET_S, spin))
 
     def _wait_clock(self, target: float) -> None:
-        last_tick = time.monotonic()
+        """Until the backend's clock reads ``target``. Liveliness is consulted whenever it
+        changes; a clock silent for CLOCK_STALL_S wall seconds is a hung backend."""
+        entered = time.monotonic()
         while True:
-            try:
-                now = self._clock.get(timeout=POLL_S)
-            except queue.Empty:
-                self.check_alive()
-                if time.monotonic() - last_tick > CLOCK_STALL_S:
-                    raise CallTimeout(
-                        f"{self.keys.clock}: the backend clock stopped for {CLOCK_STALL_S:g} s"
-                    ) from None
-                continue
-            last_tick = time.monotonic()
-            if now >= target - 1e-9:
+            silent_since = max(entered, self._clock.heard_at)
+            stall_in = CLOCK_STALL_S - (time.monotonic() - silent_since)
+            if self._clock.wait_for(target, stall_in):
                 return
+            self.check_alive()
+            if time.monotonic() - max(entered, self._clock.heard_at) > CLOCK_STALL_S:
+                raise CallTimeout(
+                    f"{self.keys.clock}: the backend clock stopped for {CLOCK_STALL_S:g} s"
+                )
 
     def _confirm_lost(self, cause: Exception) -> None:
         """Without state the mission cannot go on: report the loss, whatever its cause.
@@ -213,7 +207,7 @@ class Backend:
             self._link("link_lost", {"grace_s": self.reconnect_s, "cause": str(cause)})
             while time.monotonic() - lost_at < self.reconnect_s:
                 try:
-                    self._drain_clock()
+                    self._clock.forget()
                     self.snapshot = self._tick_call("state", {"owner": self.owner})
                 except (BackendMissing, CallTimeout):
                     time.sleep(POLL_S)

@@ -4,18 +4,27 @@ from __future__ import annotations
 
 import queue
 import time
+from collections.abc import Callable
 
 import zenoh
 
 
 class LivelinessWatch:
-    """Tracks whether a token is alive. Callbacks only enqueue; ``poll()`` applies them."""
+    """Tracks whether a token is alive. Callbacks only enqueue (and call ``on_change``,
+    which must be as brief: it wakes a waiter); ``poll()`` applies them."""
 
-    def __init__(self, session: zenoh.Session, key: str) -> None:
+    def __init__(
+        self, session: zenoh.Session, key: str, on_change: Callable[[], None] | None = None
+    ) -> None:
         self._events: queue.Queue[bool] = queue.Queue()
-        self._subscriber = session.liveliness().declare_subscriber(
-            key, lambda s: self._events.put(s.kind == zenoh.SampleKind.PUT), history=True
-        )
+        self._on_change = on_change
+
+        def changed(sample: zenoh.Sample) -> None:
+            self._events.put(sample.kind == zenoh.SampleKind.PUT)
+            if self._on_change is not None:
+                self._on_change()
+
+        self._subscriber = session.liveliness().declare_subscriber(key, changed, history=True)
         self.alive = False
         self.seen = False  # the token was alive at least once
         self.lost = False  # it was alive and then went away
