@@ -112,9 +112,9 @@ def _install_server_timers(server: Any, driver: Any, server_mod: Any) -> list[di
         if state["current"] is None:
             reply(query, message)
             return
-        timed_query = _TimedQuery(query)
-        reply(timed_query, message)  # the product's reply, on a query that times itself
-        add("answer", timed_query.replied - timed_query.started)
+        start, timed_query = now(), _TimedQuery(query)
+        reply(timed_query, message)  # the product's reply (it encodes), on a timed query
+        add("answer", timed_query.replied - start)
         add("final", timed_query.dropped - timed_query.replied)
         state["answered_at"] = timed_query.replied
 
@@ -155,10 +155,9 @@ class _TimedQuery:
     def __init__(self, query: Any) -> None:
         self._query = query
         self.key_expr = query.key_expr
-        self.started = self.replied = self.dropped = time.perf_counter()
+        self.replied = self.dropped = time.perf_counter()
 
     def reply(self, *args: Any, **kwargs: Any) -> None:
-        self.started = time.perf_counter()
         self._query.reply(*args, **kwargs)
         self.replied = time.perf_counter()
 
