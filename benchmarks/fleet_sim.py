@@ -37,7 +37,6 @@ if str(ROOT) not in sys.path:
 
 from eva_missions.protocol import TERMINAL_STATES  # noqa: E402
 from sim_backend.fleet import Fleet  # noqa: E402
-from sim_backend.simulator import Simulation  # noqa: E402
 from sim_backend.world import load_world  # noqa: E402
 
 WORLD = ROOT / "worlds" / "vg12_fleet" / "world.yaml"
@@ -117,24 +116,16 @@ def profile(sim_s: float) -> dict[str, Any]:
     fleet = Fleet(load_world(WORLD))
     patrol = Patrol(fleet)
     profiler = cProfile.Profile()
-    # Each scan goes into the costmap at once (``Simulation.settle``), not when the
-    # navigator is next used, so that the update is timed apart from navigation: the
-    # same work, and the same results, as the deferred update a lockstep server makes.
-    on_scan = Simulation._on_scan
-
-    def on_scan_settled(sim: Simulation, scan: dict[str, Any], motion: Any) -> None:
-        on_scan(sim, scan, motion)
-        sim.settle()
-
-    Simulation._on_scan = on_scan_settled  # type: ignore[method-assign,assignment]
-    try:
-        profiler.enable()
-        while fleet.t < sim_s - 1e-9:
-            patrol.tick()
-            fleet.step(0.5)
-        profiler.disable()
-    finally:
-        Simulation._on_scan = on_scan  # type: ignore[method-assign]
+    # Each scan goes into the costmap at once (``Simulation.settle``, from a scan
+    # listener), not when the navigator is next used, so that the update is timed apart
+    # from navigation: the same work, and the same results, as the deferred update.
+    for sim in fleet.sims.values():
+        sim.scan_listeners.append(lambda *_, sim=sim: sim.settle())
+    profiler.enable()
+    while fleet.t < sim_s - 1e-9:
+        patrol.tick()
+        fleet.step(0.5)
+    profiler.disable()
     stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
     cum = {(os.path.basename(f), fn): ct for (f, _, fn), (_, _, _, ct, _) in stats.items()}
     total = cum.get(("fleet.py", "step"), 0.0) + cum.get(("fleet_sim.py", "tick"), 0.0)

@@ -38,6 +38,7 @@ import atexit
 import json
 import os
 import queue
+import select
 import signal
 import statistics
 import subprocess
@@ -57,6 +58,7 @@ ROUTE = "missions/route.yaml"
 SMOKE_MISSION = "missions/goto.yaml"
 SERVE_TIMEOUT_S = 60.0  # for the server to listen, and for a mission to end
 PARTS = ("simulation", "server", "answer", "queued", "link", "executive", "other_calls")
+SERVING = "serving"  # what the timed simulator prints once its keys are declared
 
 
 # -- the simulator's side (a child process) --------------------------------------------
@@ -77,6 +79,13 @@ def serve(endpoint: str, seed: int, out: Path) -> int:
         records = _install_server_timers(server, driver, server_mod)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: server.stop())
+        start = server.start
+
+        def start_and_tell() -> None:  # the parent starts the executive on this line
+            start()
+            print(SERVING, flush=True)
+
+        server.start = start_and_tell  # type: ignore[method-assign]
         server.run()
     out.write_text(json.dumps(records))
     return 0
@@ -176,27 +185,26 @@ def executive(out: Path, argv: list[str]) -> int:
     from eva_missions.transport.rpc import RpcClient
 
     calls: list[dict[str, float]] = []
-    last: list[float] = []
     call_raw = RpcClient.call_raw
-
-    other = [0.0]  # ms spent in other calls since the last step call
+    last_answer: float | None = None  # when the last srv/step call returned
+    other_ms = 0.0  # spent in other calls since then
 
     def timed_call(self: RpcClient, key: str, *args: Any, **kwargs: Any) -> Any:
+        nonlocal last_answer, other_ms
         start = time.perf_counter()
         try:
             return call_raw(self, key, *args, **kwargs)
         finally:
             end = time.perf_counter()
             if not key.endswith("/srv/step"):
-                other[0] += (end - start) * 1000.0
+                other_ms += (end - start) * 1000.0
             else:
                 call = {"wait": (end - start) * 1000.0}
-                if last:
-                    call["gap"] = (start - last[0]) * 1000.0 - other[0]
-                    call["other"] = other[0]
+                if last_answer is not None:
+                    call["gap"] = (start - last_answer) * 1000.0 - other_ms
+                    call["other"] = other_ms
                 calls.append(call)
-                last[:] = [end]
-                other[0] = 0.0
+                last_answer, other_ms = end, 0.0
 
     RpcClient.call_raw = timed_call  # type: ignore[method-assign]
     atexit.register(lambda: out.write_text(json.dumps(calls)))
@@ -215,11 +223,12 @@ def measure(seed: int, mission: str = ROUTE) -> dict[str, Any]:
         server = subprocess.Popen(
             [sys.executable, script, "--serve", endpoint, str(seed), str(server_out)],
             cwd=ROOT,
+            stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
         )
         try:
-            _wait_listening(endpoint, server)
+            _wait_serving(server)
             # The control endpoint of a plain run (a router session) on a free port, so
             # that the run cannot meet another executive's.
             control = free_loopback_endpoint()
@@ -242,20 +251,14 @@ def measure(seed: int, mission: str = ROUTE) -> dict[str, Any]:
     return {"seed": seed, **anatomy(served, calls, report)}
 
 
-def _wait_listening(endpoint: str, process: subprocess.Popen[str]) -> None:
-    import socket
-
-    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
-    deadline = time.monotonic() + SERVE_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            stderr = process.stderr.read() if process.stderr else ""
-            raise RuntimeError(f"the timed simulator exited: {stderr[-500:]}")
-        with socket.socket() as probe:
-            if probe.connect_ex((host, int(port))) == 0:
-                return
-        time.sleep(0.05)
-    raise RuntimeError(f"the timed simulator is not listening on {endpoint}")
+def _wait_serving(process: subprocess.Popen[str]) -> None:
+    """Until the timed simulator says it serves (its keys declared)."""
+    assert process.stdout is not None
+    ready, _, _ = select.select([process.stdout], [], [], SERVE_TIMEOUT_S)
+    if not ready or process.stdout.readline().strip() != SERVING:
+        process.kill()
+        stderr = process.stderr.read() if process.stderr else ""
+        raise RuntimeError(f"the timed simulator did not start serving: {stderr[-500:]}")
 
 
 def anatomy(
@@ -313,6 +316,11 @@ LABELS = {
 }
 
 
+def parts_ms(run: dict[str, Any]) -> float:
+    """The sum of a run's parts per tick (means, ms): its tick, accounted for."""
+    return float(sum(run["mean_ms"][p] for p in PARTS))
+
+
 def tables(figures: dict[str, Any]) -> dict[str, str]:
     runs = figures["runs"]
     header = " | ".join(f"seed {r['seed']}" for r in runs)
@@ -326,7 +334,7 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
 
     for part in PARTS:
         row(LABELS[part], mean_and_median(part))
-    row("**sum of the parts**", lambda r: f"**{sum(r['mean_ms'][p] for p in PARTS):.3f}**")
+    row("**sum of the parts**", lambda r: f"**{parts_ms(r):.3f}**")
     row(
         "the mission loop (the report's wall time per tick)",
         lambda r: f"{r['loop_ms_per_tick']:.3f}",
@@ -336,7 +344,7 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
     row("overlapped: the costmap update after the answer", mean_and_median("settle"))
     row(
         "share of the tick outside the simulation's step",
-        lambda r: f"{1 - r['mean_ms']['simulation'] / sum(r['mean_ms'][p] for p in PARTS):.0%}",
+        lambda r: f"{1 - r['mean_ms']['simulation'] / parts_ms(r):.0%}",
     )
     return {"ticks": "\n".join(lines)}
 
@@ -344,7 +352,7 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
 def summary(figures: dict[str, Any]) -> list[tuple[str, str, str]]:
     runs = figures["runs"]
     sim = [r["mean_ms"]["simulation"] for r in runs]
-    rest = [sum(r["mean_ms"][p] for p in PARTS) - r["mean_ms"]["simulation"] for r in runs]
+    rest = [parts_ms(r) - r["mean_ms"]["simulation"] for r in runs]
     return [
         (
             "`eva run`'s lockstep tick: the simulation's step, and the rest (14)",

@@ -186,15 +186,14 @@ class Backend:
         changes; a clock silent for CLOCK_STALL_S wall seconds is a hung backend."""
         entered = time.monotonic()
         while True:
-            silent_since = max(entered, self._clock.heard_at)
-            stall_in = CLOCK_STALL_S - (time.monotonic() - silent_since)
-            if self._clock.wait_for(target, stall_in):
-                return
-            self.check_alive()
-            if time.monotonic() - max(entered, self._clock.heard_at) > CLOCK_STALL_S:
+            silent_s = time.monotonic() - max(entered, self._clock.heard_at)
+            if silent_s > CLOCK_STALL_S:
                 raise CallTimeout(
                     f"{self.keys.clock}: the backend clock stopped for {CLOCK_STALL_S:g} s"
                 )
+            if self._clock.wait_for(target, CLOCK_STALL_S - silent_s):
+                return
+            self.check_alive()
 
     def _confirm_lost(self, cause: Exception) -> None:
         """Without state the mission cannot go on: report the loss, whatever its cause.

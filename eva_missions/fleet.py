@@ -265,7 +265,7 @@ class FleetWatcher:
         mission = self.triggered[alarm.trigger].path
         record = alarm.open_record(mission, robot=None, chosen=None, reassignments=[])
         self.record.alarms.append(record)
-        self._publish(alarm.record, "queued")
+        self._publish(record, "queued")
 
     def _publish(self, record: dict[str, Any], state: str) -> None:
         message = protocol.encode({**record, "state": state})

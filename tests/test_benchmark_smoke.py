@@ -244,7 +244,7 @@ def test_tick_anatomy_benchmark_smoke() -> None:
     assert run["ticks"] > 100 and run["mean_ms"]["simulation"] > 0 and run["mean_ms"]["link"] > 0
     # The parts account for the loop's wall time per tick, which the report measures apart
     # (the loop also holds the time before the first step and after the last).
-    parts = sum(run["mean_ms"][p] for p in tick_anatomy.PARTS)
+    parts = tick_anatomy.parts_ms(run)
     assert 0.5 * run["loop_ms_per_tick"] <= parts <= 1.1 * run["loop_ms_per_tick"], run
     assert "link and hand-offs" in tick_anatomy.tables(figures)["ticks"]
     assert tick_anatomy.summary(figures)[0][2] == "-"

@@ -107,7 +107,7 @@ def served() -> Iterator[tuple[_SlowSettling, RpcClient]]:
                 finally:
                     backend.close()
         finally:
-            server.stop_event.set()
+            server.stop()
             thread.join(5.0)
     assert not thread.is_alive()
 

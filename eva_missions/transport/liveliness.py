@@ -17,12 +17,11 @@ class LivelinessWatch:
         self, session: zenoh.Session, key: str, on_change: Callable[[], None] | None = None
     ) -> None:
         self._events: queue.Queue[bool] = queue.Queue()
-        self._on_change = on_change
 
         def changed(sample: zenoh.Sample) -> None:
             self._events.put(sample.kind == zenoh.SampleKind.PUT)
-            if self._on_change is not None:
-                self._on_change()
+            if on_change is not None:
+                on_change()
 
         self._subscriber = session.liveliness().declare_subscriber(key, changed, history=True)
         self.alive = False
