@@ -19,6 +19,14 @@ def _step(backend, seconds: float) -> dict:
     return snapshot
 
 
+def _wait_for_teleop(backend, active: bool) -> None:
+    """Publications and the next step query travel apart: wait (wall) until the switch is taken."""
+    deadline = time.monotonic() + 5.0
+    while backend.call("state")["teleop"] is not active:
+        assert time.monotonic() < deadline, f"teleop never became {active}"
+        time.sleep(0.02)
+
+
 def test_teleop_drives_and_the_dead_man_stops_the_robot(sim_process, backend_of) -> None:
     backend = backend_of(sim_process())
     keys = backend.keys
@@ -44,17 +52,16 @@ def test_takeover_cancels_the_autonomous_goal_and_takes_priority(sim_process, ba
     _step(backend, 1.0)
     assert backend.goal_status(goal_id)["status"] == protocol.EXECUTING
     _put(backend, backend.keys.teleop_takeover, {"active": True})
-    # publications and the next step query travel apart: wait (wall) until it is taken
-    deadline = time.monotonic() + 5.0
-    while not backend.call("state")["teleop"] and time.monotonic() < deadline:
-        time.sleep(0.02)
+    _wait_for_teleop(backend, True)
     _put(backend, backend.keys.cmd_vel, {"linear": 0.0, "angular": 0.5})
     time.sleep(0.05)
     snapshot = _step(backend, 0.2)
     assert backend.goal_status(goal_id)["status"] == protocol.CANCELED
     assert snapshot["velocity"]["angular"] > 0.4 and snapshot["velocity"]["linear"] == 0.0
     _put(backend, backend.keys.teleop_takeover, {"active": False})
+    _wait_for_teleop(backend, False)
     _put(backend, backend.keys.cmd_vel, {"linear": 0.2, "angular": 0.0})
+    time.sleep(0.05)
     snapshot = _step(backend, 0.3)
     assert snapshot["teleop"] is False
     assert snapshot["velocity"]["linear"] == 0.0  # cmd_vel is ignored without takeover
