@@ -8,16 +8,19 @@ random spike faults (seeded) on three other detectors (dismissed alarms). During
 run this script, as the operator and the platform would, orders two lockdowns (one with
 ``eva lockdown``, one from the platform with ``eva lockdown --all`` on eva/site/lockdown)
 and releases each after a while, and kills ``eva watch`` once with SIGKILL and starts it
-again. The full run is 24 simulated hours; the smoke run (CI) 2.
+again. The full run is 24 simulated hours; the smoke run (CI) 2. The day ends after its
+last hour once no alarm waits or is being answered (ALARM_GRACE_S at most), so the end
+does not cut a response off.
 
 Figures: rounds due (from the schedule itself) against rounds done, skipped (with their
-reason), cancelled and interrupted; alarms raised and answered; the lowest battery seen
-(polled from the watcher's status); time in each state (from watch.json); stuck states
-(a queued or running round left at the end past its window, a drive home that neither
-arrived nor failed within 10 minutes, intervention_needed at the end; must be 0); journal
-events lost (events of watch.json not in the on-disk journal or the other way round, and
-journal lines that do not parse; must be 0); dock time after each lockdown; and the
-watcher's CPU while idle on a real-time simulator (target: at most 1 % of a core).
+reason), cancelled and interrupted; alarms raised, answered and cut off by the SIGKILL;
+the lowest battery seen (polled from the watcher's status); time in each state (from
+watch.json); stuck states (a queued or running round left at the end past its window, a
+drive home that neither arrived nor failed within 10 minutes, intervention_needed at the
+end; must be 0); journal events lost (events of watch.json not in the on-disk journal or
+the other way round, and journal lines that do not parse; must be 0); dock time after
+each lockdown; and the watcher's CPU while idle on a real-time simulator (target: at most
+1 % of a core).
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ ROUND_EVERY_MIN = 120
 DETECTORS = {"gd-1": (0.15, 0.84), "gd-2": (2.5, -1.5), "gd-3": (4.5, -0.5), "gd-4": (3.6, 0.9)}
 LEAK = (1.3, 0.2)  # near gd-1: it reads about 34, above the alarm threshold of 20
 STUCK_DRIVE_S = 600.0
+SILENT_WALL_S = 120.0  # a watcher that answers no status this long (wall) fails the run
+ALARM_GRACE_S = 1800.0  # the day's end waits this long at most for an alarm's answer
 IDLE_CPU_WALL_S = 30.0
 
 
@@ -89,11 +94,15 @@ class Watch:
 
         self._session: Any = None
 
-    def eva(self, *args: str) -> subprocess.CompletedProcess[str]:
-        """An ``eva`` command against this watcher (no session is open across the fork)."""
+    def eva(self, *args: str, check: bool = True) -> None:
+        """An ``eva`` command against this watcher (no session is open across the fork);
+        with ``check``, one that fails fails the run (an order that did not happen would
+        go uncounted)."""
         self.disconnect()
         cmd = [sys.executable, "-m", "eva_missions.cli", *args, "--connect", self.control]
-        return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
+        if check and done.returncode != 0:
+            raise RuntimeError(f"eva {' '.join(args)} exited {done.returncode}: {done.stderr}")
 
     def status(self) -> dict[str, Any] | None:
         """The watcher's status over one kept session (polling with `eva status` processes
@@ -108,6 +117,9 @@ class Watch:
         try:
             if self._session is None:
                 self._session = open_session(connect=[self.control])
+                if not _executive_heard(self._session, 5.0):
+                    self.disconnect()
+                    return None
             return RpcClient(self._session, 5.0).call(Keys("eva").mission("status"), {})
         except (TransportError, zenoh.ZError):
             self.disconnect()  # not up yet (or gone): a fresh session next time
@@ -124,6 +136,24 @@ class Watch:
             self.process.kill()
             self.process.wait()
         self.log.close()
+
+
+def _answered_all(status: dict[str, Any]) -> bool:
+    """No alarm waits or is being answered: the day may end without cutting one off."""
+    return not status["queued"] and not str(status["state"]).startswith("alarm")
+
+
+def _executive_heard(session: Any, timeout_s: float) -> bool:
+    """Whether a fresh session learns of the watcher within ``timeout_s``: a query sent
+    before the watcher's declarations arrive finds no queryable (as ``eva status`` does)."""
+    from eva_missions.protocol import Keys
+    from eva_missions.transport.liveliness import LivelinessWatch
+
+    watch = LivelinessWatch(session, Keys("eva").executive_alive)
+    try:
+        return watch.wait_alive(timeout_s)
+    finally:
+        watch.close()
 
 
 def run_day(hours: float, seed: int, work: Path) -> dict[str, Any]:
@@ -155,6 +185,7 @@ def run_day(hours: float, seed: int, work: Path) -> dict[str, Any]:
     done: list[dict[str, Any]] = []
     battery_min = 1.0
     watch = Watch(args, report)
+    t, heard = 0.0, time.monotonic()
     try:
         while True:
             status = watch.status()
@@ -163,12 +194,15 @@ def run_day(hours: float, seed: int, work: Path) -> dict[str, Any]:
                     watch.log.flush()
                     tail = Path(watch.log.name).read_text()[-600:]
                     raise RuntimeError(f"eva watch exited {watch.process.returncode}: {tail}")
+                if time.monotonic() - heard > SILENT_WALL_S:
+                    raise RuntimeError(f"eva watch has not answered for {SILENT_WALL_S:g} s")
                 time.sleep(0.5)
                 continue
+            heard = time.monotonic()
             t = float(status["t"])
             if status.get("battery") is not None:
                 battery_min = min(battery_min, float(status["battery"]))
-            if t >= total:
+            if t >= total and (_answered_all(status) or t >= total + ALARM_GRACE_S):
                 break
             if plan and t >= plan[0][0] * total:
                 _, action = plan.pop(0)
@@ -196,6 +230,7 @@ def run_day(hours: float, seed: int, work: Path) -> dict[str, Any]:
         "actions": done,
         "battery_min": battery_min,
         "total_s": total,
+        "ended_s": t,
     }
 
 
@@ -238,8 +273,10 @@ def figures_of(day: dict[str, Any], schedule_path: Path) -> dict[str, Any]:
     ]
     alarms = watch["alarms"]
     answered = [a for a in alarms if a["outcome"] in ("confirmed", "dismissed")]
+    interrupted = [a for a in alarms if a["outcome"] == "interrupted"]
     return {
         "hours": day["total_s"] / 3600.0,
+        "ended_s": day["ended_s"],
         "rounds_due": len(due),
         "rounds_done": outcomes.get("SUCCESS", 0),
         "outcomes": outcomes,
@@ -247,6 +284,7 @@ def figures_of(day: dict[str, Any], schedule_path: Path) -> dict[str, Any]:
         "unexplained": unexplained,
         "alarms_raised": len(alarms),
         "alarms_answered": len(answered),
+        "alarms_interrupted": len(interrupted),
         "alarm_outcomes": [a["outcome"] for a in alarms],
         "lockdowns": len(locks),
         "lockdown_sources": [e["detail"]["source"] for e in locks],
@@ -310,7 +348,7 @@ def idle_cpu(seconds: float) -> dict[str, Any]:
             used = _cpu_s(watch.process.pid) - before
             wall = time.monotonic() - t0
         finally:
-            watch.eva("cancel")
+            watch.eva("cancel", check=False)  # the measurement is done either way
             try:
                 watch.process.wait(30)
             except subprocess.TimeoutExpired:
@@ -346,12 +384,14 @@ def tables(figures: dict[str, Any]) -> dict[str, str]:
     rows = [
         "| figure | value |",
         "|---|---|",
-        f"| simulated hours | {f['hours']:g} (wall {f['wall_s']:.0f} s) |",
+        f"| simulated hours | {f['hours']:g}, ended at {f['ended_s'] / 3600:.2f} h "
+        f"(wall {f['wall_s']:.0f} s) |",
         f"| rounds due / done | {f['rounds_due']} / {f['rounds_done']} |",
         f"| rounds not done, by outcome | {_pairs(skipped) or 'none'} |",
         f"| due rounds with no record / without a reason | {len(f['unaccounted'])} / "
         f"{len(f['unexplained'])} |",
-        f"| alarms raised / answered | {f['alarms_raised']} / {f['alarms_answered']} |",
+        f"| alarms raised / answered / cut off by the SIGKILL | {f['alarms_raised']} / "
+        f"{f['alarms_answered']} / {f['alarms_interrupted']} |",
         f"| lockdowns (sources) | {f['lockdowns']} ({', '.join(f['lockdown_sources'])}) |",
         f"| at the dock after each lockdown | "
         f"{', '.join(f'{s:.0f} s' for s in f['dock_after_lockdown_s']) or '-'} |",

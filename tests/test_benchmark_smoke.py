@@ -175,7 +175,8 @@ def test_soak_benchmark_smoke() -> None:
     assert figures["rounds_due"] >= 1 and not figures["unaccounted"] and not figures["unexplained"]
     assert figures["lockdowns"] == 2 and figures["restarts"] == 1
     assert figures["stuck"] == [] and figures["events_lost"] == 0
-    assert figures["alarms_answered"] == figures["alarms_raised"] >= 1
+    answered, cut_off = figures["alarms_answered"], figures["alarms_interrupted"]
+    assert answered + cut_off == figures["alarms_raised"] and answered >= 1 and cut_off <= 1
     assert all(s <= 180 for s in figures["dock_after_lockdown_s"])
     assert "journal events lost" in soak.tables(figures)["day"]
 
