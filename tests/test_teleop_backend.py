@@ -31,6 +31,7 @@ def test_teleop_drives_and_the_dead_man_stops_the_robot(sim_process, backend_of)
     backend = backend_of(sim_process())
     keys = backend.keys
     _put(backend, keys.teleop_takeover, {"active": True})
+    _wait_for_teleop(backend, True)
     for _ in range(5):  # commands at 10 Hz for 0.5 s
         _put(backend, keys.cmd_vel, {"linear": 0.2, "angular": 0.0})
         snapshot = _step(backend, 0.1)
