@@ -7,6 +7,7 @@ one line naming the file, line or argument at fault; never a traceback.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -57,6 +58,18 @@ def _non_negative_seconds(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
     if not 0.0 <= value <= 3600.0:
         raise argparse.ArgumentTypeError("must be between 0 and 3600 seconds")
+    return value
+
+
+def _positive_seconds(text: str) -> float:
+    """A finite duration above 0 (--max-time, --duration): 0, a negative, nan or inf is
+    bad input, not a run that ends at once or never."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
+    if not 0.0 < value < math.inf:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds above 0, got '{text}'")
     return value
 
 
@@ -115,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_mission_arguments(run)
     run.add_argument(
-        "--max-time", type=float, default=None, help="fail after this many sim seconds"
+        "--max-time", type=_positive_seconds, default=None, help="fail after this many sim seconds"
     )
 
     watch = sub.add_parser(
@@ -128,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_mission_arguments(watch)
     watch.add_argument(
-        "--duration", type=float, default=None, help="stop after this many sim seconds"
+        "--duration", type=_positive_seconds, default=None, help="stop after this many sim seconds"
     )
     watch.add_argument(
         "--robots",
@@ -174,7 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     monitor.add_argument(
         "--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint"
     )
-    monitor.add_argument("--duration", type=float, default=None, help="quit after this many s")
+    monitor.add_argument(
+        "--duration", type=_positive_seconds, default=None, help="quit after this many s"
+    )
     monitor.add_argument("--once", action="store_true", help="print one frame and quit")
 
     teleop = sub.add_parser("teleop", help="drive the robot from the keyboard (t: take over)")

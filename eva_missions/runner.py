@@ -84,7 +84,7 @@ def check_backend_arguments(args: argparse.Namespace, command: str) -> str | Non
         raise InputError(
             f"eva {command}: --world applies to the embedded simulator only; drop it with --connect"
         )
-    if args.tick <= 0 or args.tick > 1.0:
+    if not 0.0 < args.tick <= 1.0:  # written so that nan fails too
         raise InputError(f"eva {command}: --tick must be in (0, 1] sim seconds")
     if args.world is not None:
         from sim_backend.world import WorldError, load_world

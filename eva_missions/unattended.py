@@ -34,7 +34,7 @@ from eva_missions.protocol import Snapshot
 from eva_missions.runner import new_context
 from eva_missions.schedule import Schedule, Scheduler, iso, parse_time
 from eva_missions.transport.errors import TransportError
-from eva_missions.watch import ActiveRun, TriggeredMission, Watcher
+from eva_missions.watch import GATHER_S, ActiveRun, TriggeredMission, Watcher
 from eva_missions.watch_state import save_state
 
 if TYPE_CHECKING:
@@ -286,7 +286,7 @@ class UnattendedWatcher(Watcher):
     # -- alarms -----------------------------------------------------------------------------------
     def _alarms_step(self) -> None:
         oldest = self.alarm_queue.oldest()
-        due = oldest is not None and self.backend.time - oldest >= 1.5
+        due = oldest is not None and self.backend.time - oldest >= GATHER_S
         if self.active is None and due and not self.lockdown.active:
             alarm = self.alarm_queue.pop()
             if alarm is not None:

@@ -94,12 +94,26 @@ def test_bad_world_files_exit_2_with_one_line(tmp_path: Path, body: str, message
         (["--speed", "fast"], "--speed"),
         (["--connect", "localhost"], "--connect"),
         (["--tick", "0"], "--tick"),
+        (["--tick", "nan"], "--tick"),
+        (["--max-time", "-1"], "--max-time"),
+        (["--max-time", "nan"], "--max-time"),
     ],
 )
 def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], message: str) -> None:
     result = eva("run", "missions/goto.yaml", "--report", str(tmp_path), *args)
     assert result.returncode == 2
     assert message in _one_clean_line(result.stderr)
+    assert not (tmp_path / "report.json").exists()  # refused before anything ran
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "inf", "nan", "soon"])
+def test_a_duration_that_is_not_a_positive_number_is_refused(tmp_path: Path, value: str) -> None:
+    result = eva(
+        "watch", "missions/gas_alarm_response.yaml", "--duration", value, "--report", str(tmp_path)
+    )
+    assert result.returncode == 2
+    assert "--duration" in _one_clean_line(result.stderr)
+    assert not (tmp_path / "watch.json").exists()
 
 
 def test_missing_mission_file(tmp_path: Path) -> None:
