@@ -7,11 +7,11 @@ one line naming the file, line or argument at fault; never a traceback.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from eva_missions import arg_types
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, leaving_process
 from eva_missions.registry import PluginError
 
@@ -51,28 +51,6 @@ def parse_param(text: str) -> tuple[str, Any]:
     return name, value
 
 
-def _non_negative_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
-    if not 0.0 <= value <= 3600.0:
-        raise argparse.ArgumentTypeError("must be between 0 and 3600 seconds")
-    return value
-
-
-def _positive_seconds(text: str) -> float:
-    """A finite duration above 0 (--max-time, --duration): 0, a negative, nan or inf is
-    bad input, not a run that ends at once or never."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
-    if not 0.0 < value < math.inf:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds above 0, got '{text}'")
-    return value
-
-
 def _cut(text: str, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
@@ -89,14 +67,16 @@ def _add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--speed", type=parse_speed, default=None, help="real-time factor or 'max' (default)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed of the embedded simulator")
+    parser.add_argument(
+        "--seed", type=arg_types.seed, default=0, help="random seed of the embedded simulator"
+    )
     parser.add_argument(
         "--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable"
     )
     parser.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
     parser.add_argument(
         "--reconnect-s",
-        type=_non_negative_seconds,
+        type=arg_types.bounded_seconds,
         default=0.0,
         help="when the link to the backend stalls or drops, wait this long (wall seconds) for "
         "it to come back and go on from where the mission was (default 0: fail at once)",
@@ -128,7 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_mission_arguments(run)
     run.add_argument(
-        "--max-time", type=_positive_seconds, default=None, help="fail after this many sim seconds"
+        "--max-time",
+        type=arg_types.positive_seconds,
+        default=None,
+        help="fail after this many sim seconds",
     )
 
     watch = sub.add_parser(
@@ -141,7 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_mission_arguments(watch)
     watch.add_argument(
-        "--duration", type=_positive_seconds, default=None, help="stop after this many sim seconds"
+        "--duration",
+        type=arg_types.positive_seconds,
+        default=None,
+        help="stop after this many sim seconds",
     )
     watch.add_argument(
         "--robots",
@@ -188,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint"
     )
     monitor.add_argument(
-        "--duration", type=_positive_seconds, default=None, help="quit after this many s"
+        "--duration", type=arg_types.positive_seconds, default=None, help="quit after this many s"
     )
     monitor.add_argument("--once", action="store_true", help="print one frame and quit")
 

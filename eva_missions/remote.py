@@ -13,6 +13,7 @@ import json
 import sys
 from typing import TYPE_CHECKING, Any
 
+from eva_missions.arg_types import positive_seconds
 from eva_missions.protocol import Keys
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.rpc import RpcClient
@@ -47,7 +48,9 @@ def add_remote_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint"
     )
-    parser.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for an answer")
+    parser.add_argument(
+        "--timeout", type=positive_seconds, default=3.0, help="seconds to wait for an answer"
+    )
 
 
 def remote_command(args: argparse.Namespace) -> int:

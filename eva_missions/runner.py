@@ -12,6 +12,7 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from eva_missions import protocol
 from eva_missions.backend import Backend
 from eva_missions.context import Event, MissionContext
 from eva_missions.control import ControlServer
@@ -27,7 +28,7 @@ from eva_missions.progress import ProgressLine, finish_line, log_lines_wanted, l
 from eva_missions.report.json_report import Report, build_report, write_report
 from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.errors import TransportError
-from eva_missions.transport.session import open_session, validate_endpoint
+from eva_missions.transport.session import check_exposed_listeners, open_session, validate_endpoint
 
 if TYPE_CHECKING:
     import zenoh
@@ -84,6 +85,10 @@ def check_backend_arguments(args: argparse.Namespace, command: str) -> str | Non
         raise InputError(
             f"eva {command}: --world applies to the embedded simulator only; drop it with --connect"
         )
+    try:
+        protocol.check_robot_name(args.robot)
+    except protocol.ProtocolError as exc:
+        raise InputError(f"eva {command}: {exc}") from None
     if not 0.0 < args.tick <= 1.0:  # written so that nan fails too
         raise InputError(f"eva {command}: --tick must be in (0, 1] sim seconds")
     if args.world is not None:
@@ -102,6 +107,11 @@ def check_backend_arguments(args: argparse.Namespace, command: str) -> str | Non
                 validate_endpoint(value)
         except ValueError as exc:
             raise InputError(f"eva {command}: --{option}: {exc}") from None
+    if args.control:
+        try:  # the control endpoint takes pause, cancel and goto: as guarded as a backend's
+            check_exposed_listeners([args.control], "--control")
+        except ValueError as exc:
+            raise InputError(f"eva {command}: {exc}") from None
     connect: str | None = args.connect
     return connect
 

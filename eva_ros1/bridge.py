@@ -15,7 +15,11 @@ import sys
 from typing import TYPE_CHECKING
 
 from eva_missions import protocol
-from eva_missions.transport.session import DEFAULT_ENDPOINT, validate_endpoint
+from eva_missions.transport.session import (
+    DEFAULT_ENDPOINT,
+    check_exposed_listeners,
+    validate_endpoint,
+)
 
 if TYPE_CHECKING:
     from eva_ros1.config import BridgeConfig
@@ -65,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         protocol.check_robot_name(args.robot)
         validate_endpoint(args.listen)
+        check_exposed_listeners([args.listen])  # a real robot: as guarded as the simulator
         config = load_config(args.config)
     except (ConfigError, ValueError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)

@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from eva_missions.arg_types import output_file, seed
 from sim_backend.main import DEFAULT_WORLD
 
 PROG = "eva ros1-sim"
@@ -65,10 +66,10 @@ def add_ros1_sim_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.0,
         help="times real time (simulated time is published on /clock)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed")
     parser.add_argument(
         "--truth",
-        type=Path,
+        type=output_file,
         default=None,
         help="write ground truth JSON here (every second and at exit)",
     )

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from eva_missions import protocol
+from eva_missions.arg_types import output_file, seed
 from eva_missions.transport.config_file import add_zenoh_config_argument
 from eva_missions.transport.session import (
     DEFAULT_ENDPOINT,
@@ -74,9 +75,9 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--speed", type=parse_speed, default=1.0, help="real-time factor or 'max' (lockstep)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed")
     parser.add_argument(
-        "--truth", type=Path, default=None, help="write ground truth JSON here at exit"
+        "--truth", type=output_file, default=None, help="write ground truth JSON here at exit"
     )
     parser.add_argument(
         "--on-executive-lost",

@@ -106,6 +106,35 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
     assert not (tmp_path / "report.json").exists()  # refused before anything ran
 
 
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", "missions/goto.yaml", "--seed", "-1"], "--seed"),
+        (["run", "missions/goto.yaml", "--robot", "a/b"], "robot name 'a/b'"),
+        (["run", "missions/goto.yaml", "--control", "tcp/0.0.0.0:7000"], "--control"),
+        (["watch", "missions/gas_alarm_response.yaml", "--control", "tcp/10.0.0.5:7000"], "tls/"),
+        (["sim", "--seed", "-1"], "--seed"),
+        (["sim", "--truth", "{tmp}"], "is a folder"),
+        (["sim", "--truth", "{tmp}/no/truth.json"], "no folder"),
+        (["ros1-sim", "--seed", "-2"], "--seed"),
+        (["ros1-bridge", "--listen", "tcp/0.0.0.0:7449"], "reachable from other machines"),
+        (["status", "--connect", "tcp/127.0.0.1:9", "--timeout", "nan"], "--timeout"),
+        (["status", "--connect", "tcp/127.0.0.1:9", "--timeout", "-1"], "--timeout"),
+    ],
+)
+def test_bad_values_that_python_would_take_exit_2(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
+    """Values ``int`` and ``float`` accept but no run can use: refused before anything
+    starts (a negative seed had crashed the simulator and left ``eva run`` waiting for
+    it; a truth path that is a folder lost the ground truth at exit; a control endpoint
+    other machines reach took pause, cancel and goto from anyone)."""
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    result = eva(*argv, "--report", str(tmp_path)) if args[0] in ("run", "watch") else eva(*argv)
+    assert result.returncode == 2, result.stderr
+    assert message in _one_clean_line(result.stderr)
+
+
 @pytest.mark.parametrize("value", ["0", "-5", "inf", "nan", "soon"])
 def test_a_duration_that_is_not_a_positive_number_is_refused(tmp_path: Path, value: str) -> None:
     result = eva(

@@ -1,0 +1,60 @@
+"""Argument types for the command lines: each turns text into a value or raises
+``argparse.ArgumentTypeError`` with a one-line reason, which argparse prints as
+``eva CMD: argument --OPTION: REASON`` with exit status 2.
+
+They exist for the values whose bad forms Python's ``float`` and ``int`` accept: a
+duration of ``nan`` or ``-1``, a negative seed, a path that cannot be written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+SEED_MAX = 2**63 - 1  # numpy's generators take any non-negative integer; keep it sane
+
+
+def positive_seconds(text: str) -> float:
+    """A finite duration above 0 (``--max-time``, ``--duration``, ``--timeout``): 0, a
+    negative, nan or inf is bad input, not a run that ends at once or never."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
+    if not 0.0 < value < math.inf:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds above 0, got '{text}'")
+    return value
+
+
+def bounded_seconds(text: str) -> float:
+    """A duration from 0 to an hour (``--reconnect-s``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
+    if not 0.0 <= value <= 3600.0:
+        raise argparse.ArgumentTypeError("must be between 0 and 3600 seconds")
+    return value
+
+
+def seed(text: str) -> int:
+    """A random seed: an integer from 0 (the simulator's generators refuse negatives)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be from 0 to {SEED_MAX}, got '{text}'")
+    return value
+
+
+def output_file(text: str) -> Path:
+    """A file to write at the end (``--truth``): its folder must exist and the path must
+    not be a folder, so that the data is not lost when the run ends."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}' is a folder, not a file")
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}': no folder '{path.parent}' to write it in")
+    return path
