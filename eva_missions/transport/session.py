@@ -224,21 +224,21 @@ def is_loopback_endpoint(endpoint: str) -> bool:
         return False
 
 
-def check_exposed_listeners(listen: Sequence[str]) -> None:
-    """ValueError (one line) for a listener other machines can reach without TLS and
-    authentication: whatever listens there could move the robot."""
+def check_exposed_listeners(listen: Sequence[str], option: str = "--listen") -> None:
+    """ValueError (one line, naming ``option``) for a listener other machines can reach
+    without TLS and authentication: whatever listens there could move the robot."""
     for endpoint in listen:
         if is_loopback_endpoint(endpoint):
             continue
         if endpoint.partition("/")[0] not in ("tls", "quic"):
             raise ValueError(
-                f"--listen {endpoint}: reachable from other machines, so it must be tls/ "
+                f"{option} {endpoint}: reachable from other machines, so it must be tls/ "
                 "(with --zenoh-config: certificates, users and access control; "
                 "docs/deployment.md)"
             )
         if _settings is None or not _settings.authenticates:
             raise ValueError(
-                f"--listen {endpoint}: reachable from other machines, so it needs "
+                f"{option} {endpoint}: reachable from other machines, so it needs "
                 "--zenoh-config with a user dictionary (transport/auth/usrpwd/"
                 "dictionary_file) or client certificates (enable_mtls); docs/deployment.md"
             )
