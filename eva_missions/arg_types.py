@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 SEED_MAX = 2**63 - 1  # numpy's generators take any non-negative integer; keep it sane
@@ -50,11 +51,17 @@ def seed(text: str) -> int:
 
 
 def output_file(text: str) -> Path:
-    """A file to write at the end (``--truth``): its folder must exist and the path must
-    not be a folder, so that the data is not lost when the run ends."""
+    """A file to write at the end (``--truth``): not a folder, and under a folder that
+    exists or can be made (the writer makes the missing ones; ``eva run`` makes the
+    report folder after it starts the simulator), so that the data is not lost then."""
     path = Path(text)
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"'{text}' is a folder, not a file")
-    if not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"'{text}': no folder '{path.parent}' to write it in")
+    above = path.absolute().parent
+    while not above.exists():
+        above = above.parent
+    if not above.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}': '{above}' is a file, not a folder")
+    if not os.access(above, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"'{text}': cannot write in '{above}'")
     return path

@@ -35,9 +35,13 @@ def test_seed_takes_non_negative_integers_only() -> None:
             arg_types.seed(text)
 
 
-def test_output_file_needs_a_folder_to_write_in_and_is_no_folder(tmp_path: Path) -> None:
+def test_output_file_is_no_folder_and_has_a_folder_to_go_in(tmp_path: Path) -> None:
     assert arg_types.output_file(str(tmp_path / "truth.json")) == tmp_path / "truth.json"
+    # a folder still to be made (eva run's report folder) is fine: the writer makes it
+    later = tmp_path / "report" / "sim_truth.json"
+    assert arg_types.output_file(str(later)) == later
     with pytest.raises(argparse.ArgumentTypeError, match="is a folder"):
         arg_types.output_file(str(tmp_path))
-    with pytest.raises(argparse.ArgumentTypeError, match="no folder"):
-        arg_types.output_file(str(tmp_path / "missing" / "truth.json"))
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(argparse.ArgumentTypeError, match="is a file, not a folder"):
+        arg_types.output_file(str(tmp_path / "file" / "truth.json"))

@@ -115,7 +115,7 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
         (["watch", "missions/gas_alarm_response.yaml", "--control", "tcp/10.0.0.5:7000"], "tls/"),
         (["sim", "--seed", "-1"], "--seed"),
         (["sim", "--truth", "{tmp}"], "is a folder"),
-        (["sim", "--truth", "{tmp}/no/truth.json"], "no folder"),
+        (["sim", "--truth", "{tmp}/afile/truth.json"], "is a file, not a folder"),
         (["ros1-sim", "--seed", "-2"], "--seed"),
         (["ros1-bridge", "--listen", "tcp/0.0.0.0:7449"], "reachable from other machines"),
         (["status", "--connect", "tcp/127.0.0.1:9", "--timeout", "nan"], "--timeout"),
@@ -129,6 +129,7 @@ def test_bad_values_that_python_would_take_exit_2(
     starts (a negative seed had crashed the simulator and left ``eva run`` waiting for
     it; a truth path that is a folder lost the ground truth at exit; a control endpoint
     other machines reach took pause, cancel and goto from anyone)."""
+    (tmp_path / "afile").write_text("in the way of a folder")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
     result = eva(*argv, "--report", str(tmp_path)) if args[0] in ("run", "watch") else eva(*argv)
     assert result.returncode == 2, result.stderr
