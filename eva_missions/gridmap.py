@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -164,8 +165,15 @@ class GridMap:
             raise MapError(
                 f"{yaml_path}: resolution, origin and thresholds must be numbers"
             ) from None
-        if resolution <= 0 or len(origin) < 2:
+        if not 0 < resolution < math.inf or len(origin) < 2:  # nan fails too
             raise MapError(f"{yaml_path}: resolution must be > 0 and origin [x, y, yaw]")
+        if not all(math.isfinite(v) for v in origin):
+            raise MapError(f"{yaml_path}: origin must be finite numbers")
+        if not 0 <= free_thresh < occupied_thresh <= 1:
+            raise MapError(
+                f"{yaml_path}: thresholds must satisfy 0 <= free_thresh < occupied_thresh <= 1, "
+                f"got free_thresh {free_thresh:g}, occupied_thresh {occupied_thresh:g}"
+            )
         if len(origin) > 2 and abs(origin[2]) > 1e-9:
             raise MapError(f"{yaml_path}: rotated map origins are not supported")
         image_path = (yaml_path.parent / str(meta["image"])).resolve()

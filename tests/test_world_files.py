@@ -94,3 +94,32 @@ def test_standard_odometry_draws_a_unit_ideal_has_none() -> None:
     ideal = Odometry.from_spec((0, 0, 0), {"preset": "ideal", "alphas": [0, 0, 0, 0]}, 1)
     assert ideal.wheel_radius_error == (0.0, 0.0) and ideal.track_error == 0.0
     assert ideal.turn_slip == 0.0 and ideal.alphas == (0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"resolution": ".nan"}, "resolution must be > 0"),
+        ({"resolution": ".inf"}, "resolution must be > 0"),
+        ({"origin": "[.nan, -10, 0]"}, "origin must be finite"),
+        ({"occupied_thresh": "0.1", "free_thresh": "0.9"}, "free_thresh < occupied_thresh"),
+        ({"occupied_thresh": "1.5"}, "occupied_thresh <= 1"),
+    ],
+)
+def test_map_file_values_that_parse_but_mean_nothing(
+    tmp_path: Path, changes: dict[str, str], message: str
+) -> None:
+    """A nan resolution had been taken and surfaced as 'robot.start not in free space'."""
+    import shutil
+
+    from eva_missions.gridmap import GridMap, MapError
+
+    source = Path(__file__).resolve().parents[1] / "worlds" / "vg12"
+    shutil.copy(source / "map.pgm", tmp_path / "map.pgm")
+    lines = []
+    for line in (source / "map.yaml").read_text().splitlines():
+        key = line.split(":", 1)[0]
+        lines.append(f"{key}: {changes[key]}" if key in changes else line)
+    (tmp_path / "map.yaml").write_text("\n".join(lines) + "\n")
+    with pytest.raises(MapError, match=message):
+        GridMap.load(tmp_path / "map.yaml")
