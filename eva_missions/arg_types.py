@@ -3,7 +3,9 @@
 ``eva CMD: argument --OPTION: REASON`` with exit status 2.
 
 They exist for the values whose bad forms Python's ``float`` and ``int`` accept: a
-duration of ``nan`` or ``-1``, a negative seed, a path that cannot be written.
+duration of ``nan`` or ``-1``, a speed of ``inf``, a negative seed, a path that cannot
+be written. The simulator's, the ROS 1 simulator's and the bridge's ``--speed`` share
+:func:`time_factor`, each with its own maximum.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 SEED_MAX = 2**63 - 1  # numpy's generators take any non-negative integer; keep it sane
@@ -19,10 +22,7 @@ SEED_MAX = 2**63 - 1  # numpy's generators take any non-negative integer; keep i
 def positive_seconds(text: str) -> float:
     """A finite duration above 0 (``--max-time``, ``--duration``, ``--timeout``): 0, a
     negative, nan or inf is bad input, not a run that ends at once or never."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
+    value = _number(text, "seconds")
     if not 0.0 < value < math.inf:
         raise argparse.ArgumentTypeError(f"must be a number of seconds above 0, got '{text}'")
     return value
@@ -30,13 +30,32 @@ def positive_seconds(text: str) -> float:
 
 def bounded_seconds(text: str) -> float:
     """A duration from 0 to an hour (``--reconnect-s``)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got '{text}'") from None
+    value = _number(text, "seconds")
     if not 0.0 <= value <= 3600.0:
         raise argparse.ArgumentTypeError("must be between 0 and 3600 seconds")
     return value
+
+
+def time_factor(maximum: float) -> Callable[[str], float]:
+    """A factor of real time in (0, ``maximum``] (``--speed``): nan, inf, 0 and negatives
+    are refused."""
+
+    def parse(text: str) -> float:
+        value = _number(text, "a number")
+        if not 0.0 < value <= maximum:
+            raise argparse.ArgumentTypeError(
+                f"must be in (0, {maximum:g}] times real time, got '{text}'"
+            )
+        return value
+
+    return parse
+
+
+def _number(text: str, expected: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got '{text}'") from None
 
 
 def seed(text: str) -> int:

@@ -15,6 +15,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from eva_missions import protocol
+from eva_missions.arg_types import time_factor
 from eva_missions.transport.session import (
     DEFAULT_ENDPOINT,
     check_exposed_listeners,
@@ -33,16 +34,6 @@ def master_uri() -> str:
     return os.environ.get("ROS_MASTER_URI") or DEFAULT_MASTER
 
 
-def parse_time_factor(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed must be a number, got '{text}'") from None
-    if not 0 < value <= 100:
-        raise argparse.ArgumentTypeError("--speed must be in (0, 100]")
-    return value
-
-
 def add_bridge_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default=protocol.DEFAULT_ROBOT, help="robot name (key prefix)")
     parser.add_argument("--listen", default=DEFAULT_ENDPOINT, help="zenoh endpoint to listen on")
@@ -54,7 +45,7 @@ def add_bridge_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--speed",
-        type=parse_time_factor,
+        type=time_factor(100.0),
         default=1.0,
         help="ROS time per wall second: 1 for a robot; the factor of a simulator that "
         "publishes /clock faster than real time (sets the loop period)",

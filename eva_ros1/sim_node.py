@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from eva_missions.arg_types import output_file, seed
+from eva_missions.arg_types import output_file, seed, time_factor
 from sim_backend.main import DEFAULT_WORLD
 
 PROG = "eva ros1-sim"
@@ -48,21 +48,11 @@ DOCK_CONTACT_M = 0.2  # the body this near the dock stands on its contacts (its 
 # centre a robot that arrives within the navigation tolerance): the battery charges
 
 
-def parse_speed(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed must be a number, got '{text}'") from None
-    if not 0 < value <= 50:
-        raise argparse.ArgumentTypeError("--speed must be in (0, 50] times real time")
-    return value
-
-
 def add_ros1_sim_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", default=str(DEFAULT_WORLD), help="world file or folder")
     parser.add_argument(
         "--speed",
-        type=parse_speed,
+        type=time_factor(50.0),
         default=1.0,
         help="times real time (simulated time is published on /clock)",
     )

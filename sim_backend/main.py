@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from eva_missions import protocol
-from eva_missions.arg_types import output_file, seed
+from eva_missions.arg_types import output_file, seed, time_factor
 from eva_missions.transport.config_file import add_zenoh_config_argument
 from eva_missions.transport.session import (
     DEFAULT_ENDPOINT,
@@ -31,19 +31,17 @@ PARENT_POLL_S = 0.5
 DEFAULT_WORLD = Path(__file__).resolve().parent.parent / "worlds" / "vg12" / "world.yaml"
 
 
+_factor_of_real_time = time_factor(1000.0)
+
+
 def parse_speed(text: str) -> float | None:
-    """``max`` (lockstep, as fast as the client) or a positive factor of real time."""
+    """``max`` (lockstep, as fast as the client) or a factor of real time up to 1000."""
     if text == "max":
         return None
     try:
-        speed = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--speed must be a number or 'max', got '{text}'"
-        ) from None
-    if not 0 < speed <= 1000:
-        raise argparse.ArgumentTypeError("--speed must be in (0, 1000] or 'max'")
-    return speed
+        return _factor_of_real_time(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}, or 'max' (lockstep)") from None
 
 
 def add_sim_arguments(parser: argparse.ArgumentParser) -> None:

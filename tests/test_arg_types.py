@@ -45,3 +45,19 @@ def test_output_file_is_no_folder_and_has_a_folder_to_go_in(tmp_path: Path) -> N
     (tmp_path / "file").write_text("x")
     with pytest.raises(argparse.ArgumentTypeError, match="is a file, not a folder"):
         arg_types.output_file(str(tmp_path / "file" / "truth.json"))
+
+
+def test_time_factor_takes_factors_up_to_its_maximum() -> None:
+    factor = arg_types.time_factor(50.0)
+    assert factor("0.5") == 0.5 and factor("50") == 50.0
+    for text in ("0", "-1", "50.1", "nan", "inf", "max"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            factor(text)
+
+
+def test_the_simulators_speed_is_a_factor_or_max() -> None:
+    from sim_backend.main import parse_speed
+
+    assert parse_speed("max") is None and parse_speed("1000") == 1000.0
+    with pytest.raises(argparse.ArgumentTypeError, match="or 'max'"):
+        parse_speed("fast")
