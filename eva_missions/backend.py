@@ -49,6 +49,7 @@ POLL_S = 0.05  # how often a lost link is tried again within the reconnect grace
 SLOW_SERVICES_S = {"perception": 10.0, "view_poses": 10.0}
 SEND_GOAL_S = 4.0  # a navigate goal is planned before it is accepted
 SETTLE_S = 2.0  # a backend's keys reach us at most this long after its token
+GONE_POLL_S = 0.1  # how often connect asks whether the backend can still come
 DUPLICATE_GOAL = "duplicate_goal"  # send_goal's reason for a goal id it knows (protocol.md)
 PLAN_S = 2.0  # srv/plan: one plan on the robot's costmap (tens of ms on vg12)
 
@@ -88,14 +89,18 @@ class Backend:
         self._owner_token: zenoh.LivelinessToken | None = None
 
     # -- connection -------------------------------------------------------------------
-    def connect(self, timeout_s: float = 10.0) -> None:
+    def connect(self, timeout_s: float = 10.0, gone: Callable[[], bool] | None = None) -> None:
         """Wait for the backend's liveliness token, then read its description; all
-        within ``timeout_s``."""
+        within ``timeout_s``. ``gone``: True once the backend cannot come any more (the
+        embedded simulator's process has exited), which ends the wait at once."""
         deadline = time.monotonic() + timeout_s
-        if not self.liveliness.wait_alive(timeout_s):
-            raise BackendLost(
-                f"no backend for robot '{self.keys.robot}' appeared within {timeout_s:g} s"
-            )
+        while not self.liveliness.wait_alive(min(GONE_POLL_S, deadline - time.monotonic())):
+            if gone is not None and gone():
+                raise BackendLost(f"the backend for robot '{self.keys.robot}' exited")
+            if time.monotonic() >= deadline:
+                raise BackendLost(
+                    f"no backend for robot '{self.keys.robot}' appeared within {timeout_s:g} s"
+                )
         if self._owner_token is None:
             self._owner_token = self.session.liveliness().declare_token(
                 self.keys.executive_token(self.owner)

@@ -71,6 +71,10 @@ class EmbeddedSimulator:
         truth = report_dir / "sim_truth.json"
         return cls(args.world, args.robot, args.speed, args.seed, truth)
 
+    def exited(self) -> bool:
+        """Whether the child process has ended (it will not serve any more)."""
+        return self.process.poll() is not None
+
     def failure(self) -> str | None:
         """The child's own error line when it has exited already."""
         if self.process.poll() is None:

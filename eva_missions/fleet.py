@@ -642,7 +642,10 @@ def connect_fleet(
         backend = Backend(session, robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
         stack.callback(backend.close)
         try:
-            backend.connect(EMBEDDED_CONNECT_TIMEOUT_S if sim is not None else CONNECT_TIMEOUT_S)
+            if sim is not None:  # a fleet simulator that died starting is said at once
+                backend.connect(EMBEDDED_CONNECT_TIMEOUT_S, gone=sim.exited)
+            else:
+                backend.connect(CONNECT_TIMEOUT_S)
         except TransportError as exc:
             failure = sim.failure() if sim is not None else None
             raise InputError(f"eva watch: robot {robot}: {failure or exc}") from None

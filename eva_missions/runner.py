@@ -165,7 +165,10 @@ def connect_backend(
     backend = Backend(session, args.robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
     stack.callback(backend.close)
     try:
-        backend.connect(EMBEDDED_CONNECT_TIMEOUT_S if sim is not None else CONNECT_TIMEOUT_S)
+        if sim is not None:  # a child that died starting is said at once, not in 30 s
+            backend.connect(EMBEDDED_CONNECT_TIMEOUT_S, gone=sim.exited)
+        else:
+            backend.connect(CONNECT_TIMEOUT_S)
     except TransportError as exc:
         failure = sim.failure() if sim is not None else None
         raise InputError(f"eva {command}: {failure or exc}") from None
