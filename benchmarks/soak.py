@@ -106,10 +106,12 @@ class Watch:
 
     def status(self) -> dict[str, Any] | None:
         """The watcher's status over one kept session (polling with `eva status` processes
-        would cost more CPU than the watcher itself)."""
+        would cost more CPU than the watcher itself); a fresh session first waits, as
+        ``eva status`` does, to hear of the watcher."""
         import zenoh
 
         from eva_missions.protocol import Keys
+        from eva_missions.remote import wait_for_executive
         from eva_missions.transport.errors import TransportError
         from eva_missions.transport.rpc import RpcClient
         from eva_missions.transport.session import open_session
@@ -117,7 +119,7 @@ class Watch:
         try:
             if self._session is None:
                 self._session = open_session(connect=[self.control])
-                if not _executive_heard(self._session, 5.0):
+                if not wait_for_executive(self._session, Keys("eva"), 5.0):
                     self.disconnect()
                     return None
             return RpcClient(self._session, 5.0).call(Keys("eva").mission("status"), {})
@@ -141,19 +143,6 @@ class Watch:
 def _answered_all(status: dict[str, Any]) -> bool:
     """No alarm waits or is being answered: the day may end without cutting one off."""
     return not status["queued"] and not str(status["state"]).startswith("alarm")
-
-
-def _executive_heard(session: Any, timeout_s: float) -> bool:
-    """Whether a fresh session learns of the watcher within ``timeout_s``: a query sent
-    before the watcher's declarations arrive finds no queryable (as ``eva status`` does)."""
-    from eva_missions.protocol import Keys
-    from eva_missions.transport.liveliness import LivelinessWatch
-
-    watch = LivelinessWatch(session, Keys("eva").executive_alive)
-    try:
-        return watch.wait_alive(timeout_s)
-    finally:
-        watch.close()
 
 
 def run_day(hours: float, seed: int, work: Path) -> dict[str, Any]:

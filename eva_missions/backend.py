@@ -94,7 +94,8 @@ class Backend:
         within ``timeout_s``. ``gone``: True once the backend cannot come any more (the
         embedded simulator's process has exited), which ends the wait at once."""
         deadline = time.monotonic() + timeout_s
-        while not self.liveliness.wait_alive(min(GONE_POLL_S, deadline - time.monotonic())):
+        slice_s = GONE_POLL_S if gone is not None else timeout_s
+        while not self.liveliness.wait_alive(min(slice_s, deadline - time.monotonic())):
             if gone is not None and gone():
                 raise BackendLost(f"the backend for robot '{self.keys.robot}' exited")
             if time.monotonic() >= deadline:

@@ -614,12 +614,7 @@ def connect_fleet(
     fleet simulator, a router the robots' backends reach, or each backend); a Backend
     per robot, each connected (InputError naming the robot that does not answer)."""
     from eva_missions.embedded_sim import spawn_embedded_sim
-    from eva_missions.runner import (
-        CONNECT_TIMEOUT_S,
-        EMBEDDED_CONNECT_TIMEOUT_S,
-        InputError,
-        open_executive_session,
-    )
+    from eva_missions.runner import InputError, await_backend, open_executive_session
 
     sim = None
     if not endpoints:
@@ -641,13 +636,6 @@ def connect_fleet(
     for robot in robots:
         backend = Backend(session, robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
         stack.callback(backend.close)
-        try:
-            if sim is not None:  # a fleet simulator that died starting is said at once
-                backend.connect(EMBEDDED_CONNECT_TIMEOUT_S, gone=sim.exited)
-            else:
-                backend.connect(CONNECT_TIMEOUT_S)
-        except TransportError as exc:
-            failure = sim.failure() if sim is not None else None
-            raise InputError(f"eva watch: robot {robot}: {failure or exc}") from None
+        await_backend(backend, sim, f"eva watch: robot {robot}")
         backends[robot] = backend
     return session, backends

@@ -71,7 +71,7 @@ def remote_command(args: argparse.Namespace) -> int:
         print(f"eva {args.command}: {link_failure(exc, [args.connect])}", file=sys.stderr)
         return 1
     with session:
-        _wait_for_executive(session, keys, min(args.timeout, 2.0))
+        wait_for_executive(session, keys, min(args.timeout, 2.0))
         if getattr(args, "all", False):
             return _publish_site(session, args.command, request)
         try:
@@ -147,13 +147,14 @@ def local_user() -> str:
         return "local:unknown"
 
 
-def _wait_for_executive(session: zenoh.Session, keys: Keys, timeout_s: float) -> None:
-    """Give the fresh session a moment to learn the executive's queryables."""
+def wait_for_executive(session: zenoh.Session, keys: Keys, timeout_s: float) -> bool:
+    """Give a fresh session up to ``timeout_s`` to learn of the executive (or watcher):
+    a query sent before its declarations arrive finds no queryable. Whether it did."""
     from eva_missions.transport.liveliness import LivelinessWatch
 
     watch = LivelinessWatch(session, keys.executive_alive)
     try:
-        watch.wait_alive(timeout_s)
+        return watch.wait_alive(timeout_s)
     finally:
         watch.close()
 

@@ -164,15 +164,22 @@ def connect_backend(
     stack.enter_context(session)
     backend = Backend(session, args.robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
     stack.callback(backend.close)
+    await_backend(backend, sim, f"eva {command}")
+    return session, backend
+
+
+def await_backend(backend: Backend, sim: EmbeddedSimulator | None, prefix: str) -> None:
+    """Connect ``backend``; InputError ``PREFIX: why`` when it does not come. With the
+    embedded simulator ``sim``: a longer wait (a fresh child process), ended at once if
+    the child dies starting, and the child's own error line as the why."""
     try:
-        if sim is not None:  # a child that died starting is said at once, not in 30 s
-            backend.connect(EMBEDDED_CONNECT_TIMEOUT_S, gone=sim.exited)
-        else:
+        if sim is None:
             backend.connect(CONNECT_TIMEOUT_S)
+        else:
+            backend.connect(EMBEDDED_CONNECT_TIMEOUT_S, gone=sim.exited)
     except TransportError as exc:
         failure = sim.failure() if sim is not None else None
-        raise InputError(f"eva {command}: {failure or exc}") from None
-    return session, backend
+        raise InputError(f"{prefix}: {failure or exc}") from None
 
 
 def run_command(
