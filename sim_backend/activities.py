@@ -16,6 +16,7 @@ import numpy as np
 
 from eva_missions import protocol
 from eva_missions.geometry import wrap_angle
+from sim_backend.kinematics import hold_twist
 
 if TYPE_CHECKING:
     from sim_backend.simulator import Simulation
@@ -322,14 +323,7 @@ class Circle(Activity):
     ) -> bool:
         """Would ``cmd`` held for the horizon put the footprint into an obstacle?"""
         t = np.linspace(0.1, self.MOTION_HORIZON_S, 10)
-        v, w = cmd
-        yaw = pose[2] + w * t
-        if abs(w) > 1e-6:
-            x = pose[0] + v / w * (np.sin(yaw) - math.sin(pose[2]))
-            y = pose[1] - v / w * (np.cos(yaw) - math.cos(pose[2]))
-        else:
-            x, y = pose[0] + v * t * math.cos(pose[2]), pose[1] + v * t * math.sin(pose[2])
-        poses = np.column_stack([x, y, yaw])
+        poses = np.column_stack(hold_twist(pose[0], pose[1], pose[2], cmd[0], cmd[1], t))
         return bool(sim.navigator.costmap.footprints_collide(poses, self.MOTION_PADDING).any())
 
     def _blocked(self, sim: Simulation, theta: float) -> Progress:

@@ -29,6 +29,7 @@ import numpy as np
 from eva_missions.geometry import wrap_angle
 from eva_missions.robot import WAFFLE_PI, RobotSpec
 from sim_backend.costmap import LETHAL, Costmap
+from sim_backend.kinematics import hold_twist
 
 Pose = Sequence[float]
 
@@ -297,14 +298,7 @@ def _to_robot(pose: Pose, point: np.ndarray) -> tuple[float, float]:
 
 
 def _arc_poses(pose: Pose, v: float, w: float, times: np.ndarray) -> np.ndarray:
-    """Poses reached by holding ``(v, w)`` from ``pose`` for each of ``times``."""
-    x, y, th = pose
+    """Poses ``(n, 3)`` reached by holding ``(v, w)`` from ``pose`` for each of ``times``."""
     out = np.empty((times.size, 3))
-    out[:, 2] = ths = th + w * times
-    if abs(w) < 1e-6:
-        out[:, 0] = x + v * times * math.cos(th)
-        out[:, 1] = y + v * times * math.sin(th)
-    else:
-        out[:, 0] = x + v / w * (np.sin(ths) - math.sin(th))
-        out[:, 1] = y - v / w * (np.cos(ths) - math.cos(th))
+    out[:, 0], out[:, 1], out[:, 2] = hold_twist(pose[0], pose[1], pose[2], v, w, times)
     return out

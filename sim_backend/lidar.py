@@ -23,6 +23,7 @@ import numpy as np
 from eva_missions.gridmap import FREE, GridMap
 from eva_missions.robot import WAFFLE_PI
 from sim_backend.geometry import Obstacle, ObstacleSet
+from sim_backend.kinematics import hold_twist
 
 Pose = Sequence[float]  # (x, y, yaw) in map coordinates
 
@@ -551,12 +552,7 @@ class Lidar:
             return x, y, c * self._cos - s * self._sin, s * self._cos + c * self._sin
         tau = self.beam_times()
         assert tau is not None  # realistic, with a sweep
-        heading = yaw + w * tau
-        if abs(w) > 1e-9:
-            bx = x + v / w * (np.sin(heading) - math.sin(yaw))
-            by = y - v / w * (np.cos(heading) - math.cos(yaw))
-        else:
-            bx, by = x + v * tau * math.cos(yaw), y + v * tau * math.sin(yaw)
+        bx, by, heading = hold_twist(x, y, yaw, v, w, tau)
         direction = heading + self.angles
         return bx, by, np.cos(direction), np.sin(direction)
 

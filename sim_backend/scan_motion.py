@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim_backend.kinematics import hold_twist
+
 Frames = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
@@ -38,13 +40,7 @@ class ScanMotion:
         """``(x, y, yaw)`` of the robot when beams ``index`` were taken, in the frame of the
         stamped pose (the constant twist run backwards, as the scan was distorted)."""
         tau = np.asarray(self.beam_times, float)[index]
-        heading = self.w * tau
-        if abs(self.w) > 1e-9:
-            x = self.v / self.w * np.sin(heading)
-            y = self.v / self.w * (1.0 - np.cos(heading))
-        else:
-            x, y = self.v * tau, np.zeros_like(tau)
-        return x, y, heading
+        return hold_twist(0.0, 0.0, 0.0, self.v, self.w, tau)
 
     def heading_skew(self, beams: int) -> tuple[float, float]:
         """``(offset, per_beam)``: the heading change at beam ``k`` of a ``beams``-beam scan
