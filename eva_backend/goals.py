@@ -2,8 +2,8 @@
 
 Semantics (pinned by the conformance suite):
 
-* A goal id is unique for the backend's lifetime; a second ``send_goal`` with a known id
-  is rejected (``duplicate_goal``).
+* A goal id is unique among the backend's last ``MAX_KEPT`` accepted goals; a second
+  ``send_goal`` with such an id is rejected (``duplicate_goal``). Older ids are forgotten.
 * One motion goal runs at a time. A new accepted goal preempts the running one, which
   ends ``aborted`` with reason ``preempted`` before the new one starts. A rejected goal
   preempts nothing.

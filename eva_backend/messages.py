@@ -80,6 +80,9 @@ class Reason:
     NOT_AT_DOCK = "not_at_dock"
     NOT_ON_CIRCLE = "not_on_circle"
     DRIVER_ERROR = "driver_error"  # the driver failed in a way it could not name
+    COLLISION_AHEAD = "collision_ahead"  # a spin or back-up would have hit something
+    TIMEOUT = "timeout"  # a recovery behaviour ran out of time
+    BACKEND_SHUTDOWN = "backend_shutdown"  # the backend stopped while the goal ran
 
 
 def _r(value: float, digits: int = 4) -> float:

@@ -4,8 +4,9 @@ A driver whose planner it can read (the simulator's, a robot's global plan) puts
 plan under ``feedback["plan"]`` of its :class:`~eva_backend.messages.Progress`: any
 sequence of ``[x, y]`` (or ``[x, y, yaw]``) points in the map frame, a list or an
 ``(N, 2)`` array, as long as it likes. The goal table takes it out of the feedback and
-keeps it on the goal's record, decimated (Ramer-Douglas-Peucker, at most
-``MAX_PLAN_POINTS`` points, to the centimetre), counting each change in ``plan_rev``.
+keeps it on the goal's record, decimated to at most ``MAX_PLAN_POINTS`` points
+(Ramer-Douglas-Peucker with a tolerance of ``PLAN_TOLERANCE_M``, doubled until the plan
+fits; coordinates rounded to the centimetre), counting each change in ``plan_rev``.
 A plan is looked at again only when the driver hands over another object, and at most
 every ``PLAN_MIN_PERIOD_S`` of backend time, so that the plan costs nothing per step.
 

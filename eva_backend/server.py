@@ -138,7 +138,7 @@ class BackendServer:
         self.inbox.close()
         self.deadman.close()
         try:
-            self.goals.end_active(self.driver.now(), CANCELED, "backend_shutdown")
+            self.goals.end_active(self.driver.now(), CANCELED, Reason.BACKEND_SHUTDOWN)
             self.driver.stop()
         finally:
             for publisher in self._publishers.values():

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from eva_backend.messages import Reason
 from eva_missions.geometry import wrap_angle
 from eva_missions.gridmap import GridMap
 from eva_missions.robot import WAFFLE_PI, RobotSpec
@@ -116,7 +117,7 @@ class Behaviour:
         if self.t0 is None:
             self.t0 = t
         if t - self.t0 > self.params.recovery_timeout:
-            return self._fail("timeout")
+            return self._fail(Reason.TIMEOUT)
         if self.kind == "clear_costmap":
             return (0.0, 0.0), "succeeded"
         if self.kind == "wait":
@@ -136,7 +137,7 @@ class Behaviour:
         sweep = pose[2] + np.linspace(0.0, 0.4, 5)[1:]
         poses = np.column_stack([np.full(4, pose[0]), np.full(4, pose[1]), sweep])
         if self.costmap.footprints_collide(poses).any():
-            return self._fail("collision_ahead")
+            return self._fail(Reason.COLLISION_AHEAD)
         return (0.0, w), None
 
     def _back_up(self, pose: Pose) -> tuple[tuple[float, float], str | None]:
@@ -152,7 +153,7 @@ class Behaviour:
             ]
         )
         if self.costmap.footprints_collide(poses).any():
-            return self._fail("collision_ahead")
+            return self._fail(Reason.COLLISION_AHEAD)
         return (-self.params.backup_speed, 0.0), None
 
     def _fail(self, reason: str) -> tuple[tuple[float, float], str]:
@@ -383,7 +384,7 @@ class Navigator:
     def _begin_recovery(self, pose: Pose, t: float | None, timed: bool) -> tuple[float, float]:
         """Start the next recovery round, or fail the goal when they are used up."""
         if self._recoveries >= self.params.max_recoveries:
-            reason = "unreachable" if self._plan_failed and not timed else "blocked"
+            reason = Reason.UNREACHABLE if self._plan_failed and not timed else Reason.BLOCKED
             return self._fail(reason)
         seq = self.params.recovery_sequence
         kind = seq[self._recoveries % len(seq)]
