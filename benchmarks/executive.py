@@ -61,6 +61,7 @@ class Backend:
     """The in-memory backend: a clock (``time``, ``advance``) and a snapshot, no robot."""
 
     pose = (0.0, 0.0, 0.0)
+    goals_sent = 0  # no goals: the tree's leaves do not move a robot
 
     def __init__(self) -> None:
         self.time = 0.0

@@ -33,7 +33,12 @@ SILENT_AFTER_S = 5.0  # a detector that says nothing for this long raises detect
 
 
 class TriggerError(ValueError):
-    """A trigger that cannot be used; the message names the field."""
+    """A trigger that cannot be used; the message names the field, and ``field`` is it
+    (None: the trigger as a whole), so that a mission file's check can point at it."""
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 @dataclass(frozen=True)
@@ -53,38 +58,46 @@ class GasAlarmTrigger:
             raise TriggerError("gas_alarm must be a mapping")
         unknown = sorted(set(spec) - TRIGGER_KEYS)
         if unknown:
-            raise TriggerError(f"gas_alarm has no field '{unknown[0]}'")
+            known = ", ".join(sorted(TRIGGER_KEYS))
+            raise TriggerError(
+                f"gas_alarm has no field '{unknown[0]}' (fields: {known})", unknown[0]
+            )
         detectors = spec.get("detectors", ["*"])
         if not isinstance(detectors, list) or not all(isinstance(d, str) and d for d in detectors):
-            raise TriggerError("gas_alarm.detectors must be a list of detector ids or patterns")
+            raise TriggerError(
+                "gas_alarm.detectors must be a list of detector ids or patterns", "detectors"
+            )
         threshold = _number(spec.get("threshold", 20.0), "threshold", 0.0)
         hold_s = _number(spec.get("hold_s", DEFAULT_HOLD_S), "hold_s", 0.0)
         k, n = spec.get("k"), spec.get("n")
         if (k is None) != (n is None):
-            raise TriggerError("gas_alarm needs both k and n, or neither")
+            given = "k" if k is not None else "n"
+            raise TriggerError("gas_alarm needs both k and n, or neither", given)
         if k is not None and not (isinstance(k, int) and isinstance(n, int) and 1 <= k <= n <= 100):
-            raise TriggerError("gas_alarm k and n must be integers with 1 <= k <= n <= 100")
+            raise TriggerError("gas_alarm k and n must be integers with 1 <= k <= n <= 100", "k")
         return cls(tuple(detectors), threshold, hold_s, k, n)
 
 
 def triggers_of(mission_triggers: list[dict[str, Any]]) -> list[GasAlarmTrigger]:
     """The gas-alarm triggers of a mission's ``triggers`` list."""
-    found = []
-    for entry in mission_triggers:
-        if not isinstance(entry, dict) or len(entry) != 1:
-            raise TriggerError("each trigger must be a mapping with one key, e.g. gas_alarm")
-        kind, spec = next(iter(entry.items()))
-        if kind != "gas_alarm":
-            raise TriggerError(f"unknown trigger '{kind}' (known: gas_alarm)")
-        found.append(GasAlarmTrigger.from_spec(spec))
-    return found
+    return [trigger_of(entry) for entry in mission_triggers]
+
+
+def trigger_of(entry: Any) -> GasAlarmTrigger:
+    """One entry of a ``triggers`` list; TriggerError (naming the field) if it is bad."""
+    if not isinstance(entry, dict) or len(entry) != 1:
+        raise TriggerError("each trigger must be a mapping with one key, e.g. gas_alarm")
+    kind, spec = next(iter(entry.items()))
+    if kind != "gas_alarm":
+        raise TriggerError(f"unknown trigger '{kind}' (known: gas_alarm)")
+    return GasAlarmTrigger.from_spec(spec)
 
 
 def _number(value: Any, name: str, minimum: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise TriggerError(f"gas_alarm.{name} must be a number")
+        raise TriggerError(f"gas_alarm.{name} must be a number", name)
     if value < minimum:
-        raise TriggerError(f"gas_alarm.{name} must be >= {minimum:g}")
+        raise TriggerError(f"gas_alarm.{name} must be >= {minimum:g}", name)
     return float(value)
 
 

@@ -81,6 +81,7 @@ class Backend:
         self.info: WorldInfo = {}
         self._clock_sub: zenoh.Subscriber[None] | None = None
         self._goal_ids = itertools.count(1)
+        self.goals_sent = 0  # send_goal calls so far: a halt's watch sees a new order
         # goal ids are unique across executives: this session's zenoh id names them
         self._session_tag = str(session.info.zid())[:8]
         # The backend's executive dead-man: goals and requests name this owner, whose
@@ -270,6 +271,7 @@ class Backend:
     def send_goal(self, action: str, goal: dict[str, Any]) -> tuple[str, str | None]:
         """Send a goal; return ``(goal_id, rejection reason or None)``."""
         goal_id = f"{action}-{self._session_tag}-{next(self._goal_ids)}"
+        self.goals_sent += 1
         request = {"goal_id": goal_id, "goal": goal, "owner": self.owner}
         answer = self._over_link(
             lambda: self.rpc.call(self.keys.action(action, "send_goal"), request, SEND_GOAL_S)

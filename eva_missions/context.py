@@ -106,6 +106,7 @@ class MissionContext:
         self.log_sink: LogSink | None = None
         self.event_sink: EventSink | None = None
         self.backend_lost = False
+        self.skills_halted = 0  # skills halted while running (a guard, a higher branch...)
         self.operator_seen: float | None = None  # backend time of the last operator contact
         self._journal: IO[bytes] | None = None
         self._journal_path: Path | None = None

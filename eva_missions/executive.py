@@ -28,6 +28,7 @@ from eva_missions.control import ControlServer
 from eva_missions.language.budgets import BudgetExceeded
 from eva_missions.language.compiler import CompiledMission
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
+from eva_missions.protocol import Snapshot
 from eva_missions.transport.errors import TransportError
 from eva_missions.tree_wire import TreeMessages
 
@@ -99,6 +100,41 @@ class DivergenceWatch:
         return events
 
 
+class HaltWatch:
+    """A skill halted inside the tree (a guard took over, a higher branch won) cancels its
+    goal; this confirms from the following ticks' snapshots that the robot then stands
+    still: ``robot_stopped`` (``after_s``) once its velocity is zero, or
+    ``robot_not_stopped`` when it still moves ``STOP_WAIT_S`` of backend time later. The
+    watch ends without a word when a new goal is sent or teleop takes over meanwhile:
+    another order moves the robot. (A pause, a cancel and the mission's end wait for the
+    stop instead: ``Executive._wait_until_stopped``.)"""
+
+    def __init__(self) -> None:
+        self.since: float | None = None  # backend time of the halt watched
+        self._goals = 0  # the backend's goals_sent at the halt
+
+    def halted(self, t: float, goals_sent: int) -> None:
+        if self.since is None:
+            self.since, self._goals = t, goals_sent
+
+    def look(self, t: float, snapshot: Snapshot, goals_sent: int) -> tuple[str, float] | None:
+        """The event ``(type, after_s)`` that ends the watch now, if any."""
+        if self.since is None:
+            return None
+        if goals_sent != self._goals or snapshot.get("teleop"):
+            self.since = None
+            return None
+        after = round(t - self.since, 3)
+        velocity: Mapping[str, Any] = snapshot.get("velocity") or {}
+        if not velocity.get("linear") and not velocity.get("angular"):
+            self.since = None
+            return "robot_stopped", after
+        if after >= STOP_WAIT_S:
+            self.since = None
+            return "robot_not_stopped", after
+        return None
+
+
 class Executive:
     def __init__(
         self,
@@ -118,6 +154,7 @@ class Executive:
         self.control = control
         self.paused = False
         self._localisation = DivergenceWatch()
+        self._halts = HaltWatch()
         self._tree_messages = TreeMessages()
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
@@ -326,12 +363,22 @@ class Executive:
 
     def tick(self) -> None:
         self._watch_localisation()
+        self._watch_halt()
+        halted = self.ctx.skills_halted
         self.tree.tick()
         self._record_changes()
+        if self.ctx.skills_halted != halted:
+            self._halts.halted(self.backend.time, self.backend.goals_sent)
         self._sample_path()
         self._publish()
         if self.progress is not None:
             self.progress(self)
+
+    def _watch_halt(self) -> None:
+        """The stop after a skill halted inside the tree (:class:`HaltWatch`)."""
+        ended = self._halts.look(self.backend.time, self.backend.snapshot, self.backend.goals_sent)
+        if ended is not None:
+            self.ctx.record(ended[0], None, after_s=ended[1])
 
     def _watch_localisation(self) -> None:
         """Divergence of the pose estimate (from the particle spread) is an event, not hidden."""

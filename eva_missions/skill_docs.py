@@ -26,8 +26,9 @@ on the base classes of `skills/base.py`, with a manifest (below) that the valida
   blackboard (`follow_route` keeps `<node>.progress`, so a route resumes at the
   checkpoint it was chasing, also after `eva run --resume`).
 - **Failures are named.** `self.fail(reason)` writes the reason to the report's events
-  (`skill_failure`) and to the blackboard (`<node>.reason` and `last_failure`), so a
-  mission can branch on it. Every skill may also fail `backend_lost` (the backend's
+  (`skill_failure`) and to the blackboard (`last_failure`, and `<node>.reason` for the
+  report and the tools), so a mission can branch on it: `check: "last_failure.reason ==
+  'unreachable'"`. Every skill may also fail `backend_lost` (the backend's
   liveliness went, or it stopped answering), `unsupported` (the robot lacks what the
   skill needs: the message names it, e.g. a camera topic that never appeared) and
   `backend_error` (the backend refused the request; the message says why).

@@ -116,6 +116,7 @@ class Skill(py_trees.behaviour.Behaviour):
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID and self.status == Status.RUNNING:
             self.on_halted()
+            self.ctx.skills_halted += 1
             self.ctx.record("skill_halted", self.name, skill=self.manifest.name)
         elif new_status in (Status.SUCCESS, Status.FAILURE):
             detail: dict[str, Any] = {"skill": self.manifest.name, "outcome": new_status.name}

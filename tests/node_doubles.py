@@ -26,6 +26,8 @@ from skills.base import Skill
 class FakeBackend:
     """``time`` and ``snapshot`` like the real Backend; ``advance`` moves the clock."""
 
+    goals_sent = 0  # the real Backend counts its send_goal calls
+
     def __init__(self, battery: float = 1.0) -> None:
         self.time = 0.0
         self.snapshot: dict[str, Any] = {"battery": battery, "t": 0.0, "teleop": False}

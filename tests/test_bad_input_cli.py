@@ -33,6 +33,28 @@ def test_unknown_node_is_reported_at_its_position(tmp_path: Path) -> None:
     assert _one_clean_line(result.stderr).startswith(f"{mission}:4:7: unknown node 'fly_to'")
 
 
+def test_validate_checks_triggers_as_eva_watch_reads_them(tmp_path: Path) -> None:
+    """A trigger's typo is found before the mission is left to watch a platform."""
+    mission = tmp_path / "alarm.yaml"
+    mission.write_text(
+        "mission: x\ntriggers:\n"
+        "  - gas_alarm: {detectors: ['*'], treshold: 20.0}\n"
+        "  - gas_alarm: {hold_s: .nan}\n"
+        "  - fire_alarm: {}\n"
+        "  - just text\n"
+        "root: {wait: 1}\n"
+    )
+    result = eva("validate", str(mission))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.splitlines() == [
+        f"{mission}:3:35: trigger: gas_alarm has no field 'treshold' "
+        "(fields: detectors, hold_s, k, n, priority, threshold)",
+        f"{mission}:4:25: trigger: gas_alarm.hold_s must be a number",
+        f"{mission}:5:5: trigger: unknown trigger 'fire_alarm' (known: gas_alarm)",
+        f"{mission}:6:5: trigger: each trigger must be a mapping with one key, e.g. gas_alarm",
+    ]
+
+
 def test_all_errors_are_reported_together(tmp_path: Path) -> None:
     mission = tmp_path / "two.yaml"
     mission.write_text(

@@ -201,6 +201,7 @@ class _Backend:
     """What the executive reads of a backend, with two running goals (one is ours)."""
 
     _session_tag = "abcd1234"
+    goals_sent = 2
 
     def __init__(self) -> None:
         self.time = 0.0

@@ -64,6 +64,52 @@ def test_bad_params(tmp_path: Path, param: str, message: str) -> None:
         compile_text(tmp_path, f"mission: x\nparams:\n  p: {param}\nroot: {{succeed: {{}}}}\n")
 
 
+@pytest.mark.parametrize(
+    "param, key, hint",
+    [
+        ("{type: float, defualt: 1.0}", "defualt", "did you mean 'default'?"),
+        ("{tpye: float, default: 1.0}", "tpye", "did you mean 'type'?"),
+        ("{type: pose, default: [0, 0], mn: 0}", "mn", "did you mean 'min'?"),
+        ("{type: int, default: 1, flavour: x}", "flavour", "a typed parameter takes"),
+    ],
+)
+def test_a_typed_parameter_with_a_misspelt_key_is_reported_at_the_key(
+    tmp_path: Path, param: str, key: str, hint: str
+) -> None:
+    """Taken as a plain mapping, the entry would reach its first use as a dict (or never)."""
+    with pytest.raises(MissionError) as info:
+        compile_text(tmp_path, f"mission: x\nparams:\n  p: {param}\nroot: {{log: '{{p}}'}}\n")
+    (d,) = info.value.diagnostics  # the entry is read as meant: no knock-on errors
+    assert (d.line, d.col) == (3, len("  p: ") + param.index(key) + 1)
+    assert f"parameter 'p': unknown key '{key}'" in d.message and hint in d.message
+
+
+@pytest.mark.parametrize(
+    "param", ["{type: box, size: [1, 1]}", "{kind: float, default: 1}", "{x: 1, y: 2}"]
+)
+def test_a_mapping_that_names_no_parameter_type_stays_a_plain_value(
+    tmp_path: Path, param: str
+) -> None:
+    text = f"mission: x\nparams:\n  p: {param}\nroot: {{log: '{{p}}'}}\n"
+    assert isinstance(compile_text(tmp_path, text).mission.params["p"], dict)
+
+
+@pytest.mark.parametrize(
+    "root, what",
+    [
+        ("  for_each: {items: [1, 2], as: p, do: {log: '{p}'}}\n", "'for_each' variable"),
+        ("  set: {p: 3}\n", "variable"),
+        ("  fake_action: {output: p}\n", "output"),
+    ],
+)
+def test_a_variable_may_not_take_a_parameters_name(tmp_path: Path, root: str, what: str) -> None:
+    """Parameters are substituted as the mission compiles: $p would mean the parameter."""
+    with pytest.raises(MissionError) as info:
+        compile_text(tmp_path, f"mission: x\nparams:\n  p: 1\nroot:\n{root}")
+    (d,) = info.value.diagnostics
+    assert d.line == 5 and f"{what} 'p' has the name of a parameter" in d.message
+
+
 def test_all_errors_reported_sorted(tmp_path: Path) -> None:
     with pytest.raises(MissionError) as info:
         compile_text(

@@ -73,6 +73,8 @@ def test_ask_operator_retry_answer_reruns_the_node(tmp_path: Path) -> None:
     r.tick(2)
     assert r.ctx.blackboard["fake_action.starts"] == 2
     assert len(ensure_operator(r.ctx).questions()) == 1  # failed again: asked again
+    # the operator's retry counts as one (report.json's handled.retries comes from these)
+    assert [e["detail"]["by"] for e in r.events("retry")] == ["operator"]
 
 
 def test_ask_operator_timeout_takes_default(tmp_path: Path) -> None:
@@ -97,3 +99,22 @@ def test_operator_channel_rejects_bad_answers() -> None:
 def test_bad_policy_is_a_validation_error(tmp_path: Path) -> None:
     with pytest.raises(MissionError, match="must be one of skip, abort, ask_operator"):
         _runner(tmp_path, "{retry: 1, then: pray}")
+
+
+def test_a_misspelt_modifier_is_named_with_the_one_meant(tmp_path: Path) -> None:
+    with pytest.raises(MissionError) as info:
+        compile_text(
+            tmp_path, "mission: p\nroot:\n  fake_action: {result: failure}\n  on_failur: skip\n"
+        )
+    (d,) = info.value.diagnostics
+    assert (d.line, d.col) == (4, 3)
+    assert d.message.startswith("unknown modifier 'on_failur'; did you mean 'on_failure'?")
+
+
+def test_a_policy_among_the_skills_arguments_is_told_where_it_goes(tmp_path: Path) -> None:
+    with pytest.raises(MissionError) as info:
+        compile_text(
+            tmp_path, "mission: p\nroot:\n  fake_action: {result: failure, on_failure: skip}\n"
+        )
+    (d,) = info.value.diagnostics
+    assert "'on_failure' is a modifier: it goes beside 'fake_action'" in d.message

@@ -124,3 +124,48 @@ def test_missing_initial_is_reported(tmp_path: Path) -> None:
             tmp_path,
             "mission: x\nroot:\n  state_machine:\n    states:\n      a: {do: {succeed: {}}}\n",
         )
+
+
+def _nested(inner_on: str, outer_on: str, odd: str = "odd") -> str:
+    """A subtree whose machine writes the outcome 'odd', used by a state of the mission's."""
+    return f"""
+mission: nested
+subtrees:
+  inner:
+    root:
+      state_machine:
+        initial: a
+        states:
+          a: {{do: {{set: {{outcome: {odd}}}}}, on: {inner_on}}}
+root:
+  state_machine:
+    initial: s1
+    states:
+      s1: {{do: {{use: inner}}, on: {outer_on}}}
+      s2: {{do: {{set: {{went: plain}}}}, on: {{success: done}}}}
+      s3: {{do: {{set: {{went: odd}}}}, on: {{success: done}}}}
+"""
+
+
+def test_an_outcome_an_inner_machine_maps_is_used_up(tmp_path: Path) -> None:
+    """The inner machine took 'odd' to finish: the outer one sees its plain success. (A
+    computed outcome, which validation cannot know, lets the outer state map 'odd'.)"""
+    text = _nested("{odd: done}", "{success: s2, odd: s3}", odd="{expr: \"'od' + 'd'\"}")
+    r = Runner(compile_text(tmp_path, text))
+    assert r.run() == Status.SUCCESS
+    assert r.ctx.blackboard.get("went") == "plain"
+
+
+def test_an_outer_state_may_not_map_an_outcome_the_inner_machine_uses_up(
+    tmp_path: Path,
+) -> None:
+    with pytest.raises(MissionError, match="unknown outcome 'odd' in state 's1'"):
+        compile_text(tmp_path, _nested("{odd: done}", "{success: s2, odd: s3}"))
+
+
+def test_an_outcome_the_inner_machine_does_not_map_reaches_the_outer_one(
+    tmp_path: Path,
+) -> None:
+    r = Runner(compile_text(tmp_path, _nested("{success: done}", "{success: s2, odd: s3}")))
+    assert r.run() == Status.SUCCESS
+    assert r.ctx.blackboard.get("went") == "odd"

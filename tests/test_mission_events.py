@@ -53,6 +53,7 @@ class NavBackend(FakeBackend):
 
     def send_goal(self, action: str, goal: dict[str, Any]) -> tuple[str, str | None]:
         goal_id = f"{action}-{next(self._ids)}"
+        self.goals_sent += 1
         with self.lock:
             self.goals[goal_id] = {
                 "pose": goal["pose"],

@@ -197,3 +197,25 @@ def test_halted_gas_check_stops_the_robot(tmp_path: Path, eva_run) -> None:
     stopped = _events(report, "robot_stopped")
     story = [(e["t"], e["type"], e.get("detail")) for e in report["events"] if e["t"] >= 0.1]
     assert halted and stopped and stopped[0]["t"] - halted[0]["t"] <= 0.5, story
+
+
+def test_a_guard_that_preempts_a_moving_skill_confirms_the_robot_stopped(
+    tmp_path: Path,
+) -> None:
+    """A halt inside the tree, not only a pause or a cancel, ends in robot_stopped."""
+    path = tmp_path / "g.yaml"
+    path.write_text(
+        "mission: g\nguards:\n"
+        "  - when: 'time > 3 and not fired'\n"
+        "    do: {sequence: [{set: {fired: true}}, {wait: 2}]}\n"
+        "root:\n  sequence:\n    - set: {fired: false}\n"
+        "    - navigate: {goal: [1.0, -2.3]}\n"
+    )
+    result, report = _run(tmp_path, path)
+    assert result.returncode == 0, result.stderr
+    (halted,) = _events(report, "skill_halted")
+    stops = [e for e in _events(report, "robot_stopped") if e["t"] < 5.0]
+    assert stops, [(e["t"], e["type"]) for e in report["events"]]
+    assert halted["t"] <= stops[0]["t"] <= halted["t"] + 0.5
+    assert stops[0]["detail"]["after_s"] <= 0.5
+    assert not _events(report, "robot_not_stopped")

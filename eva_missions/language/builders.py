@@ -216,6 +216,10 @@ def _state(
             )
             continue
         on[outcome] = str(target.value)
+    # An outcome this state maps is used up by its machine (nodes/state_machine.py); the
+    # others stay on the blackboard, for the state of an enclosing machine to map.
+    if compiler.outcome_sets:
+        compiler.outcome_sets[-1].update(written - set(on))
     return child, on
 
 
@@ -421,10 +425,9 @@ def build_set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
             continue
         values[key] = compiler.value(node) if computed is None else computed
         compiler.define(key)
-        if key == "outcome":
+        if key == "outcome" and compiler.outcome_sets:
             written = values[key] if isinstance(values[key], str) else "*"
-            for collected in compiler.outcome_sets:
-                collected.add(written)
+            compiler.outcome_sets[-1].add(written)  # the innermost state; see _state
     return leaves.SetVars(name, values) if len(values) == len(body) else None
 
 

@@ -28,6 +28,7 @@ from typing import Any, Literal, overload
 import py_trees
 import yaml
 
+from eva_missions.alarms import TRIGGER_KEYS, TriggerError, trigger_of
 from eva_missions.context import RESERVED_NAMES
 from eva_missions.language import budgets
 from eva_missions.language.budgets import SizeMemo, reaches
@@ -40,7 +41,7 @@ from eva_missions.language.expressions import (
     parse_template,
 )
 from eva_missions.language.modifiers import build_guards, wrap_policy
-from eva_missions.language.params import ParamSpec, is_typed, typed_spec
+from eva_missions.language.params import ParamSpec, is_typed, miskeyed, typed_spec
 from eva_missions.language.values import Ref, ResolveError, parse_ref
 from eva_missions.language.yaml_loader import (
     MAX_FILE_BYTES,
@@ -355,10 +356,25 @@ class Compiler:
         node = doc.get("triggers")
         if node is None:
             return []
-        if not isinstance(node, SeqNode) or not all(isinstance(i, MapNode) for i in node):
+        if not isinstance(node, SeqNode):
             self.error(node, "'triggers' must be a list of mappings")
             return []
-        return [item.to_python() for item in node]
+        for item in node:
+            self._check_trigger(item)
+        return [item.to_python() for item in node if isinstance(item, MapNode)]
+
+    def _check_trigger(self, item: Node) -> None:
+        """One ``triggers`` entry, as ``eva watch`` will read it; a problem is reported at
+        its field where it names one."""
+        try:
+            trigger_of(item.to_python())
+        except TriggerError as exc:
+            site: Node | None = item
+            spec = next(iter(item.items()))[1] if isinstance(item, MapNode) and item else None
+            if exc.field is not None and isinstance(spec, MapNode) and exc.field in spec:
+                known = exc.field in TRIGGER_KEYS  # a bad value, else an unknown field
+                site = spec.get(exc.field) if known else spec.key_node(exc.field)
+            self.error(site or item, f"trigger: {exc}")
 
     def load_unit(self, doc: MapNode, path: Path) -> Unit:
         """Parameters and subtrees of one file (the header checks; nodes come later)."""
@@ -405,6 +421,12 @@ class Compiler:
             if not self.writable(node.key_node(key), key, "parameter"):
                 continue
             value = value_node.to_python()
+            wrong = miskeyed(key, value)
+            if wrong is not None:
+                assert isinstance(value_node, MapNode)
+                problems, value = wrong
+                for misspelt, message in problems:
+                    self.error(value_node.key_node(misspelt), message)
             if not is_typed(value):
                 params[key] = Param(ParamSpec(key, None), value, value_node)
                 continue
@@ -417,7 +439,8 @@ class Compiler:
                 problem = spec.check(default)
                 if problem:
                     assert isinstance(value_node, MapNode)
-                    self.error(value_node.get("default"), f"default of parameter {problem}")
+                    site = value_node.get("default") or value_node  # or under a misspelt key
+                    self.error(site, f"default of parameter {problem}")
             params[key] = Param(spec, default, value_node)
         return params
 
@@ -510,6 +533,20 @@ class Compiler:
         finally:
             self._depth -= 1
 
+    def _report_type_keys(self, node: MapNode, kinds: list[str]) -> None:
+        """A node without exactly one type key: a misspelt modifier is the likely cause."""
+        for kind in kinds:
+            close = difflib.get_close_matches(kind, MODIFIERS, n=1, cutoff=0.75)
+            if close and len(kinds) > 1:
+                self.error(
+                    node.key_node(kind),
+                    f"unknown modifier '{kind}'; did you mean '{close[0]}'? (beside its type "
+                    f"key a node takes only {', '.join(MODIFIERS)})",
+                )
+                return
+        found = ", ".join(kinds) if kinds else "only " + ", ".join(node.keys())
+        self.error(node, f"a node must have exactly one type key (found: {found})")
+
     def _build(self, node: Node) -> py_trees.behaviour.Behaviour | None:
         if not isinstance(node, MapNode) or len(node) == 0:
             self.error(
@@ -520,8 +557,7 @@ class Compiler:
             return None
         kinds = [k for k in node.keys() if k not in MODIFIERS]
         if len(kinds) != 1:
-            found = ", ".join(kinds) if kinds else "only " + ", ".join(node.keys())
-            self.error(node, f"a node must have exactly one type key (found: {found})")
+            self._report_type_keys(node, kinds)
             return None
         kind = kinds[0]
         body = node.get(kind)
@@ -567,15 +603,25 @@ class Compiler:
         return label.value
 
     def writable(self, where: Node | None, name: str, what: str) -> bool:
-        """False (and an error) when a mission would write the reserved ``name``."""
-        if name not in RESERVED_NAMES:
-            return True
-        self.error(
-            where,
-            f"{what} '{name}' is a reserved name: missions may read it but not "
-            f"write it (reserved: {', '.join(sorted(RESERVED_NAMES))})",
-        )
-        return False
+        """False (and an error) when a mission would write the reserved ``name``, or (for
+        a variable) a parameter of the scope: parameters are substituted as the mission
+        compiles, so the variable would never be read."""
+        if name in RESERVED_NAMES:
+            self.error(
+                where,
+                f"{what} '{name}' is a reserved name: missions may read it but not "
+                f"write it (reserved: {', '.join(sorted(RESERVED_NAMES))})",
+            )
+            return False
+        if what != "parameter" and name in self.params:
+            self.error(
+                where,
+                f"{what} '{name}' has the name of a parameter, which is fixed when the "
+                f"mission compiles: '${name}' would still mean the parameter; give the "
+                "variable its own name",
+            )
+            return False
+        return True
 
     def spend(self, kind: str, where: Node) -> bool:
         """Count one ``use`` or ``include`` expansion; False (and an error) past its budget."""
@@ -694,9 +740,15 @@ class Compiler:
             arg = manifest.arg(key)
             if arg is None:
                 known = ", ".join(a.name for a in manifest.args) or "none"
+                where = (
+                    f"; '{key}' is a modifier: it goes beside '{manifest.name}', at the "
+                    "same indentation, not among its arguments"
+                    if key in MODIFIERS
+                    else ""
+                )
                 self.error(
                     body.key_node(key),
-                    f"'{manifest.name}' has no argument '{key}' (arguments: {known})",
+                    f"'{manifest.name}' has no argument '{key}' (arguments: {known}){where}",
                 )
                 ok = False
                 continue

@@ -1,7 +1,9 @@
 """Mission and subtree parameters: plain values or typed ``{type, default, min, max, ...}``.
 
 A parameter entry is *typed* when it is a mapping with a ``type`` key whose keys are all
-in :data:`PARAM_KEYS`; anything else is a plain value (its type is not checked). Typed
+in :data:`PARAM_KEYS`; anything else is a plain value (its type is not checked), except a
+mapping that is plainly a typed entry with a misspelt key (:func:`miskeyed`), which is an
+error: taken as a plain value, its typo would surface far from it, or not at all. Typed
 entries are checked like skill arguments (:func:`eva_missions.manifest.check_value`):
 the default, ``--param`` overrides and ``with:`` values. A typed entry without a
 default is required (a ``use``/``include`` must give it; for a mission, ``--param``).
@@ -9,6 +11,7 @@ default is required (a ``use``/``include`` must give it; for a mission, ``--para
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +63,43 @@ class ParamSpec:
 
 def is_typed(value: Any) -> bool:
     return isinstance(value, dict) and "type" in value and all(k in PARAM_KEYS for k in value)
+
+
+def miskeyed(name: str, value: Any) -> tuple[list[tuple[str, str]], dict[str, Any]] | None:
+    """``(problems, corrected)`` when ``value`` is meant as a typed entry but keys are
+    misspelt: it names a parameter type under ``type`` (or under a misspelling of it) and
+    has keys outside :data:`PARAM_KEYS`. ``problems`` holds ``(key, problem)`` for each;
+    ``corrected`` has each misspelt key replaced by its nearest parameter key where there
+    is one, so that the mission's other problems are still found without knock-on errors.
+    None for a typed entry and for a plain mapping (one whose ``type``, if any, is not a
+    parameter type)."""
+    if not isinstance(value, dict) or is_typed(value):
+        return None
+    keys = [str(k) for k in value]
+    type_keys = [k for k in keys if k == "type" or _near(k, ("type",))]
+    if not any(isinstance(value[k], str) and value[k] in PARAM_TYPES for k in type_keys):
+        return None
+    problems: list[tuple[str, str]] = []
+    corrected: dict[str, Any] = {}
+    for key in keys:
+        known = key if key in PARAM_KEYS else _near(key, PARAM_KEYS)
+        if known is not None:
+            corrected.setdefault(known, value[key])
+        if key not in PARAM_KEYS:
+            hint = f"did you mean '{known}'? " if known else ""
+            problems.append(
+                (
+                    key,
+                    f"parameter '{name}': unknown key '{key}'; {hint}"
+                    f"a typed parameter takes {', '.join(PARAM_KEYS)}",
+                )
+            )
+    return problems, corrected
+
+
+def _near(word: str, choices: tuple[str, ...]) -> str | None:
+    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.7)
+    return close[0] if close else None
 
 
 def typed_spec(name: str, entry: dict[str, Any]) -> tuple[ParamSpec | None, str | None]:

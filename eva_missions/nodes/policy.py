@@ -7,7 +7,8 @@
   ``ask_operator`` -> a question on ``ctx.operator`` (answers ``retry``, ``skip``,
   ``abort``); RUNNING until answered or until ``timeout`` sim seconds have passed
   (suspended time excluded), when ``default`` is taken. ``retry`` gives the child one
-  more attempt (a failure asks again).
+  more attempt (a ``retry`` event with ``by``: ``operator`` or ``default``; a failure
+  asks again).
 """
 
 from __future__ import annotations
@@ -59,6 +60,9 @@ class OnFailure(LanguageDecorator):
                     Status.SUCCESS if answer == "skip" else Status.FAILURE, answer
                 )
                 return
+            # One more attempt, counted like the policy's own (report's handled.retries).
+            self.attempts += 1
+            self.ctx.record("retry", self.name, attempt=self.attempts, by=self._decided_by())
         yield from self.decorated.tick()
         status = self.decorated.status
         if status != Status.FAILURE:

@@ -5,7 +5,10 @@
   blackboard as ``<machine>.state``).
 * Each tick ticks the current state's node. RUNNING -> the machine is RUNNING.
 * When the node finishes, the outcome is the blackboard's ``outcome`` if the node wrote
-  one that the state's ``on`` names, else ``success`` / ``failure`` from its status.
+  one that the state's ``on`` names, else ``success`` / ``failure`` from its status. An
+  outcome so taken is used up: an enclosing machine (a subtree's machine inside a state)
+  sees the inner machine's plain ``success`` or ``failure``. One the state does not map
+  stays, for an enclosing machine's state to map.
 * ``on[outcome]`` names the next state, ``done`` (machine SUCCESS) or ``abort`` (machine
   FAILURE). An outcome the state does not map: ``success`` -> ``done``, anything else ->
   ``abort``.
@@ -114,6 +117,7 @@ class StateMachine(LanguageComposite):
     def _outcome(self, state: str, status: Status) -> str:
         written = self.ctx.blackboard.get("outcome")
         if isinstance(written, str) and written in self.transitions[state]:
+            self.ctx.blackboard.pop("outcome", None)  # used up (module docstring)
             return written
         return "success" if status == Status.SUCCESS else "failure"
 
