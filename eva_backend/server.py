@@ -55,6 +55,7 @@ log = logging.getLogger("eva.backend")
 
 STEP_S = 0.05  # free-running loop period in backend time
 MAX_STEP_REQUEST_S = 10.0
+MIN_STEP_REQUEST_S = 0.001  # a shorter step could pass no time at all: a lockstep hang
 TELEOP_DEADMAN_S = 0.5
 POSE_PERIOD_S = 0.05
 GAS_PERIOD_S = 0.5
@@ -290,8 +291,10 @@ class BackendServer:
             reply_error(query, "backend is free-running; wait on its clock instead of stepping")
             return
         dt = float(request.get("dt", 0.1))
-        if not math.isfinite(dt) or not 0 < dt <= MAX_STEP_REQUEST_S:
-            reply_error(query, f"dt must be in (0, {MAX_STEP_REQUEST_S}] seconds")
+        if not MIN_STEP_REQUEST_S <= dt <= MAX_STEP_REQUEST_S:  # nan fails too
+            reply_error(
+                query, f"dt must be from {MIN_STEP_REQUEST_S} to {MAX_STEP_REQUEST_S} seconds"
+            )
             return
         self._advance(dt)
         reply(query, self.snapshot())
@@ -423,7 +426,11 @@ class BackendServer:
 
     # -- teleop -------------------------------------------------------------------------
     def _on_takeover(self, active: bool) -> None:
-        if active and not self._teleop:
+        if active == self._teleop:
+            # No change: a teleop tool says where it stands when it links (release, no
+            # takeover). Stopping here would cancel the goal an autonomous mission drives.
+            return
+        if active:
             self.goals.end_active(self.driver.now(), CANCELED, Reason.TELEOP)
         self._teleop = active
         self.driver.set_teleop(active)

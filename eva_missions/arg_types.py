@@ -69,6 +69,14 @@ def seed(text: str) -> int:
     return value
 
 
+def folder(text: str) -> Path:
+    """A folder to write in (``--report``): a name; an empty one would be the current
+    folder, which nobody means."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder, got ''")
+    return Path(text)
+
+
 def output_file(text: str) -> Path:
     """A file to write at the end (``--truth``): not a folder, and under a folder that
     exists or can be made (the writer makes the missing ones; ``eva run`` makes the

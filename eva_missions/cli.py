@@ -7,12 +7,19 @@ one line naming the file, line or argument at fault; never a traceback.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from eva_missions import arg_types
-from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, leaving_process
+from eva_missions.exit_status import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILURE,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    leaving_process,
+)
 from eva_missions.registry import PluginError
 
 if TYPE_CHECKING:
@@ -61,7 +68,12 @@ def _add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     from sim_backend.main import parse_speed
 
     parser.add_argument("--world", default=None, help="world file for the embedded simulator")
-    parser.add_argument("--report", default="report", help="report directory (default: ./report)")
+    parser.add_argument(
+        "--report",
+        type=arg_types.folder,
+        default="report",
+        help="report directory (default: ./report)",
+    )
     parser.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
     parser.add_argument("--robot", default="eva", help="robot name")
     parser.add_argument(
@@ -73,7 +85,12 @@ def _add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable"
     )
-    parser.add_argument("--tick", type=float, default=0.1, help="tick period in sim seconds")
+    parser.add_argument(
+        "--tick",
+        type=float,
+        default=0.1,
+        help="tick period in sim seconds (default 0.1, from 0.01 to 1; the simulator steps 0.05 s)",
+    )
     parser.add_argument(
         "--reconnect-s",
         type=arg_types.bounded_seconds,
@@ -355,7 +372,9 @@ def _clock_start(text: str) -> datetime:
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return _dispatch(args)
+        code = _dispatch(args)
+        sys.stdout.flush()  # a full disk under stdout is told here, not at the exit
+        return code
     except UsageError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -366,10 +385,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("eva: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # `eva schema | head`: the reader left; not an error of ours
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _drop_stdout()
         return EXIT_OK
+    except OSError as exc:
+        if exc.errno not in _OUTPUT_ERRNOS:
+            raise
+        _drop_stdout()  # what is left in its buffer cannot be written either
+        print(f"eva: cannot write the output: {exc.strerror}", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+# The errors of writing the output (``eva schema > /dev/full``): disk full, quota, file
+# size limit, device error.
+_OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO})
+
+
+def _drop_stdout() -> None:
+    import os
+
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def entry_point() -> int:

@@ -473,7 +473,8 @@ class Executive:
                 )
             question = operator.answer(target.qid, str(request.get("text", "")))
         except (KeyError, ValueError, LookupError) as exc:
-            why = str(exc).strip("'\"")
+            # A KeyError's str() is the repr of its message: take the message itself.
+            why = str(exc.args[0]) if exc.args else type(exc).__name__
             self.ctx.record(
                 "operator_answer_refused",
                 None,

@@ -40,6 +40,22 @@ def load_journal(path: Path) -> list[Event]:
     return events
 
 
+def unfinished_mission(path: Path) -> str | None:
+    """The mission whose journal ``path`` is, if that run never ended (no ``mission_end``:
+    killed, or its machine went down): such a journal is what ``--resume`` needs. None
+    for no journal, one that ended, or a file that is no journal."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    if b'"mission_end"' in data or b'"mission_start"' not in data:
+        return None
+    try:
+        return mission_of(load_journal(path))[0]
+    except JournalError:
+        return None
+
+
 def mission_of(events: list[Event]) -> tuple[str, dict[str, Any]]:
     """Name and parameters of the journal's (first) mission."""
     start = next(e for e in events if e["type"] == "mission_start")

@@ -49,6 +49,7 @@ MAX_ALARMS = 5
 REFRESH_S = 0.25  # wall seconds between screen refreshes
 HEARTBEAT_S = 1.0  # wall seconds between "an operator is watching" messages
 RETRY_S = 0.5  # wall seconds between attempts to reach a tool's endpoint
+CLIENT_OPEN_TIMEOUT_MS = 1000  # a client open that finds no endpoint fails then (and is retried)
 NO_EXECUTIVE_AFTER_S = 2.0  # grace for the first link before saying "no executive"
 ONCE_WAIT_S = 5.0
 
@@ -75,6 +76,9 @@ def open_tool_session(connect: str, mode: str = "peer") -> zenoh.Session:
     """
     config = session_config(connect=[connect], mode=mode)
     config.insert_json5("connect/retry", _FAST_RETRY)
+    if mode == "client":  # fail the open after a while, for the caller's give_up to run
+        config.insert_json5("connect/timeout_ms", str(CLIENT_OPEN_TIMEOUT_MS))
+        config.insert_json5("connect/exit_on_failure", "true")
     return open_config(config, [connect])
 
 

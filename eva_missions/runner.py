@@ -19,7 +19,13 @@ from eva_missions.control import ControlServer
 from eva_missions.embedded_sim import EmbeddedSimulator
 from eva_missions.executive import CANCELLED, SUCCESS, Executive, RunResult
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
-from eva_missions.journal import JournalError, load_journal, mission_of, route_progress
+from eva_missions.journal import (
+    JournalError,
+    load_journal,
+    mission_of,
+    route_progress,
+    unfinished_mission,
+)
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
 from eva_missions.nodes.base import ensure_operator
@@ -35,6 +41,11 @@ if TYPE_CHECKING:
 
 EMBEDDED_CONNECT_TIMEOUT_S = 30.0  # a fresh child process on a slow machine
 CONNECT_TIMEOUT_S = 10.0
+
+
+# A shorter tick is no executive's: the simulator steps in 0.05 s, and a backend asked for
+# a step far below its clock's resolution advances no time at all (a run that never ends).
+MIN_TICK_S = 0.01
 
 
 def open_executive_session(
@@ -89,8 +100,10 @@ def check_backend_arguments(args: argparse.Namespace, command: str) -> str | Non
         protocol.check_robot_name(args.robot)
     except protocol.ProtocolError as exc:
         raise InputError(f"eva {command}: {exc}") from None
-    if not 0.0 < args.tick <= 1.0:  # written so that nan fails too
-        raise InputError(f"eva {command}: --tick must be in (0, 1] sim seconds")
+    if not MIN_TICK_S <= args.tick <= 1.0:  # written so that nan fails too
+        raise InputError(
+            f"eva {command}: --tick must be from {MIN_TICK_S:g} to 1 sim seconds, got {args.tick:g}"
+        )
     if args.world is not None:
         from sim_backend.world import WorldError, load_world
 
@@ -103,7 +116,7 @@ def check_backend_arguments(args: argparse.Namespace, command: str) -> str | Non
     for option in ("connect", "control"):
         value = getattr(args, option)
         try:
-            if value:
+            if value is not None:  # an empty one is refused, not taken for the default
                 validate_endpoint(value)
         except ValueError as exc:
             raise InputError(f"eva {command}: --{option}: {exc}") from None
@@ -193,6 +206,8 @@ def run_command(
             raise InputError("eva run: a mission file is needed (or --resume DIR)")
         report_dir = Path(args.resume or args.report)
         check_backend_arguments(args, "run")
+        if resume is None:
+            _keep_unfinished_journal(report_dir)
         with ExitStack() as stack:
             if sim is None and args.connect is None:
                 sim = start_embedded_sim(args, report_dir, stack)
@@ -218,6 +233,17 @@ def run_command(
     except (InputError, JournalError) as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _keep_unfinished_journal(report_dir: Path) -> None:
+    """A report folder holding the journal of a run that never ended is that run's only
+    way back (``--resume``): a new run there would overwrite it."""
+    name = unfinished_mission(report_dir / "events.jsonl")
+    if name is not None:
+        raise InputError(
+            f"eva run: --report {report_dir} holds the journal of '{name}', a run that never "
+            f"ended: go on with it (eva run --resume {report_dir}), or give another --report"
+        )
 
 
 def _resume_state(args: argparse.Namespace, params: dict[str, Any]) -> list[Event] | None:

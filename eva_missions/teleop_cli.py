@@ -42,6 +42,9 @@ from eva_missions.transport.session import DEFAULT_ENDPOINT, validate_endpoint
 
 FLUSH_S = 0.3  # wall seconds for the final zero command and release to leave
 IDLE_WAIT_S = 0.25  # wall seconds between screen refreshes while not taken over
+# Without a terminal (a script) and without --duration, how long to wait for the endpoint
+# before giving up (exit 1): nobody is there to press Ctrl-C.
+SCRIPTED_WAIT_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -260,21 +263,26 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _reach(connect: str, console: Console, duration: float | None) -> zenoh.Session | None:
-    """Open the client session, saying so while the endpoint does not answer yet."""
+    """Open the client session, saying so while the endpoint does not answer yet; a
+    script's teleop (stdin not a terminal) gives up after SCRIPTED_WAIT_S, with a line."""
     started = time.monotonic()
     told = False
+    limit = duration if duration is not None or sys.stdin.isatty() else SCRIPTED_WAIT_S
 
     def give_up() -> bool:
         nonlocal told
         if not told:
             console.print(f"eva teleop: waiting for {connect} (Ctrl-C to quit)")
             told = True
-        return duration is not None and time.monotonic() - started > duration
+        return limit is not None and time.monotonic() - started > limit
 
     try:
-        return open_client_session(connect, give_up)
+        session = open_client_session(connect, give_up)
     except KeyboardInterrupt:
         return None
+    if session is None:
+        print(f"eva teleop: nothing answers at {connect} after {limit:g} s", file=sys.stderr)
+    return session
 
 
 if __name__ == "__main__":

@@ -462,8 +462,10 @@ def load_missions(
 ) -> tuple[CompiledMission | None, list[TriggeredMission]]:
     background: CompiledMission | None = None
     triggered: list[TriggeredMission] = []
+    declared: set[str] = set()
     for file in files:
         probe = compile_mission(file, {})
+        declared.update(probe.mission.params)
         if probe.mission.triggers:
             try:
                 triggers_of(probe.mission.triggers)
@@ -485,4 +487,11 @@ def load_missions(
             background = compile_mission(file, own)
     if not triggered and not scheduled:
         raise InputError("eva watch: none of the files has a 'triggers' section")
+    unknown = sorted(set(params) - declared)
+    if unknown:  # eva run refuses it too: a typo must not pass for a setting
+        known = ", ".join(sorted(declared - {"alarm"})) or "none"
+        raise InputError(
+            f"eva watch: --param {unknown[0]}: none of the missions has a parameter "
+            f"'{unknown[0]}' (their parameters: {known})"
+        )
     return background, triggered

@@ -30,6 +30,8 @@ def load_state(path: Path) -> dict[str, Any] | None:
         return None
     except OSError as exc:
         raise StateError(f"{path}: cannot read the watch state ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise StateError(f"{path}: not a watch state (not a text file)") from None
     try:
         state = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -109,11 +109,19 @@ def run(args: argparse.Namespace) -> int:
     from sim_backend.simulator import Simulation
     from sim_backend.world import WorldError, load_world  # numpy and cv2: not for --help
 
-    listen = [args.listen] if args.listen else [] if args.connect else [DEFAULT_ENDPOINT]
-    connect = [args.connect] if args.connect else []
+    # An empty endpoint is refused below, not taken for the default.
+    given_listen, given_connect = args.listen is not None, args.connect is not None
+    listen = [args.listen] if given_listen else [] if given_connect else [DEFAULT_ENDPOINT]
+    connect = [args.connect] if given_connect else []
     try:
-        for endpoint in (*listen, *connect):
-            validate_endpoint(endpoint)
+        if given_listen and given_connect:
+            raise ValueError("--listen and --connect together: give one of them")
+        for option, endpoints in (("--listen", listen), ("--connect", connect)):
+            for endpoint in endpoints:
+                try:
+                    validate_endpoint(endpoint)
+                except ValueError as exc:
+                    raise ValueError(f"{option}: {exc}") from None
         check_exposed_listeners(listen)
         world = load_world(args.world)
         fleet_names = _fleet_names(args, world)

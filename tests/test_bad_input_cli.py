@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
-from conftest import eva, write_world
+from conftest import ROOT, eva, write_world
 
 
 def _one_clean_line(stderr: str) -> str:
@@ -117,6 +119,10 @@ def test_bad_world_files_exit_2_with_one_line(tmp_path: Path, body: str, message
         (["--connect", "localhost"], "--connect"),
         (["--tick", "0"], "--tick"),
         (["--tick", "nan"], "--tick"),
+        (["--tick", "1e-9"], "--tick must be from 0.01 to 1 sim seconds, got 1e-09"),
+        (["--report", ""], "--report: expected a folder, got ''"),
+        (["--control", ""], "--control: endpoint ''"),
+        (["--connect", ""], "--connect: endpoint ''"),
         (["--max-time", "-1"], "--max-time"),
         (["--max-time", "nan"], "--max-time"),
     ],
@@ -135,7 +141,13 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
         (["run", "missions/goto.yaml", "--robot", "a/b"], "robot name 'a/b'"),
         (["run", "missions/goto.yaml", "--control", "tcp/0.0.0.0:7000"], "--control"),
         (["watch", "missions/gas_alarm_response.yaml", "--control", "tcp/10.0.0.5:7000"], "tls/"),
+        (
+            ["watch", "missions/patrol.yaml", "missions/gas_alarm_response.yaml", "--param", "x=1"],
+            "--param x: none of the missions has a parameter 'x'",
+        ),
         (["sim", "--seed", "-1"], "--seed"),
+        (["sim", "--listen", ""], "--listen: endpoint ''"),
+        (["sim", "--listen", "tcp/127.0.0.1:9", "--connect", "tcp/127.0.0.1:9"], "together"),
         (["sim", "--truth", "{tmp}"], "is a folder"),
         (["sim", "--truth", "{tmp}/afile/truth.json"], "is a file, not a folder"),
         (["ros1-sim", "--seed", "-2"], "--seed"),
@@ -221,3 +233,18 @@ def test_bad_input_kills_the_simulator_started_for_it(
     _one_clean_line(result.stderr)
     assert not (report / "sim_truth.json").exists()
     assert _simulators_of(report) == []
+
+
+@pytest.mark.parametrize("args", [("schema",), ("validate", "missions/goto.yaml")])
+def test_output_to_a_full_disk_is_one_line_and_exit_1(args: tuple[str, ...]) -> None:
+    with open("/dev/full", "w") as full:
+        result = subprocess.run(
+            [sys.executable, "-m", "eva_missions.cli", *args],
+            cwd=ROOT,
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=60,
+        )
+    assert result.returncode == 1
+    assert _one_clean_line(result.stderr) == "eva: cannot write the output: No space left on device"

@@ -11,6 +11,7 @@ import time
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -492,3 +493,15 @@ def test_a_failed_camera_call_holds_the_last_frame_for_a_while_then_fails() -> N
     age_the_frame(hub_module.CAMERA_STALE_S)
     with pytest.raises(ConsoleError, match="no answer"):
         asyncio.run(hub.camera("eva", "rgb"))
+
+
+@pytest.mark.parametrize("content", ["not a certificate\n", ""])
+def test_a_cert_or_key_that_is_no_pem_pair_is_a_clear_error(tmp_path: Path, content: str) -> None:
+    """Checked before the address is printed or a port bound (it was a traceback)."""
+    pem = tmp_path / "both.pem"
+    pem.write_text(content)
+    result = eva("console", "--cert", str(pem), "--key", str(pem), timeout=30)
+    assert result.returncode == 2, result.stderr
+    assert "not a PEM certificate and its private key" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert "http" not in result.stdout

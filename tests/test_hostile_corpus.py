@@ -68,7 +68,7 @@ def _run_case(case: dict, sandbox: Path) -> tuple[int | str, int, float, str, st
     if case["mode"] == "validate":
         args = ["validate", mission]
     else:
-        args = ["run", mission, "--report", "report", "--control", ""]
+        args = ["run", mission, "--report", "report", "--control", "none"]
         if "param_bomb" in case:
             args += ["--param", f"p={_anchor_bomb(case['param_bomb'])}"]
     limit = LIMIT_S[case["mode"]] * WALL_FACTOR

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, STALL_GRACE, eva, read_json, wait_until
 
-from eva_missions.journal import JournalError, load_journal, route_progress
+from eva_missions.journal import JournalError, load_journal, route_progress, unfinished_mission
 from eva_missions.transport.session import free_loopback_endpoint
 
 ROUTE = "route=[[1.0, -2.3], [2.75, -0.8], [0, 0], [3.5, 0.25]]"
@@ -53,6 +53,11 @@ def test_a_crashed_run_resumes_without_visiting_checkpoints_again(tmp_path: Path
         crashed.wait(10)
     before = _reached(journal)
     assert not (tmp_path / "report.json").exists()
+    # A new run there would overwrite the only way back: refused, the journal kept.
+    refused = eva("run", "missions/goto.yaml", "--report", str(tmp_path))
+    assert refused.returncode == 2, refused.stderr
+    assert "a run that never ended" in refused.stderr and "Traceback" not in refused.stderr
+    assert _reached(journal) == before
     result = eva("run", "--resume", str(tmp_path), timeout=240)
     assert result.returncode == 0, result.stderr
     report = read_json(tmp_path / "report.json")
@@ -82,3 +87,15 @@ def test_resume_without_a_journal_is_a_clear_error(tmp_path: Path) -> None:
     assert "events.jsonl is missing" in result.stderr and "Traceback" not in result.stderr
     with pytest.raises(JournalError, match="nothing.jsonl"):
         load_journal(tmp_path / "nothing.jsonl")
+
+
+def test_only_a_journal_that_never_ended_is_unfinished(tmp_path: Path) -> None:
+    path = tmp_path / "events.jsonl"
+    assert unfinished_mission(path) is None  # none
+    start = '{"t": 0, "type": "mission_start", "node": "patrol", "detail": {"params": {}}}\n'
+    path.write_text(start + '{"t": 3, "type": "checkp')
+    assert unfinished_mission(path) == "patrol"
+    path.write_text(start + '{"t": 9, "type": "mission_end", "node": "patrol", "detail": {}}\n')
+    assert unfinished_mission(path) is None  # it ended: a new run may take the folder
+    path.write_text("not a journal\n")
+    assert unfinished_mission(path) is None

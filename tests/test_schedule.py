@@ -176,6 +176,9 @@ def test_state_file_is_replaced_whole(tmp_path: Path) -> None:
     path.write_text('{"version": 1,\n  "lockdown": }')
     with pytest.raises(StateError, match=r"state.json:2:15: not a watch state"):
         load_state(path)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
+    with pytest.raises(StateError, match=r"state.json: not a watch state \(not a text file\)"):
+        load_state(path)
 
 
 def test_homing_needs_intervention_after_failures_and_clears_when_home() -> None:

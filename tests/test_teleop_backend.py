@@ -68,6 +68,21 @@ def test_takeover_cancels_the_autonomous_goal_and_takes_priority(sim_process, ba
     assert snapshot["velocity"]["linear"] == 0.0  # cmd_vel is ignored without takeover
 
 
+def test_a_release_without_a_takeover_leaves_the_autonomous_goal_alone(
+    sim_process, backend_of
+) -> None:
+    """eva teleop says 'released' when it links: the mission's goal must drive on."""
+    backend = backend_of(sim_process())
+    goal_id, rejection = backend.send_goal("navigate", {"pose": [2.75, -0.8]})
+    assert rejection is None
+    _step(backend, 1.0)
+    _put(backend, backend.keys.teleop_takeover, {"active": False})
+    time.sleep(0.5)  # wall: a publication and the next step travel apart
+    snapshot = _step(backend, 1.0)
+    assert backend.goal_status(goal_id)["status"] == protocol.EXECUTING
+    assert snapshot["velocity"]["linear"] > 0.05 and snapshot["teleop"] is False
+
+
 def test_cancelled_goal_stops_the_robot_within_half_a_second(sim_process, backend_of) -> None:
     backend = backend_of(sim_process())
     goal_id, _ = backend.send_goal("navigate", {"pose": [2.75, -0.8]})

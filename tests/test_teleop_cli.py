@@ -124,3 +124,20 @@ def test_keys_step_clamp_and_stop() -> None:
     state.press("t")  # taking over starts from a standstill
     assert state.active and state.linear == 0.0
     assert state.press("q") is False
+
+
+def test_a_scripted_teleop_with_nobody_there_gives_up_with_a_line() -> None:
+    """Without a terminal nobody can press Ctrl-C: it must not wait for ever."""
+    from eva_missions.teleop_cli import SCRIPTED_WAIT_S
+    from eva_missions.transport.session import free_loopback_endpoint
+
+    endpoint = free_loopback_endpoint()
+    teleop = _teleop(endpoint, subprocess.PIPE)
+    try:
+        out, err = teleop.communicate(b"", timeout=SCRIPTED_WAIT_S + 20)
+    finally:
+        if teleop.poll() is None:
+            teleop.kill()
+            teleop.wait()
+    assert teleop.returncode == 1, err
+    assert f"nothing answers at {endpoint}".encode() in err and b"Traceback" not in err

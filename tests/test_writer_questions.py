@@ -65,6 +65,8 @@ def test_open_questions_in_status_and_answers(tmp_path: Path, eva_run) -> None:
     assert run.wait_for("guard_resume", 40)
     wrong = eva("answer", "maybe", "--connect", run.control, timeout=30)
     assert wrong.returncode != 0 and "not one of go, stop" in wrong.stderr, wrong.stderr
+    unknown = eva("answer", "go", "--qid", "nosuch", "--connect", run.control, timeout=30)
+    assert unknown.returncode != 0 and "no open question 'nosuch'" in unknown.stderr
     ok = eva("answer", "go", "--connect", run.control, timeout=30)
     assert ok.returncode == 0, ok.stderr
     assert "mission=asks" in ok.stdout and "answer=go" in ok.stdout

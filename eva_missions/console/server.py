@@ -111,9 +111,25 @@ def make_settings(http: str, token: str | None, cert: str | None, key: str | Non
     for name, path in (("--cert", cert), ("--key", key)):
         if path is not None and not Path(path).is_file():
             raise BadArgument(f"{name} '{path}': no such file")
+    if cert is not None and key is not None:
+        _check_tls_pair(cert, key)
     if token is None and not is_loopback(host):
         token = secrets.token_urlsafe(24)  # printed once, with the address
     return Settings(host, port, token, Path(cert) if cert else None, Path(key) if key else None)
+
+
+def _check_tls_pair(cert: str, key: str) -> None:
+    """Load the pair as the server will, before anything is printed or bound: a file that
+    is no PEM, or a key of another certificate, is a one-line error."""
+    import ssl
+
+    try:
+        ssl.create_default_context(ssl.Purpose.CLIENT_AUTH).load_cert_chain(cert, key)
+    except (ssl.SSLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", None) or str(exc) or type(exc).__name__
+        raise BadArgument(
+            f"--cert '{cert}' --key '{key}': not a PEM certificate and its private key ({reason})"
+        ) from None
 
 
 # -- security ---------------------------------------------------------------------------------
