@@ -155,6 +155,7 @@ class Executive:
         self.paused = False
         self._localisation = DivergenceWatch()
         self._halts = HaltWatch()
+        self._skills: set[str | None] | None = None  # the tree's skills, read once
         self._tree_messages = TreeMessages()
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
@@ -413,6 +414,9 @@ class Executive:
         elif name == "answer":
             self._answer(query, request)
         elif name == "capture":
+            if not self._has_skill("save_frames"):
+                control.refuse(query, "this mission saves no frames (no save_frames skill)")
+                return
             count = int(self.ctx.blackboard.get("capture_requests", 0)) + 1
             self.ctx.blackboard["capture_requests"] = count
             self._reply(query, {"ok": True, "requests": count})
@@ -428,6 +432,12 @@ class Executive:
         """``{goal, replace?}``: queue the goal for the ``goto_queue`` skill; with
         ``replace`` the goals sent before are withdrawn first (the one being driven too)."""
         assert self.control is not None
+        if not self._has_skill("goto_queue"):
+            self.control.refuse(
+                query, "this mission takes no goto goals (no goto_queue skill): none would run"
+                "this mission takes no goto goals (no goto_queue skill): none would be driven",
+            )
+            return
         goal, replace = _goto_goal(request.get("goal")), request.get("replace", False)
         if goal is None:
             self.control.refuse(query, "goal must be [x, y] or [x, y, yaw] (finite numbers)")
@@ -440,6 +450,15 @@ class Executive:
         queue.append(goal)
         self.ctx.record("goto_received", None, goal=goal, replace=replace)
         self._reply(query, {"ok": True, "queued": len(queue), "dropped": dropped})
+
+    def _has_skill(self, skill: str) -> bool:
+        """Whether the mission's tree (guards and subtrees included) holds ``skill``."""
+        if self._skills is None:
+            self._skills = {
+                getattr(getattr(node, "manifest", None), "name", None)
+                for node in self.tree.root.iterate()
+            }
+        return skill in self._skills
 
     def _withdraw_goto(self, reason: str) -> int:
         """Withdraw every goto goal: the queued ones are dropped (a ``goto_dropped`` event

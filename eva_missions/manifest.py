@@ -162,10 +162,18 @@ def check_value(arg: Arg, value: Any) -> str | None:
 def _check_range(arg: Arg, value: float) -> str | None:
     unit = f" {arg.unit}" if arg.unit else ""
     if arg.min is not None and value < arg.min:
-        return f"'{arg.name}' must be >= {arg.min:g}{unit}, got {value:g}"
+        return f"'{arg.name}' must be >= {_shown(arg.min)}{unit}, got {_shown(value)}"
     if arg.max is not None and value > arg.max:
-        return f"'{arg.name}' must be <= {arg.max:g}{unit}, got {value:g}"
+        return f"'{arg.name}' must be <= {_shown(arg.max)}{unit}, got {_shown(value)}"
     return None
+
+
+def _shown(number: float) -> str:
+    """A bound or value as the writer would write it: an integer stays one (100000000,
+    not 1e+08); a float is short (0.5, 1e-09)."""
+    if isinstance(number, int) and not isinstance(number, bool):
+        return str(number)
+    return f"{number:g}"
 
 
 def _show(value: Any) -> str:

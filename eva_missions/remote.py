@@ -14,7 +14,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from eva_missions.arg_types import positive_seconds
-from eva_missions.protocol import Keys
+from eva_missions.protocol import DEFAULT_ROBOT, Keys
 from eva_missions.transport.errors import TransportError
 from eva_missions.transport.rpc import RpcClient
 from eva_missions.transport.session import (
@@ -44,7 +44,7 @@ SITE_PUBLISH_WAIT_S = 0.5  # the put reaches the peers before the session closes
 
 
 def add_remote_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--robot", default="eva", help="robot name")
+    parser.add_argument("--robot", default=None, help="robot name (default eva)")
     parser.add_argument(
         "--connect", default=DEFAULT_CONTROL_ENDPOINT, help="the executive's control endpoint"
     )
@@ -55,7 +55,9 @@ def add_remote_arguments(parser: argparse.ArgumentParser) -> None:
 
 def remote_command(args: argparse.Namespace) -> int:
     try:
-        keys = Keys(args.robot)
+        if getattr(args, "all", False) and args.robot is not None:
+            raise ValueError("--all is every robot: it takes no --robot")
+        keys = Keys(args.robot or DEFAULT_ROBOT)
         validate_endpoint(args.connect)
     except ValueError as exc:
         print(f"eva {args.command}: {exc}", file=sys.stderr)
@@ -83,7 +85,9 @@ def remote_command(args: argparse.Namespace) -> int:
         print(json.dumps(answer))
     else:
         print(_summary(args.command, answer))
-    return 0
+    # ok=false: the order changed nothing (a pause of a paused mission, a release with no
+    # lockdown): a script must be able to tell.
+    return 1 if answer.get("ok") is False else 0
 
 
 def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict[str, Any]]:

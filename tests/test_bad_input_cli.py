@@ -57,6 +57,28 @@ def test_validate_checks_triggers_as_eva_watch_reads_them(tmp_path: Path) -> Non
     ]
 
 
+def test_a_misspelt_top_level_key_and_a_big_integer_read_as_written(tmp_path: Path) -> None:
+    mission = tmp_path / "typo.yaml"
+    mission.write_text(
+        "mission: x\nparamz: {}\nroot:\n  retry: {times: 100000000, do: {succeed: {}}}\n"
+    )
+    result = eva("validate", str(mission))
+    assert result.returncode == 2
+    first, second = result.stderr.splitlines()
+    assert first.startswith(
+        f"{mission}:2:1: unknown key 'paramz' in mission file (did you mean 'params'?"
+    )
+    assert second.endswith("'retry': 'times' must be <= 1000000, got 100000000")
+
+
+def test_lockdown_of_every_robot_takes_no_robot() -> None:
+    result = eva("lockdown", "--all", "--robot", "eva", "--connect", "tcp/127.0.0.1:9")
+    assert result.returncode == 2
+    assert (
+        _one_clean_line(result.stderr) == "eva lockdown: --all is every robot: it takes no --robot"
+    )
+
+
 def test_all_errors_are_reported_together(tmp_path: Path) -> None:
     mission = tmp_path / "two.yaml"
     mission.write_text(

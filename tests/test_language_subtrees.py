@@ -102,6 +102,15 @@ def test_include_cycle_names_the_chain(tmp_path: Path) -> None:
         compile_text(tmp_path, "mission: a\nroot: {include: b.yaml}\n", name="a.yaml")
 
 
+def test_including_a_subtree_of_the_very_same_file_says_use_it(tmp_path: Path) -> None:
+    text = (
+        "mission: a\nsubtrees:\n  helper: {root: {succeed: {}}}\n"
+        "root: {include: {file: a.yaml, subtree: helper}}\n"
+    )
+    with pytest.raises(MissionError, match=r"'include' of this very file: .* 'use: helper'"):
+        compile_text(tmp_path, text, name="a.yaml")
+
+
 def test_errors_in_included_file_point_into_it(tmp_path: Path) -> None:
     (tmp_path / "bad.yaml").write_text("mission: bad\nroot:\n  fly: {}\n")
     with pytest.raises(MissionError) as info:

@@ -19,6 +19,8 @@ def test_pause_and_resume_continue_the_route_at_its_checkpoint(tmp_path: Path, e
     run = eva_run("missions/route.yaml", "--param", ROUTE, report=tmp_path, speed="2")
     assert run.wait_for("checkpoint_reached")
     assert eva("pause", "--connect", run.control, *REMOTE_WAIT).returncode == 0
+    again = eva("pause", "--connect", run.control, *REMOTE_WAIT)  # changes nothing: exit 1
+    assert again.returncode == 1 and "ok=False" in again.stdout, again
     time.sleep(1.0)  # 2 s of sim time paused
     status = eva("status", "--connect", run.control, *REMOTE_WAIT)
     assert '"state": "paused"' in status.stdout

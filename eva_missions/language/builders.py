@@ -588,6 +588,12 @@ def build_include(compiler: Compiler, body: Node, kind: str, name: str) -> Behav
     path = _include_path(compiler, unit.path, file_node)
     if path is None:
         return None
+    if path == unit.path.resolve() and subtree_name is not None:
+        compiler.error(
+            file_node,
+            f"'include' of this very file: its own subtree is 'use: {subtree_name}'",
+        )
+        return None
     if path in compiler.include_stack:
         chain = [*compiler.include_stack[compiler.include_stack.index(path) :], path]
         compiler.error(file_node, "include cycle: " + " -> ".join(p.name for p in chain))

@@ -320,9 +320,11 @@ class Compiler:
     def _check_keys(self, node: MapNode, allowed: tuple[str, ...], what: str) -> None:
         for key in node.keys():
             if key not in allowed:
+                close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.7)
+                hint = f"did you mean '{close[0]}'? " if close else ""
                 self.error(
                     node.key_node(key),
-                    f"unknown key '{key}' in {what} (allowed: {', '.join(allowed)})",
+                    f"unknown key '{key}' in {what} ({hint}allowed: {', '.join(allowed)})",
                 )
 
     # -- header ------------------------------------------------------------------------------------
