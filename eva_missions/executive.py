@@ -434,7 +434,8 @@ class Executive:
         assert self.control is not None
         if not self._has_skill("goto_queue"):
             self.control.refuse(
-                query, "this mission takes no goto goals (no goto_queue skill): none would run"
+                query,
+                "this mission takes no goto goals (no goto_queue skill): none would run"
                 "this mission takes no goto goals (no goto_queue skill): none would be driven",
             )
             return
