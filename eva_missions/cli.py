@@ -353,7 +353,7 @@ def _add_unattended_arguments(watch: argparse.ArgumentParser) -> None:
     watch.add_argument(
         "--idle-tick",
         type=float,
-        default=2.0,
+        default=None,
         help="backend seconds per step while the robot only waits or charges (default 2)",
     )
 

@@ -412,7 +412,8 @@ def monitor_command(
     """Show the mission running behind ``connect`` until ``q``, Ctrl-C or ``duration`` s.
 
     ``once`` prints a single frame (after the first status, or ``duration`` / 5 s
-    without one) instead of the live view. Exit status 0, or 2 for a bad argument.
+    without one) instead of the live view. Exit status 0; 1 when ``once`` heard no
+    mission (a script asking must be able to tell); 2 for a bad argument.
     """
     try:
         keys = Keys(robot)
@@ -426,12 +427,13 @@ def monitor_command(
     # not exit within 5 s of Ctrl-C on a loaded machine).
     stop = threading.Event()
     previous = cancel_on_signals(stop.set)
+    heard = True
     try:
         with open_tool_session(connect) as session:
             feed = _Feed(session, keys)
             try:
                 if once:
-                    _once(feed, console, connect, duration, stop)
+                    heard = _once(feed, console, connect, duration, stop)
                 else:
                     _live(feed, console, connect, duration, stop)
             finally:
@@ -443,12 +445,13 @@ def monitor_command(
         pass  # the terminal went away
     finally:
         restore_signals(previous)
-    return 0
+    return 0 if heard else 1
 
 
 def _once(
     feed: _Feed, console: Console, endpoint: str, duration: float | None, stop: threading.Event
-) -> None:
+) -> bool:
+    """Print one frame; whether a mission's status was heard for it."""
     state = MonitorState()
     started = time.monotonic()
     limit = ONCE_WAIT_S if duration is None else duration
@@ -460,6 +463,7 @@ def _once(
         feed.wait(None, REFRESH_S)
         feed.update(state)
     console.print(render(state, endpoint, time.monotonic() - started))
+    return state.status is not None
 
 
 def _live(

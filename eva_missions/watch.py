@@ -372,8 +372,18 @@ def close_alarm_record(run: ActiveRun, status: str, report_dir: Path) -> dict[st
     return record
 
 
+# Options that set up unattended operation: without --schedule they would do nothing.
+SCHEDULE_ONLY = ("state", "clock_start", "webhook", "idle_tick")
+IDLE_TICK_S = 2.0  # --idle-tick's default
+
+
 def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
-    if getattr(args, "robots", None):
+    given = [o for o in SCHEDULE_ONLY if getattr(args, o, None) is not None]
+    if given and getattr(args, "schedule", None) is None:
+        option = "--" + given[0].replace("_", "-")
+        print(f"eva watch: {option} goes with --schedule (unattended rounds)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if getattr(args, "robots", None) is not None:
         from eva_missions.fleet import fleet_command
 
         return fleet_command(args, params)
@@ -433,6 +443,8 @@ def _unattended_inputs(args: argparse.Namespace) -> tuple[Any, Path, Any, Any]:
     from eva_missions.schedule import load_schedule
     from eva_missions.watch_state import StateError, load_state
 
+    if args.idle_tick is None:
+        args.idle_tick = IDLE_TICK_S
     if not args.tick <= args.idle_tick <= IDLE_TICK_MAX_S:
         raise InputError(
             f"eva watch: --idle-tick must be between --tick ({args.tick:g}) and "

@@ -167,6 +167,30 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
             ["watch", "missions/patrol.yaml", "missions/gas_alarm_response.yaml", "--param", "x=1"],
             "--param x: none of the missions has a parameter 'x'",
         ),
+        (
+            [
+                "watch",
+                "missions/patrol.yaml",
+                "missions/gas_alarm_response.yaml",
+                "--idle-tick",
+                "1",
+            ],
+            "--idle-tick goes with --schedule",
+        ),
+        (
+            [
+                "watch",
+                "missions/patrol.yaml",
+                "missions/gas_alarm_response.yaml",
+                "--state",
+                "s.json",
+            ],
+            "--state goes with --schedule",
+        ),
+        (
+            ["watch", "missions/patrol.yaml", "missions/gas_alarm_response.yaml", "--robots", ""],
+            "robot name ''",
+        ),
         (["sim", "--seed", "-1"], "--seed"),
         (["sim", "--listen", ""], "--listen: endpoint ''"),
         (["sim", "--listen", "tcp/127.0.0.1:9", "--connect", "tcp/127.0.0.1:9"], "together"),

@@ -328,9 +328,9 @@ class Opaque:
         ("distance([0, 0], {'x': 1})", "dict literals are not allowed"),
         ("distance([0, 0], target.tags)", "distance() second argument must be [x, y]"),
         ("distance([0, 0], [1, 2, 3])", "distance() between points of 2 and 3 coordinates"),
-        ("'a' * 10000000", f"result too large (more than {MAX_SEQUENCE_ITEMS} items)"),
+        ("'a' * 10000000", "result too long: more than 10000 characters (budget MAX_STRING_CHARS)"),
         ("[[0] * 10000] * 10000", "result too large"),
-        ("[name * 5000] * 3", "result too large"),
+        ("[name * 5000] * 3", "result too long"),  # the text, before the list
         ("route * 100000", "result too large"),
         ("[0] * 99999999999999999999999999", "result too large"),
     ],

@@ -119,3 +119,10 @@ def test_all_errors_reported_sorted(tmp_path: Path) -> None:
         )
     lines = [d.line for d in info.value.diagnostics]
     assert lines == [4, 5, 6]
+
+
+def test_a_description_must_be_text(tmp_path: Path) -> None:
+    with pytest.raises(MissionError, match="'description' must be text"):
+        compile_text(tmp_path, "mission: x\ndescription: [not, text]\nroot: {succeed: {}}\n")
+    text = "mission: x\ndescription: |\n  Two\n  lines.\nroot: {succeed: {}}\n"
+    assert compile_text(tmp_path, text).mission.description == "Two\nlines.\n"

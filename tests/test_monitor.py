@@ -206,3 +206,18 @@ def test_key_reader_parses_arrows_and_line_commands() -> None:
     reader = KeyReader(None)
     assert reader._line_keys("t\nww\n \nd") == ["t", "up", "up", "stop"]
     assert reader._line_keys("\nq\n") == ["right", "q"]
+
+
+def test_monitor_once_with_no_mission_there_exits_1() -> None:
+    """A script asking 'is a mission running?' must be able to tell from the exit."""
+    result = subprocess.run(
+        [sys.executable, "-m", "eva_missions.monitor", "--connect", free_loopback_endpoint()]
+        + ["--once", "--duration", "1"],
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
+    assert result.returncode == 1, result.stderr
+    assert "waiting for a mission..." in result.stdout and "Traceback" not in result.stderr

@@ -228,7 +228,7 @@ def test_node_count_is_bounded_without_aliases(monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setattr(yaml_loader, "MAX_NODES", 50)
     assert load_yaml_text("[" + ", ".join(["1"] * 49) + "]", "m.yaml").to_python() == [1] * 49
     diagnostic = diagnostic_of("[" + ", ".join(["1"] * 60) + "]")
-    assert diagnostic.message == "document too large (more than 50 nodes)"
+    assert diagnostic.message == "document too large: more than 50 nodes (budget MAX_NODES)"
     assert (diagnostic.line, diagnostic.col) == (1, 2 + 3 * 49)  # the 51st node
 
 
@@ -248,7 +248,7 @@ def test_deep_nesting_is_rejected_quickly(text: str, line: int, col: int) -> Non
     start = time.process_time()
     diagnostic = diagnostic_of(text)
     assert time.process_time() - start < 1.0
-    assert diagnostic.message == "nesting too deep (more than 200 levels)"
+    assert diagnostic.message == "nesting too deep: more than 200 levels (budget MAX_DEPTH)"
     assert (diagnostic.line, diagnostic.col) == (line, col)
 
 
@@ -262,7 +262,7 @@ def test_nesting_through_an_alias_is_bounded() -> None:
     deep = "[" * 150 + "1" + "]" * 150
     text = f"a: &deep {deep}\nb: {'[' * 60}*deep{']' * 60}\n"
     diagnostic = diagnostic_of(text)
-    assert diagnostic.message == "nesting too deep (alias expansion)"
+    assert diagnostic.message == "nesting too deep after alias expansion (budget MAX_DEPTH)"
     assert (diagnostic.line, diagnostic.col) == (2, 64)
 
 
@@ -278,7 +278,7 @@ def test_billion_laughs_is_rejected_quickly() -> None:
     start = time.process_time()
     diagnostic = diagnostic_of(billion_laughs())
     assert time.process_time() - start < 1.0
-    assert diagnostic.message == "document too large (alias expansion)"
+    assert diagnostic.message == "document too large after alias expansion (budget MAX_NODES)"
     # a..e expand to about 75 000 nodes; the second '*e' in line f crosses 100 000.
     assert diagnostic.line == 6
 

@@ -44,6 +44,7 @@ from eva_missions.language.modifiers import build_guards, wrap_policy
 from eva_missions.language.params import ParamSpec, is_typed, miskeyed, typed_spec
 from eva_missions.language.values import Ref, ResolveError, parse_ref
 from eva_missions.language.yaml_loader import (
+    FILE_TOO_LARGE,
     MAX_FILE_BYTES,
     MapNode,
     Node,
@@ -207,6 +208,13 @@ class Compiler:
         self.include_stack = [self.path.resolve()]
         self._check_keys(doc, MISSION_KEYS, "mission file")
         name = self._mission_name(doc)
+        description = doc.get("description")
+        if description is not None and not (
+            isinstance(description, ScalarNode) and isinstance(description.value, str)
+        ):
+            self.error(
+                description, "'description' must be text (the report and the console show it)"
+            )
         unit = self.load_unit(doc, self.path)
         unit.bound = self.bind_params(unit.params, None, doc, overrides=self.overrides)
         self.unit, self.params = unit, dict(unit.bound)
@@ -1097,9 +1105,7 @@ def compile_document(
         except yaml.YAMLError as exc:
             raise MissionError.at(origin_name, 1, 1, f"not a mission document ({exc})") from None
     if len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
-        raise MissionError.at(
-            origin_name, 1, 1, f"file too large (more than {MAX_FILE_BYTES} bytes)"
-        )
+        raise MissionError.at(origin_name, 1, 1, FILE_TOO_LARGE)
     try:
         return Compiler(origin_name, params, library, text=text, registry=registry).compile()
     except RecursionError:

@@ -617,9 +617,18 @@ def _repeat(sequence: str | list[Any] | tuple[Any, ...], count: int, fail: _Fail
     """``sequence * count`` unless the result would exceed MAX_SEQUENCE_ITEMS items."""
     if count <= 0 or not sequence:
         return sequence[:0]
+    if isinstance(sequence, str):  # text: its own budget, in characters
+        if len(sequence) * count > MAX_STRING_CHARS:
+            raise fail(
+                f"result too long: more than {MAX_STRING_CHARS} characters "
+                "(budget MAX_STRING_CHARS)"
+            )
+        return sequence * count
     budget = MAX_SEQUENCE_ITEMS // count
     if _weight(sequence, budget) > budget:
-        raise fail(f"result too large (more than {MAX_SEQUENCE_ITEMS} items)")
+        raise fail(
+            f"result too large: more than {MAX_SEQUENCE_ITEMS} items (budget MAX_SEQUENCE_ITEMS)"
+        )
     return sequence * count
 
 

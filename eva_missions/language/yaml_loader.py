@@ -52,6 +52,8 @@ MAX_FILE_BYTES = 1_000_000
 MAX_DEPTH = 200
 """Deepest nesting of collections accepted (the root collection is level 1)."""
 MAX_NODES = 100_000
+_DEPTH = " (budget MAX_DEPTH)"  # a refusal names its budget (docs/security.md)
+FILE_TOO_LARGE = f"file too large: more than {MAX_FILE_BYTES} bytes (budget MAX_FILE_BYTES)"
 """Most nodes (scalars, keys and collections) in a document, counted through aliases."""
 MAX_NUMBER_CHARS = 64
 """Longest plain scalar that is converted to a number (int parsing of long digit runs and
@@ -300,7 +302,7 @@ class _Composer(_ConstructorBase):
             self._fail(event.start_mark, f"mapping keys must be scalars, not a {kind}")
         self._check_properties(event)
         if len(stack) + 1 > MAX_DEPTH:
-            self._fail(event.start_mark, f"nesting too deep (more than {MAX_DEPTH} levels)")
+            self._fail(event.start_mark, f"nesting too deep: more than {MAX_DEPTH} levels{_DEPTH}")
         self._count(1, event.start_mark, via_alias=False)
         if event.anchor is not None:
             self._open_anchors.add(event.anchor)
@@ -380,7 +382,7 @@ class _Composer(_ConstructorBase):
         if anchored is None:
             self._fail(event.start_mark, f"undefined alias '*{name}'")
         if depth + anchored.height - 1 > MAX_DEPTH:
-            self._fail(event.start_mark, "nesting too deep (alias expansion)")
+            self._fail(event.start_mark, f"nesting too deep after alias expansion{_DEPTH}")
         self._count(anchored.size, event.start_mark, via_alias=True)
         return anchored.node, anchored.size, anchored.height
 
@@ -388,8 +390,8 @@ class _Composer(_ConstructorBase):
         self._total += nodes
         if self._total > MAX_NODES:
             if via_alias:
-                self._fail(mark, "document too large (alias expansion)")
-            self._fail(mark, f"document too large (more than {MAX_NODES} nodes)")
+                self._fail(mark, "document too large after alias expansion (budget MAX_NODES)")
+            self._fail(mark, f"document too large: more than {MAX_NODES} nodes (budget MAX_NODES)")
 
 
 class _MissionLoader(_Composer, yaml.SafeLoader):
@@ -421,7 +423,7 @@ class _MissionLoader(_Composer, yaml.SafeLoader):
 
     def _check_scan_depth(self, mark: yaml.Mark) -> None:
         if self.flow_level + len(self.indents) > MAX_DEPTH:
-            self._fail(mark, f"nesting too deep (more than {MAX_DEPTH} levels)")
+            self._fail(mark, f"nesting too deep: more than {MAX_DEPTH} levels{_DEPTH}")
 
 
 # --------------------------------------------------------------------------- entry points
@@ -469,7 +471,7 @@ def load_yaml(path: str | Path) -> Node:
         reason = exc.strerror or str(exc)
         raise MissionError.at(name, 1, 1, f"cannot read mission file '{name}': {reason}") from None
     if len(data) > MAX_FILE_BYTES:
-        raise MissionError.at(name, 1, 1, f"file too large (more than {MAX_FILE_BYTES} bytes)")
+        raise MissionError.at(name, 1, 1, FILE_TOO_LARGE)
     return load_yaml_text(_decode(data, name), name)
 
 
@@ -490,7 +492,7 @@ def load_yaml_text(text: str, filename: str) -> Node:
         line, col = _line_col(text, exc.position)
         raise MissionError.at(filename, line, col, f"not a text file ({exc.reason})") from None
     except RecursionError:  # pragma: no cover - nothing here recurses; belt and braces
-        raise MissionError.at(filename, 1, 1, "nesting too deep") from None
+        raise MissionError.at(filename, 1, 1, "nesting too deep (budget MAX_DEPTH)") from None
     finally:
         loader.dispose()
 
@@ -515,7 +517,7 @@ def _at_byte(data: bytes, offset: int, name: str, message: str) -> MissionError:
 def _check_text(text: str, filename: str) -> None:
     """Size, character set and emptiness checks that PyYAML would report badly or not at all."""
     if len(text) > MAX_FILE_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
-        raise MissionError.at(filename, 1, 1, f"file too large (more than {MAX_FILE_BYTES} bytes)")
+        raise MissionError.at(filename, 1, 1, FILE_TOO_LARGE)
     bad = _NON_PRINTABLE.search(text)
     if bad is not None:
         line, col = _line_col(text, bad.start())

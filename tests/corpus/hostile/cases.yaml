@@ -51,6 +51,6 @@ expr_list: {file: run/expr_list.yaml, mode: run, exit: 1, reason: check_error,
 terminal_escape_run: {file: run/terminal_escape.yaml, mode: run, exit: 1,
                       reason: "\e[2K\rSUCCESS", expect: ": FAILURE (\\x1b[2K\\rSUCCESS)"}
 param_bomb: {file: run/param_bomb.yaml, mode: run, exit: 2, param_bomb: 40,
-             expect: "document too large (alias expansion)"}
+             expect: "document too large after alias expansion (budget MAX_NODES)"}
 shared_checks: {file: validate/shared_checks.yaml, mode: validate, exit: 2,
                 expect: "unknown node 'not_a_node'"}
