@@ -167,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     validate = sub.add_parser("validate", help="check mission files without running them")
-    validate.add_argument("files", nargs="+")
+    validate.add_argument("files", nargs="+", help="mission files")
     validate.add_argument(
         "--param", action="append", default=[], help="NAME=VALUE (YAML), repeatable"
     )
@@ -225,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser(
         "report", help="re-render report.html and the pictures from DIR/report.json"
     )
-    report.add_argument("dir")
+    report.add_argument("dir", help="a report folder (holding report.json)")
 
     for name, text in (
         ("pause", "pause the running mission in place"),
@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("status", "print the running mission's status"),
         ("answer", "answer the operator question a mission asks"),
         ("goto", "send a goal to a running mission (gas survey)"),
-        ("capture", "save a camera frame in a running teleop mission"),
+        ("capture", "save a camera frame (a mission with the save_frames skill)"),
         ("lockdown", "stop the mission, send the robot home and hold it there (eva watch)"),
         ("release", "end a lockdown (eva watch)"),
         ("alerts", "list eva watch's alerts, or acknowledge them (--ack)"),
@@ -246,9 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
                 "--qid", default=None, help="question id (default: the oldest open one)"
             )
         if name == "goto":
-            remote.add_argument("x", type=float, nargs="?", default=None)
-            remote.add_argument("y", type=float, nargs="?", default=None)
-            remote.add_argument("yaw", type=float, nargs="?", default=None)
+            remote.add_argument("x", type=float, nargs="?", default=None, help="map x (m)")
+            remote.add_argument("y", type=float, nargs="?", default=None, help="map y (m)")
+            remote.add_argument(
+                "yaw", type=float, nargs="?", default=None, help="heading (rad, from +x)"
+            )
             remote.add_argument(
                 "--replace",
                 action="store_true",
@@ -341,20 +343,22 @@ def _add_unattended_arguments(watch: argparse.ArgumentParser) -> None:
     watch.add_argument(
         "--state",
         default=None,
-        help="state file kept across restarts (default REPORT/watch-state.json)",
+        help="with --schedule: state file kept across restarts (default REPORT/watch-state.json)",
     )
     watch.add_argument(
         "--clock-start",
         type=_clock_start,
         default=None,
-        help="the watch clock at backend time 0, ISO 8601 (default: now; a simulator's day)",
+        help="with --schedule: the watch clock at backend time 0, ISO 8601 (default: now)",
     )
-    watch.add_argument("--webhook", default=None, help="URL that receives each alert (POST)")
+    watch.add_argument(
+        "--webhook", default=None, help="with --schedule: URL that receives each alert (POST)"
+    )
     watch.add_argument(
         "--idle-tick",
         type=float,
         default=None,
-        help="backend seconds per step while the robot only waits or charges (default 2)",
+        help="with --schedule: backend seconds a step while the robot waits or charges (default 2)",
     )
 
 

@@ -71,7 +71,10 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
         help="a fleet world's robots to run (default: all of them), in one process",
     )
     parser.add_argument(
-        "--speed", type=parse_speed, default=1.0, help="real-time factor or 'max' (lockstep)"
+        "--speed",
+        type=parse_speed,
+        default=1.0,
+        help="real-time factor (default 1) or 'max' (lockstep)",
     )
     parser.add_argument("--seed", type=seed, default=0, help="random seed")
     parser.add_argument(

@@ -141,16 +141,21 @@ def test_monitor_without_executive_waits_and_leaves_on_ctrl_c(how: str) -> None:
         monitor.close()
 
 
-def test_monitor_without_a_terminal_prints_a_frame_and_leaves_after_duration() -> None:
-    result = subprocess.run(
+def _monitor_of_nobody(*args: str) -> subprocess.CompletedProcess[str]:
+    """``eva monitor`` without a terminal, on an endpoint nobody serves."""
+    return subprocess.run(
         [sys.executable, "-m", "eva_missions.monitor", "--connect", free_loopback_endpoint()]
-        + ["--duration", "1.5"],
+        + list(args),
         cwd=ROOT,
         stdin=subprocess.DEVNULL,
         capture_output=True,
         text=True,
         timeout=20,
     )
+
+
+def test_monitor_without_a_terminal_prints_a_frame_and_leaves_after_duration() -> None:
+    result = _monitor_of_nobody("--duration", "1.5")
     assert result.returncode == 0, result.stderr
     assert "Traceback" not in result.stderr
     assert "waiting for a mission..." in result.stdout
@@ -210,14 +215,6 @@ def test_key_reader_parses_arrows_and_line_commands() -> None:
 
 def test_monitor_once_with_no_mission_there_exits_1() -> None:
     """A script asking 'is a mission running?' must be able to tell from the exit."""
-    result = subprocess.run(
-        [sys.executable, "-m", "eva_missions.monitor", "--connect", free_loopback_endpoint()]
-        + ["--once", "--duration", "1"],
-        cwd=ROOT,
-        stdin=subprocess.DEVNULL,
-        capture_output=True,
-        text=True,
-        timeout=20,
-    )
+    result = _monitor_of_nobody("--once", "--duration", "1")
     assert result.returncode == 1, result.stderr
     assert "waiting for a mission..." in result.stdout and "Traceback" not in result.stderr
