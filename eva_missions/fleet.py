@@ -534,6 +534,11 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         per_robot = split_params(params, robots)
         background, triggered = _load_fleet(args.files, per_robot)
         endpoints = _endpoints(args)
+        if len(endpoints) not in (0, 1, len(robots)):
+            raise InputError(
+                f"eva watch: --connect: {len(endpoints)} endpoints for {len(robots)} robots: "
+                "give one (a fleet simulator or a router) or one for each robot"
+            )
         check_backend_arguments(args, "watch")
         report_dir = Path(args.report)
         prepare_report_dir(report_dir, "watch")

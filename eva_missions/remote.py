@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from eva_missions.arg_types import positive_seconds
 from eva_missions.protocol import DEFAULT_ROBOT, Keys
-from eva_missions.transport.errors import TransportError
+from eva_missions.transport.errors import BackendMissing, TransportError
 from eva_missions.transport.rpc import RpcClient
 from eva_missions.transport.session import (
     access_hint,
@@ -53,6 +53,10 @@ def add_remote_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+# The orders only an unattended watcher (eva watch --schedule) serves.
+WATCHER_COMMANDS = ("lockdown", "release", "alerts")
+
+
 def remote_command(args: argparse.Namespace) -> int:
     try:
         if getattr(args, "all", False) and args.robot is not None:
@@ -78,6 +82,9 @@ def remote_command(args: argparse.Namespace) -> int:
             return _publish_site(session, args.command, request)
         try:
             answer = RpcClient(session, args.timeout).call(key, request)
+        except BackendMissing:
+            print(f"eva {args.command}: {_nobody_answers(args)}{access_hint()}", file=sys.stderr)
+            return 1
         except TransportError as exc:
             print(f"eva {args.command}: {exc}{access_hint()}", file=sys.stderr)
             return 1
@@ -88,6 +95,20 @@ def remote_command(args: argparse.Namespace) -> int:
     # ok=false: the order changed nothing (a pause of a paused mission, a release with no
     # lockdown): a script must be able to tell.
     return 1 if answer.get("ok") is False else 0
+
+
+def _nobody_answers(args: argparse.Namespace) -> str:
+    """Who should have answered: these commands talk to an executive, not a backend."""
+    robot = args.robot or DEFAULT_ROBOT
+    if args.command in WATCHER_COMMANDS:
+        return (
+            f"no watcher of robot '{robot}' answers at {args.connect} "
+            "(lockdown, release and alerts are served by eva watch --schedule)"
+        )
+    return (
+        f"no mission of robot '{robot}' answers at {args.connect} "
+        "(is eva run or eva watch running there, with this --control endpoint?)"
+    )
 
 
 def _request(args: argparse.Namespace, keys: Keys) -> tuple[str, dict[str, Any]]:

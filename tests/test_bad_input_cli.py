@@ -9,6 +9,9 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, eva, write_world
 
+FLEET_FILES = ("missions/patrol.yaml", "missions/gas_alarm_response.yaml")
+THREE_ENDPOINTS = ("tcp/127.0.0.1:9", "tcp/127.0.0.1:8", "tcp/127.0.0.1:7")
+
 
 def _one_clean_line(stderr: str) -> str:
     lines = [line for line in stderr.strip().splitlines() if line]
@@ -190,6 +193,10 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
         (
             ["watch", "missions/patrol.yaml", "missions/gas_alarm_response.yaml", "--robots", ""],
             "robot name ''",
+        ),
+        (
+            ["watch", *FLEET_FILES, "--robots", "a,b", "--connect", ",".join(THREE_ENDPOINTS)],
+            "--connect: 3 endpoints for 2 robots",
         ),
         (["sim", "--seed", "-1"], "--seed"),
         (["sim", "--listen", ""], "--listen: endpoint ''"),

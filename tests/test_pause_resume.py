@@ -59,6 +59,10 @@ def test_pause_and_resume_continue_the_route_at_its_checkpoint(tmp_path: Path, e
 
 
 def test_remote_command_without_a_mission_is_a_clear_error() -> None:
-    result = eva("pause", "--connect", free_loopback_endpoint(), "--timeout", "1")
+    endpoint = free_loopback_endpoint()
+    result = eva("pause", "--connect", endpoint, "--timeout", "1")
     assert result.returncode == 1
-    assert "no backend serves" in result.stderr or "no answer" in result.stderr
+    assert f"no mission of robot 'eva' answers at {endpoint}" in result.stderr, result.stderr
+    lockdown = eva("lockdown", "--connect", endpoint, "--timeout", "1")
+    assert lockdown.returncode == 1
+    assert "served by eva watch --schedule" in lockdown.stderr, lockdown.stderr
