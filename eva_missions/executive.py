@@ -155,7 +155,7 @@ class Executive:
         self.paused = False
         self._localisation = DivergenceWatch()
         self._halts = HaltWatch()
-        self._skills: set[str | None] | None = None  # the tree's skills, read once
+        self._skills: set[str] | None = None  # the tree's skills, read once
         self._tree_messages = TreeMessages()
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
@@ -434,9 +434,7 @@ class Executive:
         assert self.control is not None
         if not self._has_skill("goto_queue"):
             self.control.refuse(
-                query,
-                "this mission takes no goto goals (no goto_queue skill): none would run"
-                "this mission takes no goto goals (no goto_queue skill): none would be driven",
+                query, "this mission takes no goto goals (no goto_queue skill): none would run"
             )
             return
         goal, replace = _goto_goal(request.get("goal")), request.get("replace", False)
@@ -455,10 +453,9 @@ class Executive:
     def _has_skill(self, skill: str) -> bool:
         """Whether the mission's tree (guards and subtrees included) holds ``skill``."""
         if self._skills is None:
-            self._skills = {
-                getattr(getattr(node, "manifest", None), "name", None)
-                for node in self.tree.root.iterate()
-            }
+            # Skills are the leaves with a manifest (skills/base.py, apart from this package).
+            manifests = (getattr(node, "manifest", None) for node in self.tree.root.iterate())
+            self._skills = {m.name for m in manifests if m is not None}
         return skill in self._skills
 
     def _withdraw_goto(self, reason: str) -> int:

@@ -522,7 +522,6 @@ def fleet_finish_line(watcher: FleetWatcher, status: str) -> str:
 def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     """``eva watch FILE... --robots a,b,c``: exit 0, 1 (backends lost), 2 (bad input),
     130 (cancelled)."""
-    from eva_missions.alarms import TriggerError
     from eva_missions.runner import InputError, check_backend_arguments, prepare_report_dir
 
     try:
@@ -542,7 +541,7 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         check_backend_arguments(args, "watch")
         report_dir = Path(args.report)
         prepare_report_dir(report_dir, "watch")
-    except (MissionError, InputError, TriggerError, ValueError) as exc:
+    except (MissionError, InputError, ValueError) as exc:
         print(
             str(exc)
             if not isinstance(exc, ValueError) or isinstance(exc, InputError)

@@ -61,7 +61,8 @@ def remote_command(args: argparse.Namespace) -> int:
     try:
         if getattr(args, "all", False) and args.robot is not None:
             raise ValueError("--all is every robot: it takes no --robot")
-        keys = Keys(args.robot or DEFAULT_ROBOT)
+        args.robot = args.robot or DEFAULT_ROBOT
+        keys = Keys(args.robot)
         validate_endpoint(args.connect)
     except ValueError as exc:
         print(f"eva {args.command}: {exc}", file=sys.stderr)
@@ -99,7 +100,7 @@ def remote_command(args: argparse.Namespace) -> int:
 
 def _nobody_answers(args: argparse.Namespace) -> str:
     """Who should have answered: these commands talk to an executive, not a backend."""
-    robot = args.robot or DEFAULT_ROBOT
+    robot = args.robot
     if args.command in WATCHER_COMMANDS:
         return (
             f"no watcher of robot '{robot}' answers at {args.connect} "

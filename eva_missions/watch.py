@@ -36,7 +36,6 @@ from eva_missions.alarms import (
     AlarmQueue,
     DetectorFeed,
     DetectorWatch,
-    TriggerError,
     triggers_of,
 )
 from eva_missions.backend import Backend
@@ -392,7 +391,7 @@ def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
         background, triggered = load_missions(args.files, params, schedule_path is not None)
         check_backend_arguments(args, "watch")
         unattended = _unattended_inputs(args) if schedule_path else None
-    except (MissionError, InputError, TriggerError) as exc:
+    except (MissionError, InputError) as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
     report_dir = Path(args.report)
@@ -478,11 +477,7 @@ def load_missions(
     for file in files:
         probe = compile_mission(file, {})
         declared.update(probe.mission.params)
-        if probe.mission.triggers:
-            try:
-                triggers_of(probe.mission.triggers)
-            except TriggerError as exc:
-                raise TriggerError(f"{file}: triggers: {exc}") from None
+        if probe.mission.triggers:  # checked as the compiler read them (each at its field)
             triggered.append(TriggeredMission(file, probe))
         elif scheduled:
             raise InputError(

@@ -262,7 +262,8 @@ def test_eva_goto_bad_arguments_are_one_line(args: tuple[str, ...], words: str) 
 def test_goto_and_capture_are_refused_by_a_mission_that_would_never_act_on_them(plane) -> None:
     """Accepted, they would say ok=True, queued=1 and never happen (eva goto to a patrol)."""
     p = plane("mission: still\nroot:\n  wait: 30\n", NavBackend()).start()
-    with pytest.raises(RemoteError, match="no goto_queue skill"):
+    refusal = r"this mission takes no goto goals \(no goto_queue skill\): none would run$"
+    with pytest.raises(RemoteError, match=refusal):
         p.command("goto", {"goal": [1.0, 0.0]})
     with pytest.raises(RemoteError, match="no save_frames skill"):
         p.command("capture")

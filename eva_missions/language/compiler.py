@@ -18,7 +18,6 @@ The language's own nodes are built in :mod:`eva_missions.language.builders`.
 
 from __future__ import annotations
 
-import difflib
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -42,6 +41,7 @@ from eva_missions.language.expressions import (
 )
 from eva_missions.language.modifiers import build_guards, wrap_policy
 from eva_missions.language.params import ParamSpec, is_typed, miskeyed, typed_spec
+from eva_missions.language.suggest import did_you_mean
 from eva_missions.language.values import Ref, ResolveError, parse_ref
 from eva_missions.language.yaml_loader import (
     FILE_TOO_LARGE,
@@ -328,8 +328,7 @@ class Compiler:
     def _check_keys(self, node: MapNode, allowed: tuple[str, ...], what: str) -> None:
         for key in node.keys():
             if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.7)
-                hint = f"did you mean '{close[0]}'? " if close else ""
+                hint = did_you_mean(key, allowed)
                 self.error(
                     node.key_node(key),
                     f"unknown key '{key}' in {what} ({hint}allowed: {', '.join(allowed)})",
@@ -546,12 +545,12 @@ class Compiler:
     def _report_type_keys(self, node: MapNode, kinds: list[str]) -> None:
         """A node without exactly one type key: a misspelt modifier is the likely cause."""
         for kind in kinds:
-            close = difflib.get_close_matches(kind, MODIFIERS, n=1, cutoff=0.75)
-            if close and len(kinds) > 1:
+            hint = did_you_mean(kind, MODIFIERS, cutoff=0.75)
+            if hint and len(kinds) > 1:
                 self.error(
                     node.key_node(kind),
-                    f"unknown modifier '{kind}'; did you mean '{close[0]}'? (beside its type "
-                    f"key a node takes only {', '.join(MODIFIERS)})",
+                    f"unknown modifier '{kind}'; {hint}(beside its type key a node takes only "
+                    f"{', '.join(MODIFIERS)})",
                 )
                 return
         found = ", ".join(kinds) if kinds else "only " + ", ".join(node.keys())
@@ -587,8 +586,7 @@ class Compiler:
             manifest = self.registry.get(kind)
             if manifest is None:
                 names = self.plugins.names()
-                close = difflib.get_close_matches(kind, names, n=1, cutoff=0.6)
-                hint = f"did you mean '{close[0]}'? " if close else ""
+                hint = did_you_mean(kind, names, cutoff=0.6)
                 self.error(
                     node.key_node(kind), f"unknown node '{kind}' ({hint}known: {', '.join(names)})"
                 )

@@ -11,10 +11,10 @@ default is required (a ``use``/``include`` must give it; for a mission, ``--para
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from typing import Any
 
+from eva_missions.language.suggest import nearest
 from eva_missions.manifest import REQUIRED, TYPES, Arg, check_value
 
 PARAM_KEYS = ("type", "default", "min", "max", "unit", "doc", "choices")
@@ -76,13 +76,13 @@ def miskeyed(name: str, value: Any) -> tuple[list[tuple[str, str]], dict[str, An
     if not isinstance(value, dict) or is_typed(value):
         return None
     keys = [str(k) for k in value]
-    type_keys = [k for k in keys if k == "type" or _near(k, ("type",))]
+    type_keys = [k for k in keys if k == "type" or nearest(k, ("type",))]
     if not any(isinstance(value[k], str) and value[k] in PARAM_TYPES for k in type_keys):
         return None
     problems: list[tuple[str, str]] = []
     corrected: dict[str, Any] = {}
     for key in keys:
-        known = key if key in PARAM_KEYS else _near(key, PARAM_KEYS)
+        known = key if key in PARAM_KEYS else nearest(key, PARAM_KEYS)
         if known is not None:
             corrected.setdefault(known, value[key])
         if key not in PARAM_KEYS:
@@ -95,11 +95,6 @@ def miskeyed(name: str, value: Any) -> tuple[list[tuple[str, str]], dict[str, An
                 )
             )
     return problems, corrected
-
-
-def _near(word: str, choices: tuple[str, ...]) -> str | None:
-    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.7)
-    return close[0] if close else None
 
 
 def typed_spec(name: str, entry: dict[str, Any]) -> tuple[ParamSpec | None, str | None]:

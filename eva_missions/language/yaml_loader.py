@@ -52,9 +52,10 @@ MAX_FILE_BYTES = 1_000_000
 MAX_DEPTH = 200
 """Deepest nesting of collections accepted (the root collection is level 1)."""
 MAX_NODES = 100_000
-_DEPTH = " (budget MAX_DEPTH)"  # a refusal names its budget (docs/security.md)
-FILE_TOO_LARGE = f"file too large: more than {MAX_FILE_BYTES} bytes (budget MAX_FILE_BYTES)"
 """Most nodes (scalars, keys and collections) in a document, counted through aliases."""
+# A refusal names its budget (docs/security.md).
+_DEPTH = " (budget MAX_DEPTH)"
+FILE_TOO_LARGE = f"file too large: more than {MAX_FILE_BYTES} bytes (budget MAX_FILE_BYTES)"
 MAX_NUMBER_CHARS = 64
 """Longest plain scalar that is converted to a number (int parsing of long digit runs and
 sexagesimal ``1:2:3`` values is super-linear in Python)."""
