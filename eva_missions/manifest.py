@@ -177,5 +177,7 @@ def _shown(number: float) -> str:
 
 
 def _show(value: Any) -> str:
+    if value is None:  # YAML's empty value ("seconds:" with nothing after it)
+        return "nothing (an empty value)"
     text = repr(value)
     return text if len(text) <= 40 else text[:37] + "..."

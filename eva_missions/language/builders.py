@@ -20,6 +20,7 @@ from eva_missions.language.budgets import (
     MAX_INCLUDED_FILES,
 )
 from eva_missions.language.compiler import (
+    IDENTIFIER,
     MAX_INCLUDE_DEPTH,
     NAME_PATTERN,
     Compiler,
@@ -159,7 +160,7 @@ def build_state_machine(compiler: Compiler, body: Node, kind: str, name: str) ->
         if state in (DONE, ABORT) or not NAME_PATTERN.match(state):
             compiler.error(
                 states_node.key_node(state),
-                f"state name '{state}' must be an identifier other than done/abort",
+                f"state name '{state}' must be {IDENTIFIER} other than done/abort",
             )
             ok = False
         child, on = _state(compiler, state, state_node, names)
@@ -337,7 +338,7 @@ def build_for_each(compiler: Compiler, body: Node, kind: str, name: str) -> Beha
     assert as_node is not None and items_node is not None and do is not None
     var = as_node.to_python()
     if not isinstance(var, str) or not NAME_PATTERN.match(var):
-        compiler.error(as_node, "'for_each' as must be a variable name (an identifier)")
+        compiler.error(as_node, f"'for_each' as must be a variable name: {IDENTIFIER}")
         return None
     if not compiler.writable(as_node, var, "'for_each' variable"):
         return None
@@ -416,7 +417,7 @@ def build_set(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour
     values: dict[str, Any] = {}
     for key, node in body.items():
         if not NAME_PATTERN.match(key):
-            compiler.error(body.key_node(key), f"variable name '{key}' must be an identifier")
+            compiler.error(body.key_node(key), f"variable name '{key}' must be {IDENTIFIER}")
             continue
         if not compiler.writable(body.key_node(key), key, "variable"):
             continue
@@ -447,7 +448,9 @@ def _computed(compiler: Compiler, node: Node, key: str) -> Computed | bool | Non
 
 
 def build_check(compiler: Compiler, body: Node, kind: str, name: str) -> Behaviour | None:
-    expression, bindings = compiler.expression(body, "check")
+    expression, bindings = compiler.condition(
+        body, "check", "write 'succeed' or 'fail' for a fixed outcome"
+    )
     if expression is None:
         return None
     return leaves.Check(name, expression, bindings)
@@ -665,7 +668,8 @@ def _load_included(compiler: Compiler, path: Path, file_node: ScalarNode) -> Nod
         return compiler.included[path]
     text = str(file_node.value)
     if not path.is_file():
-        compiler.error(file_node, f"cannot read included file '{text}'")
+        why = "a folder, not a file" if path.is_dir() else "no such file"
+        compiler.error(file_node, f"cannot read included file '{text}': {why}")
         return None
     compiler.included[path] = None
     if len(compiler.included) >= MAX_INCLUDED_FILES:

@@ -41,7 +41,7 @@ from eva_missions.language.expressions import (
 )
 from eva_missions.language.modifiers import build_guards, wrap_policy
 from eva_missions.language.params import ParamSpec, is_typed, miskeyed, typed_spec
-from eva_missions.language.suggest import did_you_mean
+from eva_missions.language.suggest import did_you_mean, nearest
 from eva_missions.language.values import Ref, ResolveError, parse_ref
 from eva_missions.language.yaml_loader import (
     FILE_TOO_LARGE,
@@ -78,6 +78,8 @@ MAX_NODE_DEPTH = 120
 """Deepest nesting of nodes (through subtrees and includes) the compiler accepts."""
 MAX_INCLUDE_DEPTH = 16
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+# What NAME_PATTERN allows, for the messages that refuse a name.
+IDENTIFIER = "an identifier (ASCII letters, digits and '_', starting with a letter)"
 
 
 class Placeholder(Ref):
@@ -395,7 +397,7 @@ class Compiler:
         elif node is not None:
             for key, body in node.items():
                 if not NAME_PATTERN.match(key):
-                    self.error(node.key_node(key), f"subtree name '{key}' must be an identifier")
+                    self.error(node.key_node(key), f"subtree name '{key}' must be {IDENTIFIER}")
                 if not isinstance(body, MapNode):
                     self.error(body, f"subtree '{key}' must be a mapping with 'root'")
                     continue
@@ -425,7 +427,7 @@ class Compiler:
             return params
         for key, value_node in node.items():
             if not NAME_PATTERN.match(key):
-                self.error(node.key_node(key), f"parameter name '{key}' must be an identifier")
+                self.error(node.key_node(key), f"parameter name '{key}' must be {IDENTIFIER}")
                 continue
             if not self.writable(node.key_node(key), key, "parameter"):
                 continue
@@ -586,10 +588,10 @@ class Compiler:
             manifest = self.registry.get(kind)
             if manifest is None:
                 names = self.plugins.names()
-                hint = did_you_mean(kind, names, cutoff=0.6)
-                self.error(
-                    node.key_node(kind), f"unknown node '{kind}' ({hint}known: {', '.join(names)})"
-                )
+                # The nearest name alone where there is one: the list is 44 names long.
+                close = nearest(kind, names, cutoff=0.6)
+                known = f"did you mean '{close}'?" if close else f"known: {', '.join(names)}"
+                self.error(node.key_node(kind), f"unknown node '{kind}' ({known})")
                 return None
             behaviour = self.build_skill(manifest, body, self.unique_name(label or kind))
         policy = node.get("on_failure")
@@ -606,7 +608,7 @@ class Compiler:
             or not isinstance(label.value, str)
             or not NAME_PATTERN.match(label.value)
         ):
-            self.error(label, "'name' must be an identifier (letters, digits, _)")
+            self.error(label, f"'name' must be {IDENTIFIER}")
             return None
         return label.value
 
@@ -939,6 +941,26 @@ class Compiler:
             else:
                 self._read((node, name, "expr", tuple(self.include_sites)))
         return parsed, bindings
+
+    def condition(
+        self, node: Node, what: str, fixed: str
+    ) -> tuple[Expression | None, dict[str, Any]]:
+        """:meth:`expression` for a condition (``check``, a guard's ``when``), refused when
+        it reads no name at all: ``check: 5`` is true on every tick, which is never what
+        a writer meant (``fixed`` says what to write for a fixed outcome)."""
+        expression, bindings = self.expression(node, what)
+        if expression is None or expression.names:
+            return expression, bindings
+        try:
+            value = "true" if expression.evaluate({}) else "false"
+        except ExpressionError:
+            value = "an error"
+        self.error(
+            node,
+            f"{what} '{expression.source.strip()}' reads no variable or parameter, so it is "
+            f"always {value}: {fixed}",
+        )
+        return None, {}
 
     def _check_names(self) -> None:
         for node, name, how, sites in self.names_to_check:

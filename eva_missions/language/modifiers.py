@@ -92,7 +92,9 @@ def build_guards(compiler: Compiler, node: Node | None) -> tuple[list[Guard], li
         if when is None or do is None:
             compiler.error(item, "a guard needs 'when' (a condition) and 'do' (a node)")
             continue
-        expression, bindings = compiler.expression(when, "guard condition")
+        expression, bindings = compiler.condition(
+            when, "guard condition", "a guard must test something that changes"
+        )
         child = compiler.build(do)
         if expression is None or child is None:
             continue
