@@ -20,6 +20,7 @@ from eva_missions.exit_status import (
     EXIT_OK,
     leaving_process,
 )
+from eva_missions.protocol import DEFAULT_ROBOT
 from eva_missions.registry import PluginError
 
 if TYPE_CHECKING:
@@ -75,7 +76,7 @@ def _add_mission_arguments(parser: argparse.ArgumentParser) -> None:
         help="report directory (default: ./report)",
     )
     parser.add_argument("--connect", default=None, help="zenoh endpoint of a running backend")
-    parser.add_argument("--robot", default="eva", help="robot name")
+    parser.add_argument("--robot", default=None, help="robot name (default eva)")
     parser.add_argument(
         "--speed", type=parse_speed, default=None, help="real-time factor or 'max' (default)"
     )
@@ -422,6 +423,15 @@ def _dispatch(args: argparse.Namespace) -> int:
         from eva_missions.router import router_command
 
         return router_command(args)
+    if args.command in ("run", "watch"):
+        if getattr(args, "robots", None) is not None and args.robot is not None:
+            print(
+                "eva watch: --robot does not go with --robots (a fleet names its robots "
+                "in --robots)",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
+        args.robot = args.robot or DEFAULT_ROBOT
     if args.command == "run":
         from eva_missions.embedded_sim import early_simulator
 

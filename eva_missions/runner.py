@@ -260,13 +260,32 @@ def _resume_state(args: argparse.Namespace, params: dict[str, Any]) -> list[Even
             f"({detail.get('status', '?')} at t={ended[-1].get('t', '?')} s sim); "
             "nothing to resume: start a new run with --report"
         )
-    _, journal_params = mission_of(events)
+    journal_mission, journal_params = mission_of(events)
     start = next(e for e in events if e["type"] == "mission_start")
+    journal_file = start.get("detail", {}).get("file")
     if args.mission is None:
-        args.mission = start.get("detail", {}).get("file")
+        args.mission = journal_file
+    elif _mission_name(args.mission) not in (journal_mission, None):
+        raise JournalError(
+            f"eva run: --resume {args.resume}: its journal is of mission '{journal_mission}' "
+            f"({journal_file}), not of {args.mission}: leave the mission file out to resume it"
+        )
     for key, value in journal_params.items():
         params.setdefault(key, value)
     return events
+
+
+def _mission_name(path: str) -> str | None:
+    """The ``mission:`` name written in the file at ``path``; None when the file cannot
+    say (compiling it reports why)."""
+    from eva_missions.language.yaml_loader import MapNode, ScalarNode, load_yaml
+
+    try:
+        root = load_yaml(path)
+    except MissionError:
+        return None
+    name = root.get("mission") if isinstance(root, MapNode) else None
+    return str(name.value) if isinstance(name, ScalarNode) else None
 
 
 def new_context(

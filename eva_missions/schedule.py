@@ -173,7 +173,7 @@ class _Errors:
 def load_schedule(path: str | Path) -> Schedule:
     """Read and check a schedule file; raises MissionError (``FILE:LINE:COL: message``)."""
     path = Path(path)
-    root = load_yaml(path)
+    root = load_yaml(path, "schedule file")
     errors = _Errors()
     if not isinstance(root, MapNode):
         raise root.error("a schedule is a mapping with 'timezone' and 'rounds'")

@@ -19,6 +19,7 @@ from eva_missions.arg_types import time_factor
 from eva_missions.transport.session import (
     DEFAULT_ENDPOINT,
     check_exposed_listeners,
+    link_failure,
     validate_endpoint,
 )
 
@@ -95,7 +96,7 @@ def _serve(args: argparse.Namespace, config: BridgeConfig, uri: str) -> int:
     try:
         session = open_session(listen=[args.listen])
     except Exception as exc:  # zenoh raises ZError for a port in use and the like
-        print(f"{PROG}: cannot listen on {args.listen}: {exc}", file=sys.stderr)
+        print(f"{PROG}: cannot listen on {args.listen}: {link_failure(exc)}", file=sys.stderr)
         rospy.signal_shutdown("no zenoh")
         return 2
     with session:

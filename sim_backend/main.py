@@ -158,7 +158,7 @@ def _open_session(listen: list[str], connect: list[str]) -> zenoh.Session | None
         if not listen:
             print(f"eva sim: {link_failure(exc, connect)}", file=sys.stderr)
         else:
-            print(f"eva sim: cannot listen on {listen[0]}: {exc}", file=sys.stderr)
+            print(f"eva sim: cannot listen on {listen[0]}: {link_failure(exc)}", file=sys.stderr)
         return None
 
 

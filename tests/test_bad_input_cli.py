@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -198,6 +199,10 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
             ["watch", *FLEET_FILES, "--robots", "a,b", "--connect", ",".join(THREE_ENDPOINTS)],
             "--connect: 3 endpoints for 2 robots",
         ),
+        (
+            ["watch", *FLEET_FILES, "--robots", "a,b", "--robot", "a"],
+            "--robot does not go with --robots",
+        ),
         (["sim", "--seed", "-1"], "--seed"),
         (["sim", "--listen", ""], "--listen: endpoint ''"),
         (["sim", "--listen", "tcp/127.0.0.1:9", "--connect", "tcp/127.0.0.1:9"], "together"),
@@ -301,3 +306,15 @@ def test_output_to_a_full_disk_is_one_line_and_exit_1(args: tuple[str, ...]) -> 
         )
     assert result.returncode == 1
     assert _one_clean_line(result.stderr) == "eva: cannot write the output: No space left on device"
+
+
+def test_a_listen_port_in_use_is_one_line_without_source_paths() -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        result = eva("sim", "--listen", endpoint)
+    assert result.returncode == 2
+    line = _one_clean_line(result.stderr)
+    assert line.startswith(f"eva sim: cannot listen on {endpoint}: ") and "in use" in line
+    assert ".rs:" not in line

@@ -99,3 +99,20 @@ def test_only_a_journal_that_never_ended_is_unfinished(tmp_path: Path) -> None:
     assert unfinished_mission(path) is None  # it ended: a new run may take the folder
     path.write_text("not a journal\n")
     assert unfinished_mission(path) is None
+
+
+def test_resuming_another_missions_journal_names_the_journal_s_mission(tmp_path: Path) -> None:
+    start = {
+        "t": 0,
+        "type": "mission_start",
+        "node": "goto",
+        "detail": {"params": {"goal": [4.8, -1.0, 0.0]}, "file": "missions/goto.yaml"},
+    }
+    (tmp_path / "events.jsonl").write_text(json.dumps(start) + "\n")
+    result = eva("run", "missions/patrol.yaml", "--resume", str(tmp_path))
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        f"eva run: --resume {tmp_path}: its journal is of mission 'goto' "
+        "(missions/goto.yaml), not of missions/patrol.yaml: leave the mission file out to "
+        "resume it"
+    )

@@ -61,6 +61,13 @@ def test_errors_point_at_file_line_and_column(tmp_path: Path) -> None:
     assert f"{where}:8:5: a round recurs by exactly one of" in text
 
 
+def test_a_schedule_that_is_a_folder_is_named_a_schedule(tmp_path: Path) -> None:
+    with pytest.raises(MissionError) as info:
+        load_schedule(tmp_path)
+    message = info.value.diagnostics[0].message
+    assert message == f"cannot read schedule file '{tmp_path}': a folder, not a file"
+
+
 def test_eva_watch_rejects_a_bad_schedule_with_exit_2(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(f"rounds:\n  - name: p\n    mission: {PATROL}\n    every_minutes: 0\n")

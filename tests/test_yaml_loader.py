@@ -312,7 +312,7 @@ def test_missing_and_unreadable_files_are_named(tmp_path: Path) -> None:
     assert f"cannot read mission file '{missing}'" in diagnostic.message
     assert "No such file" in diagnostic.message
     folder = file_diagnostic(tmp_path)
-    assert f"cannot read mission file '{tmp_path}': not a file" == folder.message
+    assert f"cannot read mission file '{tmp_path}': a folder, not a file" == folder.message
 
 
 def test_binary_garbage_is_not_a_text_file(tmp_path: Path) -> None:

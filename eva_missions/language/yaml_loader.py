@@ -459,18 +459,21 @@ def _fast_compose(text: str, filename: str) -> Node | None:
         loader.dispose()
 
 
-def load_yaml(path: str | Path) -> Node:
-    """Read and load the mission file at ``path``; raises MissionError (the file named in it)."""
+def load_yaml(path: str | Path, what: str = "mission file") -> Node:
+    """Read and load the YAML file at ``path`` (``what`` it is, for the messages); raises
+    MissionError (the file named in it)."""
     name = str(path)
     try:
-        if not stat.S_ISREG(os.stat(path).st_mode):
-            raise MissionError.at(name, 1, 1, f"cannot read mission file '{name}': not a file")
+        mode = os.stat(path).st_mode
+        if not stat.S_ISREG(mode):
+            why = "a folder, not a file" if stat.S_ISDIR(mode) else "not a file"
+            raise MissionError.at(name, 1, 1, f"cannot read {what} '{name}': {why}")
         with open(path, "rb") as stream:
             # Read one byte past the limit, never the whole of a huge or endless file.
             data = stream.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         reason = exc.strerror or str(exc)
-        raise MissionError.at(name, 1, 1, f"cannot read mission file '{name}': {reason}") from None
+        raise MissionError.at(name, 1, 1, f"cannot read {what} '{name}': {reason}") from None
     if len(data) > MAX_FILE_BYTES:
         raise MissionError.at(name, 1, 1, FILE_TOO_LARGE)
     return load_yaml_text(_decode(data, name), name)
