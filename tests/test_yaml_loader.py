@@ -168,8 +168,10 @@ def test_scalar_document_and_node_api() -> None:
     [
         # syntax
         ("a: [1, 2\n", 2, 1, "YAML syntax error: expected ',' or ']'"),
-        ("a: b: c\n", 1, 5, "YAML syntax error: mapping values are not allowed here"),
-        ("a: 'open\n", 2, 1, "YAML syntax error: found unexpected end of stream"),
+        ("a: b: c\n", 1, 5, "YAML syntax error: mapping values are not allowed here: a ': '"),
+        ("a: 'open\n", 1, 4, "YAML syntax error: unclosed quote: this string never ends"),
+        ('a:\n  b: "x\n  c: 1\n', 2, 6, "YAML syntax error: unclosed quote"),  # at the quote
+        ("a:\n  - 1\n - 2\n", 3, 2, "but found '<block sequence start>': this line does not"),
         ("- a\nb: 1\n", 2, 1, "YAML syntax error:"),
         # tabs
         ("a:\n\tb: 1\n", 2, 1, "tab character in indentation; use spaces"),

@@ -536,6 +536,19 @@ def _check_text(text: str, filename: str) -> None:
         raise MissionError.at(filename, 1, 1, "empty mission file")
 
 
+# PyYAML's wording for the mistakes a mission writer makes most, and what each means.
+_SYNTAX_HINTS = {
+    "mapping values are not allowed here": (
+        "a ': ' inside a plain value starts a mapping; quote the value ('a: b') or put "
+        "the mapping on its own lines"
+    ),
+    "expected <block end>": (
+        "this line does not line up with the ones above it (the items of one list, and "
+        "the keys of one mapping, start in the same column)"
+    ),
+}
+
+
 def _syntax_error(exc: yaml.MarkedYAMLError, text: str, filename: str) -> MissionError:
     mark = exc.problem_mark or exc.context_mark
     line, col = (mark.line + 1, mark.column + 1) if mark is not None else (1, 1)
@@ -548,8 +561,18 @@ def _syntax_error(exc: yaml.MarkedYAMLError, text: str, filename: str) -> Missio
                 filename, line, col, "tab character not allowed here; use spaces"
             )
         return MissionError.at(filename, line, col, "tab character in indentation; use spaces")
+    if "end of stream" in problem and "quoted scalar" in (exc.context or ""):
+        opened = exc.context_mark  # where the string starts: the place to fix
+        if opened is not None:
+            line, col = opened.line + 1, opened.column + 1
+        return MissionError.at(
+            filename, line, col, "YAML syntax error: unclosed quote: this string never ends"
+        )
     message = f"YAML syntax error: {problem}"
-    if exc.context and exc.context_mark is not None:
+    hint = next((h for start, h in _SYNTAX_HINTS.items() if problem.startswith(start)), None)
+    if hint is not None:
+        message += f": {hint}"
+    elif exc.context and exc.context_mark is not None:
         ctx = exc.context_mark
         message += f" ({exc.context} at line {ctx.line + 1}, column {ctx.column + 1})"
     elif exc.context:
