@@ -46,7 +46,9 @@ def test_validate_world_checks_goals_against_the_map(tmp_path: Path) -> None:
     walls = _write(tmp_path, NEEDS_PARAM.replace("[0.5, 0.0]]", "[0.7, -2.6], [-9.5, 9.0]]"))
     result = eva("validate", str(walls), "--param", "spot=[0.5, 0]", "--world", str(VG12))
     assert result.returncode == 2
-    assert "'waypoints' (checkpoint 1)" in result.stderr and "wall" in result.stderr
+    # every bad checkpoint, not only the first
+    assert "'waypoints' checkpoint 1: (0.7, -2.6) is too close to a wall" in result.stderr
+    assert "; checkpoint 2: (-9.5, 9) is in unknown space" in result.stderr
     assert eva("validate", str(walls), "--param", "spot=[0.5, 0]").returncode == 0  # no world
     missing = eva("validate", str(mission), "--world", str(tmp_path / "nope"))
     assert missing.returncode == 2 and "--world" in missing.stderr

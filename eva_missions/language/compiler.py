@@ -794,13 +794,16 @@ class Compiler:
         be a goal on its map (off the map, in a wall, in unknown space), else None."""
         if self.goal_check is None or value is None or arg.type not in ("pose", "route"):
             return None
-        points = value if arg.type == "route" else [value]
-        for index, point in enumerate(points):
-            problem = self.goal_check(point)
-            if problem:
-                where = f" (checkpoint {index})" if arg.type == "route" else ""
-                return f"'{arg.name}'{where}: {problem}"
-        return None
+        if arg.type == "pose":
+            problem = self.goal_check(value)
+            return f"'{arg.name}': {problem}" if problem else None
+        # Every bad checkpoint at once: a route drawn on the wrong map has several.
+        problems = [
+            f"checkpoint {index}: {problem}"
+            for index, point in enumerate(value)
+            if (problem := self.goal_check(point))
+        ]
+        return f"'{arg.name}' {'; '.join(problems)}" if problems else None
 
     def _cross_check(self, manifest: Manifest, body: MapNode, args: dict[str, Any]) -> bool:
         """The skill's own check of its arguments together (``check_args``), if it has one.
