@@ -101,3 +101,14 @@ def test_a_non_ascii_name_is_told_ascii(tmp_path: Path) -> None:
 def test_an_empty_value_is_named_so(tmp_path: Path) -> None:
     (d,) = _diagnostics(tmp_path, "mission: d\nroot:\n  wait: {seconds: }\n")
     assert d.message.endswith("'seconds' must be a number, got nothing (an empty value)")
+
+
+def test_two_nodes_named_alike_in_one_file_are_refused(tmp_path: Path) -> None:
+    text = (
+        "mission: d\nsubtrees:\n  s:\n    root: {succeed: {}, name: ok}\n"
+        "root:\n  sequence:\n    - use: s\n    - use: s\n"  # one place, used twice: fine
+        "    - {wait: {seconds: 1}, name: pause}\n    - {wait: {seconds: 2}, name: pause}\n"
+    )
+    (d,) = _diagnostics(tmp_path, text)
+    assert d.message.startswith("name 'pause' is already given to the node at line 9")
+    assert d.line == 10

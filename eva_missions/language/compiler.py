@@ -184,6 +184,7 @@ class Compiler:
         self.subtree_stack: list[tuple[Path, str]] = []
         self.used_subtrees: set[tuple[Path, str]] = set()
         self._names: dict[str, int] = {}
+        self._labels: dict[str, ScalarNode] = {}  # explicit names: where each was first given
         self._depth = 0
         # Budgets (eva_missions.language.budgets): what this compilation has spent.
         self.library = [Path(p) for p in (library if library is not None else _library_env())]
@@ -610,6 +611,16 @@ class Compiler:
         ):
             self.error(label, f"'name' must be {IDENTIFIER}")
             return None
+        # A subtree used twice, or a file included twice, names its nodes twice from the
+        # same place (renamed name_2 in the tree); two places of one file naming two
+        # nodes alike is a slip that makes the journal's events ambiguous to its reader.
+        first = self._labels.setdefault(label.value, label)
+        if first.file == label.file and (first.line, first.col) != (label.line, label.col):
+            self.error(
+                label,
+                f"name '{label.value}' is already given to the node at line {first.line}: "
+                "names tell nodes apart in the journal and the report",
+            )
         return label.value
 
     def writable(self, where: Node | None, name: str, what: str) -> bool:
