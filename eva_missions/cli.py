@@ -350,7 +350,8 @@ def _add_unattended_arguments(watch: argparse.ArgumentParser) -> None:
         "--clock-start",
         type=_clock_start,
         default=None,
-        help="with --schedule: the watch clock at backend time 0, ISO 8601 (default: now)",
+        help="with --schedule: the watch clock when the watch first starts, ISO 8601 "
+        "(default: now)",
     )
     watch.add_argument(
         "--webhook", default=None, help="with --schedule: URL that receives each alert (POST)"

@@ -2,10 +2,10 @@
 
 A schedule file (YAML, loaded by the mission files' bounded loader so every mistake is
 reported as ``FILE:LINE:COL``) names a time zone and a list of rounds. Each round is a
-mission with parameters and a recurrence: ``every_minutes`` (from ``start``) or ``times``
-of day, optionally limited to ``weekdays``. Occurrences are computed by dateutil's
-``rrule`` in the schedule's time zone (zoneinfo), so daylight-saving changes are the
-library's business, and are kept in UTC.
+mission with parameters and a recurrence: ``every_minutes`` (elapsed time from ``start``)
+or ``times`` of day, optionally limited to ``weekdays``. Times of day are computed by
+dateutil's ``rrule`` in the schedule's time zone (zoneinfo), so daylight-saving changes
+are the library's business; all occurrences are kept in UTC.
 
 :class:`Scheduler` is pure (no clock, no I/O): the watcher gives it the time and the
 robot's battery and it says what to run. Its rules:
@@ -99,24 +99,17 @@ class Round:
         self, tz: ZoneInfo, anchor: datetime, after: datetime, until: datetime
     ) -> list[datetime]:
         """Occurrence times in UTC with ``after < t <= until`` (both UTC)."""
-        local_anchor = anchor.astimezone(tz).replace(tzinfo=None)
-        byweekday = self.weekdays or None
         if self.every_minutes is not None:
-            rule = rrule.rrule(
-                rrule.MINUTELY,
-                interval=self.every_minutes,
-                dtstart=local_anchor,
-                byweekday=byweekday,
-            )
-        else:
-            rule = rrule.rrule(
-                rrule.DAILY,
-                dtstart=local_anchor.replace(hour=0, minute=0, second=0, microsecond=0),
-                byweekday=byweekday,
-                byhour=sorted({t.hour for t in self.times}),
-                byminute=sorted({t.minute for t in self.times}),
-                bysecond=0,
-            )
+            return self._every(tz, anchor, after, until)
+        local_anchor = anchor.astimezone(tz).replace(tzinfo=None)
+        rule = rrule.rrule(
+            rrule.DAILY,
+            dtstart=local_anchor.replace(hour=0, minute=0, second=0, microsecond=0),
+            byweekday=self.weekdays or None,
+            byhour=sorted({t.hour for t in self.times}),
+            byminute=sorted({t.minute for t in self.times}),
+            bysecond=0,
+        )
         # the rule runs on naive local wall time; margins cover any UTC offset
         lo = after.astimezone(tz).replace(tzinfo=None) - timedelta(hours=26)
         hi = until.astimezone(tz).replace(tzinfo=None) + timedelta(hours=26)
@@ -129,6 +122,25 @@ class Round:
             if after < utc <= until:
                 found.append(utc)
         return sorted(set(found))
+
+    def _every(
+        self, tz: ZoneInfo, anchor: datetime, after: datetime, until: datetime
+    ) -> list[datetime]:
+        """``every_minutes`` counts elapsed time from ``anchor``, not the wall clock: a
+        30-minute round runs every 30 minutes through a daylight-saving change (counted
+        on local wall time, the autumn change left a 90-minute gap). ``weekdays`` are
+        local days."""
+        assert self.every_minutes is not None
+        step = timedelta(minutes=self.every_minutes)
+        anchor = anchor.astimezone(timezone.utc)
+        k = max(0, (after - anchor) // step + 1)  # the first occurrence after 'after'
+        found = []
+        at = anchor + k * step
+        while at <= until:
+            if not self.weekdays or at.astimezone(tz).weekday() in self.weekdays:
+                found.append(at)
+            at += step
+        return found
 
     def in_blackout(self, tz: ZoneInfo, at: datetime) -> bool:
         local = at.astimezone(tz)

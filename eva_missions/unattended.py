@@ -69,6 +69,7 @@ class UnattendedWatcher(Watcher):
         super().__init__(args, params, None, triggered, session, backend, report_dir)
         self.schedule = schedule
         self.state_path = state_path
+        self._save_failed = False
         self.homing = Homing(schedule.home_attempts)
         self.lockdown = Lockdown()
         self.webhook = webhook
@@ -109,7 +110,8 @@ class UnattendedWatcher(Watcher):
     def _restore(self, saved: dict[str, Any] | None, args: Any) -> None:
         t = self.backend.time
         if saved is None:
-            start = args.clock_start or datetime.now(timezone.utc)
+            # whole seconds: the rounds' times are counted from here, and read as such
+            start = args.clock_start or datetime.now(timezone.utc).replace(microsecond=0)
             self.epoch = start - timedelta(seconds=t)
             self.scheduler = Scheduler(self.schedule, start)
             # an occurrence at the very start is due too
@@ -171,9 +173,21 @@ class UnattendedWatcher(Watcher):
         }
 
     def save(self) -> None:
-        save_state(self.state_path, self._state())
-        self._dirty = False
+        """Write the state file; a failure (a full disk) is one alert, not the end of the
+        watch: the robot still answers alarms, and the next save tries again."""
+        self._dirty = False  # (a failed save is tried again at the next change or period)
         self._next_save = self.backend.time + SAVE_EVERY_S
+        try:
+            save_state(self.state_path, self._state())
+        except OSError as exc:
+            if not self._save_failed:
+                self._save_failed = True
+                why = exc.strerror or str(exc)
+                self._alert("state_write_failed", f"cannot write {self.state_path}: {why}")
+            return
+        if self._save_failed:
+            self._save_failed = False
+            self._event("state_write_recovered")
 
     def close(self) -> None:
         self._site_sub.undeclare()
@@ -515,6 +529,7 @@ class UnattendedWatcher(Watcher):
             return False
         self._event("lockdown", source=source, by=by, reason=reason)
         self._alert("lockdown", f"lockdown ordered by {by} ({source}): {reason}", source=source)
+        self.save()  # the order first: whatever stopping the runs meets, a restart keeps it
         if self.active is not None and self.active.alarm is not None:
             alarm: Alarm = self.active.alarm
             self.active.executive.halt()
@@ -566,7 +581,7 @@ class UnattendedWatcher(Watcher):
                 reason = str(request.get("reason") or "operator order")[:500]
                 fresh = self.order_lockdown("operator", by, reason)
                 self.control.answer(
-                    query, {"ok": True, "already": not fresh, **self.lockdown.to_record()}
+                    query, {"ok": fresh, "already": not fresh, **self.lockdown.to_record()}
                 )
             elif name == "release":
                 self.control.answer(query, {"ok": self.release(by), "lockdown": False})
@@ -594,7 +609,8 @@ class UnattendedWatcher(Watcher):
             self.control.refuse(query, f"acknowledge: there is no alert {wanted}")
             return
         self._event("acknowledged", ids=done, by=by)
-        self.control.answer(query, {"ok": True, "acknowledged": done})
+        # ok=false when nothing was open: the order changed nothing (eva alerts exits 1)
+        self.control.answer(query, {"ok": bool(done), "acknowledged": done})
 
     def status_record(self) -> dict[str, Any]:
         record = super().status_record()

@@ -457,6 +457,8 @@ def _unattended_inputs(args: argparse.Namespace) -> tuple[Any, Path, Any, Any]:
             first = str(exc).splitlines()[0]
             raise InputError(f"{rnd.where}: round '{rnd.name}': {first}") from None
     state_path = Path(args.state) if args.state else Path(args.report) / "watch-state.json"
+    if args.state:  # (the report folder, the default's, is made later)
+        _check_state_path(state_path)
     try:
         saved = load_state(state_path)
     except StateError as exc:
@@ -466,6 +468,20 @@ def _unattended_inputs(args: argparse.Namespace) -> tuple[Any, Path, Any, Any]:
     except ValueError as exc:
         raise InputError(f"eva watch: {exc}") from None
     return schedule, state_path, saved, webhook
+
+
+def _check_state_path(path: Path) -> None:
+    """InputError unless the watch state can be written at ``path``: found out at the
+    first save, the robot would already be driving home."""
+    import os
+
+    folder = path.parent
+    if path.is_dir():
+        raise InputError(f"eva watch: --state {path}: a folder, not a file")
+    if not folder.is_dir():
+        raise InputError(f"eva watch: --state {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"eva watch: --state {path}: cannot write in the folder {folder}")
 
 
 def load_missions(

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +41,38 @@ def load_state(path: Path) -> dict[str, Any] | None:
         ) from None
     if not isinstance(state, dict) or state.get("version") != VERSION:
         raise StateError(f"{path}: not a watch state of version {VERSION}")
+    problem = _shape_problem(state)
+    if problem:
+        raise StateError(f"{path}: not a watch state ({problem})")
     return state
+
+
+# What a restart reads, and the type each must have.
+_SECTIONS: dict[str, type | tuple[type, ...]] = {
+    "scheduler": dict,
+    "lockdown": (dict, type(None)),
+    "homing": dict,
+    "alerts": list,
+    "alarms": list,
+    "runs": list,
+    "counter": int,
+}
+
+
+def _shape_problem(state: dict[str, Any]) -> str | None:
+    """Why ``state`` cannot be restored, else None (a hand-edited or foreign file)."""
+    clock = state.get("clock")
+    if not isinstance(clock, dict):
+        return "'clock' is missing"
+    for key in ("epoch", "now", "anchor"):
+        try:
+            datetime.fromisoformat(str(clock[key]))
+        except (KeyError, ValueError):
+            return f"'clock.{key}' is not a date and time"
+    for key, kind in _SECTIONS.items():
+        if key in state and not isinstance(state[key], kind):
+            return f"'{key}' has the wrong type"
+    return None
 
 
 def save_state(path: Path, state: dict[str, Any]) -> None:

@@ -200,9 +200,13 @@ class ActionSkill(Skill):
     """A skill that runs backend actions; subclasses implement ``make_goal``."""
 
     action: ClassVar[str]
+    # Until on_start: a tree halted before its first tick (a lockdown in the tick a round
+    # starts) terminates skills that never started, and those have no goal to cancel.
+    goal_id: str | None = None
+    goal_action: str = ""
 
     def on_start(self) -> None:
-        self.goal_id: str | None = None
+        self.goal_id = None
         self.goal_action = self.action
         self.goal_sent_at = self.ctx.now()
 

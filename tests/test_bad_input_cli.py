@@ -203,6 +203,17 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
             ["watch", *FLEET_FILES, "--robots", "a,b", "--robot", "a"],
             "--robot does not go with --robots",
         ),
+        (
+            [
+                "watch",
+                "missions/gas_alarm_response.yaml",
+                "--schedule",
+                "schedules/vg12_day.yaml",
+                "--state",
+                "{tmp}/nowhere/state.json",
+            ],
+            "the folder {tmp}/nowhere does not exist",
+        ),
         (["sim", "--seed", "-1"], "--seed"),
         (["sim", "--listen", ""], "--listen: endpoint ''"),
         (["sim", "--listen", "tcp/127.0.0.1:9", "--connect", "tcp/127.0.0.1:9"], "together"),
@@ -225,7 +236,7 @@ def test_bad_values_that_python_would_take_exit_2(
     argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
     result = eva(*argv, "--report", str(tmp_path)) if args[0] in ("run", "watch") else eva(*argv)
     assert result.returncode == 2, result.stderr
-    assert message in _one_clean_line(result.stderr)
+    assert message.replace("{tmp}", str(tmp_path)) in _one_clean_line(result.stderr)
 
 
 @pytest.mark.parametrize("value", ["0", "-5", "inf", "nan", "soon"])

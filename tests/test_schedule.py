@@ -5,10 +5,12 @@ the unattended watcher keeps: state file, alerts and webhook, the return-home ma
 from __future__ import annotations
 
 import json
+import re
 import threading
 from datetime import datetime, timedelta, timezone
 from http.server import BaseHTTPRequestHandler, HTTPServer
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from conftest import eva
@@ -101,6 +103,28 @@ def test_times_of_day_follow_the_time_zone_across_daylight_saving(tmp_path: Path
     ]
 
 
+def test_every_minutes_counts_elapsed_time_across_daylight_saving(tmp_path: Path) -> None:
+    schedule = _schedule(
+        tmp_path, "timezone: Europe/Oslo\nrounds:\n" + _round("    every_minutes: 30\n")
+    )
+    rnd = schedule.rounds[0]
+    # 25 October 2026, 01:00 UTC: Oslo goes from UTC+2 back to UTC+1 (local 03:00 -> 02:00)
+    start = datetime(2026, 10, 24, 23, 0, tzinfo=timezone.utc)
+    found = rnd.occurrences(schedule.tz, start, start, start + timedelta(hours=4))
+    assert [t.strftime("%H:%M") for t in found] == [
+        *("23:30", "00:00", "00:30", "01:00", "01:30", "02:00", "02:30", "03:00")
+    ]  # counted on local wall time, 01:00 and 01:30 UTC were missing
+
+
+def test_a_round_at_a_clock_start_with_a_fraction_of_a_second_is_due(tmp_path: Path) -> None:
+    schedule = _schedule(tmp_path, "rounds:\n" + _round("    every_minutes: 5\n"))
+    start = T0 + timedelta(microseconds=389556)
+    found = schedule.rounds[0].occurrences(
+        schedule.tz, start, start - timedelta(microseconds=1), start + timedelta(seconds=1)
+    )
+    assert found == [start]  # dateutil's rrule cut the anchor to whole seconds: none
+
+
 def test_weekdays_limit_a_round(tmp_path: Path) -> None:
     schedule = _schedule(
         tmp_path, "rounds:\n" + _round("    times: ['09:00']\n    weekdays: [sat, sun]\n")
@@ -177,7 +201,9 @@ def test_higher_priority_starts_first(tmp_path: Path) -> None:
 def test_state_file_is_replaced_whole(tmp_path: Path) -> None:
     path = tmp_path / "state.json"
     assert load_state(path) is None
-    save_state(path, {"lockdown": {"active": True}})
+    clock = {"epoch": "2026-12-14T06:00:00+00:00", "now": "2026-12-14T06:05:00+00:00"}
+    clock["anchor"] = clock["epoch"]
+    save_state(path, {"clock": clock, "lockdown": {"active": True}})
     assert load_state(path)["lockdown"] == {"active": True}
     assert [p.name for p in tmp_path.iterdir()] == ["state.json"]  # no temporary left
     path.write_text('{"version": 1,\n  "lockdown": }')
@@ -186,6 +212,45 @@ def test_state_file_is_replaced_whole(tmp_path: Path) -> None:
     path.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
     with pytest.raises(StateError, match=r"state.json: not a watch state \(not a text file\)"):
         load_state(path)
+
+
+@pytest.mark.parametrize(
+    ("state", "problem"),
+    [
+        ({"clock": {}}, "'clock.epoch' is not a date and time"),
+        ({}, "'clock' is missing"),
+        ({"clock": {"epoch": "x", "now": "y", "anchor": "z"}}, "'clock.epoch'"),
+        ({"clock": dict.fromkeys(("epoch", "now", "anchor"), "2026-12-14T06:00:00Z"),
+          "alerts": {}}, "'alerts' has the wrong type"),
+    ],
+)  # fmt: skip
+def test_a_state_file_a_restart_cannot_use_is_refused(
+    tmp_path: Path, state: dict, problem: str
+) -> None:
+    path = tmp_path / "state.json"
+    path.write_text(json.dumps({"version": 1, **state}))
+    with pytest.raises(StateError, match=re.escape(f"state.json: not a watch state ({problem}")):
+        load_state(path)
+
+
+def test_a_state_file_that_cannot_be_written_is_one_alert(tmp_path: Path) -> None:
+    from eva_missions.unattended import UnattendedWatcher
+
+    seen: list[tuple[str, ...]] = []
+    watcher = UnattendedWatcher.__new__(UnattendedWatcher)  # only what save() uses
+    watcher.state_path = tmp_path / "state.json"
+    watcher.backend = SimpleNamespace(time=0.0)  # type: ignore[assignment]
+    watcher._save_failed = False
+    watcher._state = lambda: {"clock": {}}  # type: ignore[method-assign]
+    watcher._alert = lambda kind, message, **_: seen.append((kind, message))  # type: ignore
+    watcher._event = lambda kind, **_: seen.append((kind,))  # type: ignore[method-assign]
+    watcher.state_path.mkdir()  # in the way: the rename fails as on a full disk
+    watcher.save()
+    watcher.save()
+    assert seen == [("state_write_failed", f"cannot write {watcher.state_path}: Is a directory")]
+    watcher.state_path.rmdir()
+    watcher.save()
+    assert seen[-1] == ("state_write_recovered",) and watcher.state_path.is_file()
 
 
 def test_homing_needs_intervention_after_failures_and_clears_when_home() -> None:

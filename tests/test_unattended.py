@@ -148,6 +148,11 @@ def test_lockdown_holds_across_sigkill_and_release_lets_rounds_go_on(
         assert wait_until(lambda: "watch_restarted" in _types(report), 60)
         status = _status(run)
         assert status["lockdown"]["active"] and status["lockdown"]["reason"] == "gas drill"
+        # orders that change nothing exit 1: a second lockdown, an acknowledgement of none
+        again = eva("lockdown", "--reason", "again", "--connect", run.control)
+        assert again.returncode == 1 and "already=True" in again.stdout, again.stdout
+        assert eva("alerts", "--ack", "all", "--connect", run.control).returncode == 0
+        assert eva("alerts", "--ack", "all", "--connect", run.control).returncode == 1
         # a round falls due while locked down: it waits, it does not start
         assert wait_until(
             lambda: any(
@@ -182,7 +187,14 @@ def test_lockdown_holds_across_sigkill_and_release_lets_rounds_go_on(
     assert [a["kind"] for a in watch["alerts"]] == ["lockdown"]
     audit = [json.loads(line) for line in (report / "audit.jsonl").read_text().splitlines()]
     commands = [(a["command"], a["by"].startswith("local:")) for a in audit]
-    assert commands == [("site_lockdown", True), ("release", True), ("cancel", True)]
+    assert commands == [
+        ("site_lockdown", True),
+        ("lockdown", True),
+        ("acknowledge", True),
+        ("acknowledge", True),
+        ("release", True),
+        ("cancel", True),
+    ]
 
 
 class _Receiver(BaseHTTPRequestHandler):
@@ -276,3 +288,28 @@ def test_return_home_that_fails_needs_intervention_and_keeps_it_across_restart(
         json.loads(line)["command"] for line in (report / "audit.jsonl").read_text().splitlines()
     ]
     assert audit == ["acknowledge", "acknowledge", "cancel"]
+
+
+def test_the_watch_ending_in_the_tick_a_round_starts_cancels_the_round(tmp_path: Path) -> None:
+    # a round every 5 minutes from the clock start, and the watch ends at 300 s: the
+    # second round starts in the watch's last tick and is halted before its first tick
+    # (its skills never started: halting them was an AttributeError, and no report)
+    mission = tmp_path / "short.yaml"
+    mission.write_text(f"mission: short\nroot:\n  follow_route: {{waypoints: {ROUTE}}}\n")
+    schedule = tmp_path / "s.yaml"
+    schedule.write_text(
+        f"timezone: UTC\nrounds:\n  - {{name: short, mission: {mission}, every_minutes: 5}}\n"
+    )
+    report = tmp_path / "report"
+    result = eva(
+        "watch", ALARM, "--schedule", str(schedule), "--report", str(report),
+        "--clock-start", "2026-12-14T00:00:00Z", "--duration", "300", *STALLS, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    runs = read_json(report / "watch.json")["schedule"]
+    assert [(r["scheduled"][11:19], r["outcome"]) for r in runs] == [
+        ("00:00:00", "SUCCESS"),
+        ("00:05:00", "CANCELLED"),
+    ]
+    assert runs[1]["reason"] == "watch_ended"
+    assert _types(report)[-1] == "watch_stopped"
