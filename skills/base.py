@@ -10,7 +10,7 @@ which goes to the report's events and to the blackboard as ``<node>.reason`` and
 * first tick: ``make_goal()`` -> goal sent (rejected -> ``on_aborted(reason)``)
 * each tick while running: ``on_wait_for_result(feedback)``; past ``timeout`` the goal is
   cancelled and ``on_timeout()`` decides
-* result: ``on_success(result)`` / ``on_aborted(reason)`` / ``on_cancelled()``; each may
+* result: ``on_success(result)`` / ``on_aborted(reason)`` / ``on_cancelled(reason)``; each may
   return RUNNING after sending a follow-up goal with ``self.send(goal)``
 * halted (a higher branch, pause, guard, takeover, cancel): the goal is cancelled at
   once, so the robot stops on the backend's next step; ``on_halted()`` may save progress
@@ -246,7 +246,7 @@ class ActionSkill(Skill):
         if state == protocol.SUCCEEDED:
             return self.on_success(result)
         if state == protocol.CANCELED:
-            return self.on_cancelled()
+            return self.on_cancelled(str(result.get("reason") or "canceled"))
         return self.on_aborted(str(result.get("reason", "aborted")))
 
     def send(self, goal: dict[str, Any], action: str | None = None) -> Status | None:
@@ -300,8 +300,10 @@ class ActionSkill(Skill):
     def on_aborted(self, reason: str) -> Status:
         return self.fail(reason)
 
-    def on_cancelled(self) -> Status:
-        return self.fail("canceled")
+    def on_cancelled(self, reason: str = "canceled") -> Status:
+        """Cancelled from outside the mission: the backend's reason (``teleop``: the
+        operator took over) is the skill's."""
+        return self.fail(reason)
 
     def on_timeout(self) -> Status:
         return self.fail("timeout", f"no result within {self.timeout():g} s")

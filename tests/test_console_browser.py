@@ -424,9 +424,11 @@ def test_the_selector_switches_between_live_robots(tmp_path: Path, console, brow
     eva_world = write_world(tmp_path / "eva", "map: map.yaml\n")
     sims = [SimProcess(bob_world, "1", ("--robot", "bob")), SimProcess(eva_world, "1")]
     try:
-        # with a token the page works as well, and takes the token out of the address bar
-        page = console(*(sim.endpoint for sim in sims), extra=("--token", "0123456789abcdef"))
-        assert "token=0123456789abcdef" in page.url
+        # with a token the page works as well, and takes the token out of the address bar;
+        # the printed address carries a token with '&', '#' and '+' whole
+        token = "0123456789&ab#c+d"
+        page = console(*(sim.endpoint for sim in sims), extra=("--token", token))
+        assert "token=0123456789%26ab%23c%2Bd" in page.url, page.url
         open_page(browser, page.url)
         assert "token" not in browser.current_url
         select = browser.find_element(By.ID, "robot-select")
@@ -441,6 +443,10 @@ def test_the_selector_switches_between_live_robots(tmp_path: Path, console, brow
         assert wait_until(lambda: near(pose(browser), (1.0, -2.3)), 20), pose(browser)
         assert select.get_attribute("value") == "bob"
         assert errors(browser) == [], errors(browser)
+        # a wrong token says so, instead of "console link lost, retrying..." for ever
+        browser.get("about:blank")
+        browser.get(f"{page.base}/?robot=eva&token=wrongwrongwrongwrong")
+        assert wait_until(lambda: "token missing or invalid" in text_of(browser, "links"), 20)
     finally:
         for sim in sims:
             sim.stop()

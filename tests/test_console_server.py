@@ -65,6 +65,7 @@ def loopback(sim: SimProcess) -> Iterator[ConsoleProcess]:
         (("--http", "nonsense"), "--http 'nonsense': expected HOST:PORT"),
         (("--http", "127.0.0.1:99999"), "expected HOST:PORT"),
         (("--token", "short"), "--token must be at least 16 characters"),
+        (("--token", "\u00e9" * 16), "--token must be printable ASCII without spaces"),
         (("--cert", "cert.pem"), "--cert and --key go together"),
         (("--cert", "nope.pem", "--key", "nope.key"), "--cert 'nope.pem': no such file"),
         (("--connect", "127.0.0.1"), "must look like tcp/127.0.0.1:7447"),
@@ -119,9 +120,53 @@ def test_the_api_serves_world_map_camera_and_refuses_bad_commands(
     assert status == 400 and b"non-empty" in body
     status, body, _ = request(f"{base}/api/robots/Eva!/command/pause", {})
     assert status == 400 and b"robot name" in body
-    # no executive behind a bare simulator: the command fails with the transport's reason
+    # no executive behind a bare simulator: 503, and the message says what is missing
     status, body, _ = request(f"{base}/api/robots/eva/command/pause", {})
-    assert status == 502 and b"mission/pause" in body
+    assert status == 503 and b"no mission answers for robot 'eva'" in body, body
+    # JSON nested past the parser's depth is a bad body, not a server error
+    raw = urllib.request.Request(
+        f"{base}/api/robots/eva/command/pause",
+        data=b"[" * 50000,
+        headers={"Content-Type": "application/json"},
+    )
+    with pytest.raises(urllib.error.HTTPError) as deep:
+        urllib.request.urlopen(raw, timeout=10)
+    assert deep.value.code == 400
+    # a page asking for a robot nobody runs does not add it to every page's selector
+    ws = base.replace("http", "ws") + "/ws?robot=zzbogus"
+    with websockets.sync.client.connect(ws, open_timeout=10) as link:
+        first = json.loads(link.recv(timeout=10))
+        assert first["type"] == "robots" and "zzbogus" not in str(first["robots"])
+        link.send("[" * 100000)  # ignored: the link stays up
+        link.send(json.dumps({"type": "select", "robot": "eva"}))
+        assert _until(link, "snapshot")["robot"] == "zzbogus"  # the first welcome's
+        assert _until(link, "snapshot")["robot"] == "eva"  # the selected robot's
+    robots = json.loads(request(f"{base}/api/robots")[1])["robots"]
+    assert [r["robot"] for r in robots] == ["eva"]
+
+
+def test_a_command_the_mission_refuses_is_409(sim: SimProcess, loopback: ConsoleProcess) -> None:
+    from eva_missions.monitor import open_tool_session
+    from eva_missions.transport.rpc import reply_error
+
+    # stands in for an executive with no open question (its ControlServer refuses so)
+    with open_tool_session(sim.endpoint, mode="client") as session:
+        queryable = session.declare_queryable(
+            "eva/eva/mission/answer", lambda query: reply_error(query, "no open question")
+        )
+        try:
+            answer = f"{loopback.base}/api/robots/eva/command/answer"
+            status, body = 0, b""
+
+            def refused() -> bool:
+                nonlocal status, body
+                status, body, _ = request(answer, {"text": "yes"})
+                return status != 503  # until the console's session hears the queryable
+
+            assert wait_until(refused, 10.0)
+            assert status == 409 and b"no open question" in body, (status, body)
+        finally:
+            queryable.undeclare()
 
 
 def test_cross_origin_rebinding_and_form_posts_are_refused(loopback: ConsoleProcess) -> None:
@@ -152,8 +197,10 @@ def test_a_non_loopback_address_needs_the_printed_token(sim: SimProcess) -> None
         assert request(url, {})[0] == 401
         assert request(url, {}, {"Authorization": "Bearer wrong-token-wrong-token"})[0] == 401
         assert request(f"{base}/api/robots")[0] == 401
-        # with the token the request is carried out (502: no executive behind the sim)
-        assert request(url, {}, {"Authorization": f"Bearer {token}"})[0] == 502
+        # a token that is not ASCII is a wrong token, not a server error
+        assert request(url, {}, {"X-Eva-Token": "\u00e9" * 20})[0] == 401
+        # with the token the request is carried out (503: no executive behind the sim)
+        assert request(url, {}, {"Authorization": f"Bearer {token}"})[0] == 503
         assert request(f"{base}/api/robots?token={token}")[0] == 200
         with pytest.raises(websockets.exceptions.InvalidStatus):
             websockets.sync.client.connect(f"{base.replace('http', 'ws')}/ws", open_timeout=10)

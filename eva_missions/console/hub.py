@@ -31,7 +31,7 @@ import zenoh
 
 from eva_missions import protocol
 from eva_missions.protocol import Keys
-from eva_missions.transport.errors import TransportError
+from eva_missions.transport.errors import BackendMissing, RemoteError, TransportError
 from eva_missions.transport.rpc import RpcClient
 
 PATH_STEP_M = 0.05  # a path point each time the robot moved this far
@@ -83,7 +83,13 @@ EXECUTIVE_ALIVE = "eva/*/mission/alive"
 
 
 class ConsoleError(RuntimeError):
-    """A command the console could not carry out; the message is one line for the page."""
+    """A command the console could not carry out; the message is one line for the page,
+    ``status`` the HTTP status that says why (409: the mission refused it, 503: no
+    mission answers, 502: the link failed)."""
+
+    def __init__(self, message: str, status: int = 502) -> None:
+        super().__init__(message)
+        self.status = status
 
 
 @dataclass
@@ -129,6 +135,7 @@ class RobotView:
     plan: dict[str, Any] | None = None  # {goal_id, rev, points} of the running navigate goal
     teleop_owner: int | None = None
     teleop_heard: float = 0.0  # wall clock of the owner's last message
+    heard: bool = False  # a liveliness token came: a robot, not a name a page asked for
     world_pending: bool = False
     seen_goal_ids: set[str] = field(default_factory=set)
 
@@ -269,6 +276,7 @@ class Hub:
     def _on_token(self, name: str, key: str, alive: bool) -> None:
         robot = key.split("/")[1]
         view = self.view(robot)
+        view.heard = True
         if name == "backend":
             if alive and not view.backend_alive:  # (re)appeared: a new run, maybe a new world
                 if view.world is not None:
@@ -432,6 +440,7 @@ class Hub:
                 "executive_alive": v.executive_alive,
             }
             for v in sorted(self.robots.values(), key=lambda v: v.robot)
+            if v.heard  # (/ws?robot=NAME makes a view for NAME: a name is not a robot)
         ]
 
     def default_robot(self) -> str:
@@ -459,6 +468,8 @@ class Hub:
         view = self.robots.get(client.robot)
         if view is not None and view.teleop_owner == client.cid:
             self.release_teleop(view)  # the page went away: stop now, not at the dead-man
+        if view is not None and not view.heard and client.robot not in self.watched():
+            del self.robots[client.robot]  # a name no robot answered to: keep nothing
 
     def broadcast(self, robot: str, message: dict[str, Any]) -> None:
         for client in self.clients.values():
@@ -495,6 +506,12 @@ class Hub:
         key = Keys(robot).mission(name)
         try:
             answer = await asyncio.to_thread(self.rpc.call, key, request)
+        except RemoteError as exc:  # the mission answered: it refuses
+            raise ConsoleError(str(exc), 409) from None
+        except BackendMissing:
+            raise ConsoleError(
+                f"no mission answers for robot '{robot}' (eva run or eva watch)", 503
+            ) from None
         except TransportError as exc:
             raise ConsoleError(str(exc)) from None
         self.heard_operator(robot)

@@ -38,7 +38,7 @@ from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, urlencode
 
 import uvicorn
 import zenoh
@@ -106,6 +106,9 @@ def make_settings(http: str, token: str | None, cert: str | None, key: str | Non
     host, port = parse_http(http)
     if token is not None and len(token) < MIN_TOKEN_CHARS:
         raise BadArgument(f"--token must be at least {MIN_TOKEN_CHARS} characters")
+    if token is not None and not (token.isascii() and token.isprintable() and " " not in token):
+        # it travels in a header and a URL: printable ASCII only, as HTTP headers are
+        raise BadArgument("--token must be printable ASCII without spaces")
     if (cert is None) != (key is None):
         raise BadArgument("--cert and --key go together")
     for name, path in (("--cert", cert), ("--key", key)):
@@ -167,7 +170,8 @@ class Guard:
                 return 415, "commands are JSON (Content-Type: application/json)"
         guarded = path.startswith("/api/") or path == "/ws"
         if guarded and self.settings.token is not None:
-            if not secrets.compare_digest(_token_of(scope, headers), self.settings.token):
+            given = _token_of(scope, headers).encode("utf-8", "surrogateescape")
+            if not secrets.compare_digest(given, self.settings.token.encode()):
                 return 401, "a valid token is required"
         return None
 
@@ -278,7 +282,7 @@ def build_app(session: zenoh.Session, settings: Settings) -> ASGIApp:
             return _error(413, f"a command is at most {MAX_BODY_BYTES} bytes")
         try:
             body = json.loads(raw) if raw else {}
-        except (json.JSONDecodeError, UnicodeDecodeError):
+        except (ValueError, RecursionError):  # not JSON, not UTF-8, nested too deep
             body = None
         if not isinstance(body, dict):
             return _error(400, "the body must be a JSON object")
@@ -293,7 +297,7 @@ def build_app(session: zenoh.Session, settings: Settings) -> ASGIApp:
             request_body = _command_body(name, body)
             return _JSON(await hub.command(robot, name, request_body))
         except ConsoleError as exc:
-            return _error(502, str(exc))
+            return _error(exc.status, str(exc))
 
     async def live(websocket: WebSocket) -> None:
         hub = state["hub"]
@@ -370,7 +374,7 @@ def _command_body(name: str, body: dict[str, Any]) -> dict[str, Any]:
 def _page_message(hub: Hub, client: Any, text: str) -> None:
     try:
         message = json.loads(text)
-    except json.JSONDecodeError:
+    except (ValueError, RecursionError):
         return  # a page of ours never sends this; ignore rather than drop the link
     if not isinstance(message, dict):
         return
@@ -522,7 +526,8 @@ def console_command(
 def _announce(settings: Settings, sock: socket.socket, robot: str) -> None:
     host, port = sock.getsockname()[:2]
     shown = f"[{host}]" if ":" in host else host
-    query = f"?robot={robot}" + (f"&token={settings.token}" if settings.token else "")
+    fields = {"robot": robot, **({"token": settings.token} if settings.token else {})}
+    query = "?" + urlencode(fields)  # a token with '&', '#' or '+' must reach the page whole
     print(f"eva console: {settings.scheme}://{shown}:{port}/{query}", flush=True)
     if not settings.loopback and settings.cert is None:
         print(

@@ -71,10 +71,20 @@
     if (token) query.set("token", token);
     socket = new WebSocket(`${scheme}://${location.host}/ws?${query}`);
     socket.onmessage = (event) => handle(JSON.parse(event.data));
-    socket.onclose = () => {
-      $("links").textContent = "console link lost, retrying...";
-      $("links").className = "badge bad";
+    socket.onclose = async () => {
       myTeleop = false;
+      $("links").className = "badge bad";
+      // A refused token closes the link before it opens, and a browser shows no reason:
+      // ask the API, which says 401, instead of retrying for ever.
+      const refused = await fetch("/api/robots", { headers: headers() })
+        .then((r) => r.status === 401, () => false);
+      if (refused) {
+        sessionStorage.removeItem("evaToken");
+        $("links").textContent =
+          "token missing or invalid: open the address that eva console printed";
+        return;
+      }
+      $("links").textContent = "console link lost, retrying...";
       setTimeout(connect, 1000);
     };
   }
