@@ -14,7 +14,9 @@ keys of :mod:`eva_missions.protocol` (``docs/protocol.md``). It owns:
   goal results), ``world_info`` with the map on the wire, camera frames, ``view_poses``
   and the perception service (:mod:`eva_backend.perception`);
 * the **teleop dead-man** (no ``cmd_vel`` for ``TELEOP_DEADMAN_S`` of backend time: the
-  robot stops) and the **executive dead-man** (:mod:`eva_backend.deadman`).
+  robot stops), the **takeover lease** (no teleop message for ``TAKEOVER_LEASE_S`` wall
+  seconds: the takeover ends, as a tool that crashed while holding it cannot end it) and
+  the **executive dead-man** (:mod:`eva_backend.deadman`).
 """
 
 from __future__ import annotations
@@ -57,6 +59,9 @@ STEP_S = 0.05  # free-running loop period in backend time
 MAX_STEP_REQUEST_S = 10.0
 MIN_STEP_REQUEST_S = 0.001  # a shorter step could pass no time at all: a lockstep hang
 TELEOP_DEADMAN_S = 0.5
+# Teleop tools re-send cmd_vel at 10 Hz while they hold a takeover (eva teleop, the
+# console); one silent this long (wall time: operators live in it) has died holding it.
+TAKEOVER_LEASE_S = 3.0
 POSE_PERIOD_S = 0.05
 GAS_PERIOD_S = 0.5
 BATTERY_PERIOD_S = 1.0
@@ -103,6 +108,7 @@ class BackendServer:
         self._extra: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {}
         self._teleop = False
         self._teleop_cmd_t = -math.inf
+        self._teleop_heard = -math.inf  # wall clock of the last teleop message
         self._teleop_cmd = (0.0, 0.0)
         self._teleop_moving = False
         self._last_pub: dict[str, float] = {}
@@ -234,6 +240,9 @@ class BackendServer:
         self._publish_periodic(now)
 
     def _watch_executives(self) -> None:
+        if self._teleop and time.monotonic() - self._teleop_heard > TAKEOVER_LEASE_S:
+            log.warning("takeover ended: no teleop message for %.0f s", TAKEOVER_LEASE_S)
+            self._on_takeover(False)
         active = self.goals.active
         # With requests still queued this loop is behind, not the owner silent.
         silent_owner = active.owner if active and not self.inbox.pending else None
@@ -426,6 +435,7 @@ class BackendServer:
 
     # -- teleop -------------------------------------------------------------------------
     def _on_takeover(self, active: bool) -> None:
+        self._teleop_heard = time.monotonic()
         if active == self._teleop:
             # No change: a teleop tool says where it stands when it links (release, no
             # takeover). Stopping here would cancel the goal an autonomous mission drives.
@@ -449,6 +459,7 @@ class BackendServer:
             raise ValueError("cmd_vel must be finite")
         self._teleop_cmd = (linear, angular)
         self._teleop_cmd_t = self.driver.now()
+        self._teleop_heard = time.monotonic()
         if self._teleop:
             self._drive(linear, angular)
 

@@ -19,9 +19,9 @@ def _step(backend, seconds: float) -> dict:
     return snapshot
 
 
-def _wait_for_teleop(backend, active: bool) -> None:
+def _wait_for_teleop(backend, active: bool, within_s: float = 5.0) -> None:
     """Publications and the next step query travel apart: wait (wall) until the switch is taken."""
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + within_s
     while backend.call("state")["teleop"] is not active:
         assert time.monotonic() < deadline, f"teleop never became {active}"
         time.sleep(0.02)
@@ -44,6 +44,22 @@ def test_teleop_drives_and_the_dead_man_stops_the_robot(sim_process, backend_of)
     _step(backend, 1.0)
     assert math.dist(backend.pose[:2], stopped_at[:2]) < 0.005
     assert math.dist(stopped_at[:2], moving_at[:2]) < 0.2 * 0.6 + 0.02
+
+
+def test_a_takeover_its_tool_stops_keeping_up_ends_by_itself(sim_process, backend_of) -> None:
+    # a console or eva teleop killed while it holds the takeover cannot release it: the
+    # backend ends a takeover with no teleop message for TAKEOVER_LEASE_S (3 s wall)
+    backend = backend_of(sim_process())
+    _put(backend, backend.keys.teleop_takeover, {"active": True})
+    _wait_for_teleop(backend, True)
+    held_until = time.monotonic() + 4.0
+    while time.monotonic() < held_until:  # a live tool: cmd_vel at 10 Hz keeps it
+        _put(backend, backend.keys.cmd_vel, {"linear": 0.0, "angular": 0.0})
+        time.sleep(0.1)
+    assert backend.call("state")["teleop"] is True
+    silent = time.monotonic()
+    _wait_for_teleop(backend, False, within_s=10.0)
+    assert time.monotonic() - silent >= 2.5  # not before the lease ran out
 
 
 def test_takeover_cancels_the_autonomous_goal_and_takes_priority(sim_process, backend_of) -> None:
