@@ -7,6 +7,7 @@ import base64
 import itertools
 import json
 import math
+import socket
 import time
 import urllib.error
 import urllib.request
@@ -108,8 +109,13 @@ def test_the_api_serves_world_map_camera_and_refuses_bad_commands(
     assert status == 200 and jpeg.startswith(b"\xff\xd8") and frame["width"] > 0
     assert request(f"{base}/api/robots/eva/camera/uv.jpg")[0] == 404
     assert request(f"{base}/api/robots/eva/command/explode", {})[0] == 404
-    status, body, _ = request(f"{base}/api/robots/eva/command/goto", {"x": "a", "y": 0})
-    assert status == 400 and b"x must be a number" in body
+    for x in ("a", "1", True):  # JSON numbers only: float() took true as 1
+        status, body, _ = request(f"{base}/api/robots/eva/command/goto", {"x": x, "y": 0})
+        assert status == 400 and b"x must be a number" in body, x
+    status, body, _ = request(
+        f"{base}/api/robots/eva/command/answer", {"text": "yes", "qid": {"a": 1}}
+    )
+    assert status == 400 and b"qid must be a string" in body
     status, body, _ = request(
         f"{base}/api/robots/eva/command/goto", {"x": 1, "y": 0, "replace": "yes"}
     )
@@ -457,6 +463,7 @@ def test_the_console_waits_for_its_endpoint_and_says_so() -> None:
     from eva_missions.transport.session import free_loopback_endpoint
 
     endpoint = free_loopback_endpoint()
+    port = int(free_loopback_endpoint().rsplit(":", 1)[1])
     console = subprocess.Popen(
         [
             sys.executable,
@@ -466,7 +473,7 @@ def test_the_console_waits_for_its_endpoint_and_says_so() -> None:
             "--connect",
             endpoint,
             "--http",
-            "127.0.0.1:0",
+            f"127.0.0.1:{port}",
         ],
         cwd=ROOT,
         stdout=subprocess.PIPE,
@@ -476,6 +483,9 @@ def test_the_console_waits_for_its_endpoint_and_says_so() -> None:
     sim = None
     try:
         assert _line(console.stderr).startswith(f"eva console: waiting for {endpoint}")
+        # while it waits, a browser is refused at once (it was accepted and left hanging)
+        with pytest.raises(ConnectionRefusedError):
+            socket.create_connection(("127.0.0.1", port), timeout=5).close()
         sim = subprocess.Popen(
             [sys.executable, "-m", "sim_backend", "--listen", endpoint, "--speed", "1"],
             cwd=ROOT,

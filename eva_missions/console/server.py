@@ -352,10 +352,10 @@ async def _bounded_body(request: Request) -> bytes | None:
 
 
 def _finite(value: Any, name: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise BadArgument(f"goto: {name} must be a number") from None
+    # a JSON number only: float() would take true as 1 and "1e3" as 1000
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadArgument(f"goto: {name} must be a number")
+    number = float(value)
     if not math.isfinite(number):
         raise BadArgument(f"goto: {name} must be finite")
     return number
@@ -368,7 +368,9 @@ def _command_body(name: str, body: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(text, str) or not text.strip():
         raise BadArgument("answer: text must be a non-empty string")
     qid = body.get("qid")
-    return {"text": text.strip(), **({"qid": str(qid)} if qid else {})}
+    if qid is not None and not isinstance(qid, str):
+        raise BadArgument("answer: qid must be a string (the question's id)")
+    return {"text": text.strip(), **({"qid": qid} if qid is not None else {})}
 
 
 def _page_message(hub: Hub, client: Any, text: str) -> None:
@@ -437,9 +439,8 @@ def _bind(settings: Settings) -> socket.socket:
     except OSError as exc:
         sock.close()
         raise BadArgument(f"--http {settings.host}:{settings.port}: {exc.strerror}") from None
-    sock.listen(128)
     sock.set_inheritable(True)
-    return sock
+    return sock  # bound (a port in use is found now), listening once there is a console
 
 
 def open_console_session(connect: list[str], waiting: Callable[[], bool]) -> Any:
@@ -509,6 +510,13 @@ def console_command(
         return 130
     assert session is not None
     with session, sock:
+        # Only now: while the console waits, a browser is refused at once instead of
+        # being accepted and left without an answer.
+        try:
+            sock.listen(128)
+        except OSError as exc:  # another console bound the port while both waited
+            print(f"eva console: --http {http}: {exc.strerror}", file=sys.stderr)
+            return 2
         _announce(settings, sock, robot)
         config = uvicorn.Config(
             build_app(session, settings),
