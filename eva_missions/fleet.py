@@ -363,10 +363,10 @@ class FleetWatcher:
         run = slot.active
         assert run is not None and run.alarm is not None
         status, reason = run.executive.outcome() or (FAILURE, None)
+        close_alarm_record(run, status, self.report_dir)  # first: the run's report has it
         self.record.runs.append(
             end_run(run, status, reason, slot.backend, self.report_dir, robot=slot.name)
         )
-        close_alarm_record(run, status, self.report_dir)
         slot.alarms_answered += 1
         self._event(
             "alarm_closed",

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 from eva_missions import protocol
 from eva_missions.backend import Backend
-from eva_missions.context import Event, MissionContext
+from eva_missions.context import Event, MissionContext, ReportSections
 from eva_missions.control import ControlServer
 from eva_missions.embedded_sim import EmbeddedSimulator
 from eva_missions.executive import CANCELLED, SUCCESS, Executive, RunResult
@@ -316,8 +316,10 @@ def write_run_report(
     context: MissionContext,
     backend: Backend,
     report_dir: Path,
+    extra: ReportSections | None = None,
 ) -> Report:
-    report = build_report(compiled.mission.name, result, context, backend.info, backend.pose)
+    """report.json and report.html of a run; ``extra`` adds top-level fields to both."""
+    report = build_report(compiled.mission.name, result, context, backend.info, backend.pose, extra)
     write_report(report_dir, report)
     _write_html(report_dir, report)
     return report

@@ -39,6 +39,7 @@ from eva_missions.alarms import (
     triggers_of,
 )
 from eva_missions.backend import Backend
+from eva_missions.context import ReportSections
 from eva_missions.control import ControlServer
 from eva_missions.executive import CANCELLED, FAILURE, Executive
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
@@ -282,9 +283,9 @@ class Watcher:
         run = self.active
         assert run is not None and run.alarm is not None
         status, reason = run.executive.outcome() or (FAILURE, None)
-        self._end_run(run, status, reason)
         alarm = run.alarm
-        record = close_alarm_record(run, status, self.report_dir)
+        record = close_alarm_record(run, status, self.report_dir)  # first: the report has it
+        self._end_run(run, status, reason)
         self._event("alarm_closed", detector=alarm.detector, outcome=record["outcome"])
         self._publish_alarm(record, "closed")
         self.alarm_queue.done(alarm)
@@ -334,13 +335,11 @@ def end_run(
 ) -> dict[str, Any]:
     """Finish a run, write its report (with its alarm's record), and say what it was."""
     result = run.executive.finish(status, reason)
-    report = write_run_report(
-        run.executive.compiled, result, run.executive.ctx, backend, run.directory
+    # An alarm response's report holds its alarm's record (closed before this: its outcome)
+    alarm: ReportSections = {} if run.alarm is None else {"alarm": run.alarm.record}
+    write_run_report(
+        run.executive.compiled, result, run.executive.ctx, backend, run.directory, alarm
     )
-    if run.alarm is not None:
-        report_path = run.directory / "report.json"
-        report["alarm"] = run.alarm.record
-        report_path.write_text(json.dumps(report, indent=1, default=str))
     run.stack.close()
     entry: dict[str, Any] = {
         "mission": run.executive.compiled.mission.name,

@@ -47,6 +47,10 @@ def test_confirmed_alarm_preempts_the_patrol_which_then_completes_its_lap(tmp_pa
     assert reached == [0, 1]
     alarm_report = read_json(report / alarm["report"] / "report.json")
     assert alarm_report["outcome"] == "confirmed" and alarm_report["alarm"]["detector"] == "gd-1"
+    # the response's report holds the closed record (it was written before the close)
+    assert alarm_report["alarm"] == alarm, alarm_report["alarm"]
+    html = (report / alarm["report"] / "report.html").read_text()
+    assert 'id="alarms"' in html and 'data-detector="gd-1"' in html
     assert read_json(report / "sim_truth.json")["collisions"] == 0
 
 

@@ -191,7 +191,7 @@ def _summary(report: dict[str, Any]) -> list[View]:
     n_obstacles = len(as_list(report.get("obstacles")))
     n_skipped = len(as_list(checkpoints.get("skipped")))
     n_visited = len(as_list(checkpoints.get("visited")))
-    alarms = [as_dict(a) for a in as_list(report.get("alarms"))]
+    alarms = [as_dict(a) for a in _alarm_records(report)]
     confirmed = sum(str(a.get("outcome", "")).lower() == "confirmed" for a in alarms)
     cards = [
         _card("sim_time_s", "Sim time", fmt_duration(report.get("sim_time_s"))),
@@ -447,9 +447,15 @@ def _gas(report: dict[str, Any], heat: RenderInfo | None) -> View | None:
     }
 
 
+def _alarm_records(report: dict[str, Any]) -> list[Any]:
+    """``alarms`` of a watch's record; an alarm response's report holds its one ``alarm``."""
+    alarms = as_list(report.get("alarms"))
+    return alarms or ([report["alarm"]] if isinstance(report.get("alarm"), dict) else [])
+
+
 def _alarms(report: dict[str, Any]) -> list[View]:
     rows = []
-    for alarm in (as_dict(a) for a in as_list(report.get("alarms"))):
+    for alarm in (as_dict(a) for a in _alarm_records(report)):
         outcome = str(alarm.get("outcome", ""))
         rows.append(
             {
