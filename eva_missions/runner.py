@@ -144,6 +144,38 @@ def prepare_report_dir(report_dir: Path, command: str) -> None:
         raise InputError(
             f"eva {command}: --report {report_dir}: cannot write there ({exc.strerror or exc})"
         ) from None
+    _lock_report_dir(report_dir, command)
+
+
+# Report folders this process holds (the locks last as long as the process: its exit,
+# a SIGKILL included, releases them).
+_HELD_REPORT_LOCKS: dict[Path, int] = {}
+
+
+def _lock_report_dir(report_dir: Path, command: str) -> None:
+    """Hold ``report_dir`` for this process: two runs or watches writing one journal and
+    one state file interleave and tear their lines. InputError if another holds it."""
+    import fcntl
+
+    path = (report_dir / ".eva.lock").resolve()
+    if path in _HELD_REPORT_LOCKS:
+        return  # held already (a second use in this process)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise InputError(
+            f"eva {command}: --report {report_dir}: in use by another eva run or eva watch "
+            f"(pid {holder}); give another --report"
+        ) from None
+    except OSError:  # a file system without locks (some network mounts): go on unlocked
+        os.close(fd)
+        return
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    _HELD_REPORT_LOCKS[path] = fd
 
 
 def start_embedded_sim(

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import eva, read_json, wait_until, write_world
+from conftest import EvaRun, eva, read_json, wait_until, write_world
 
 MISSIONS = ("missions/patrol.yaml", "missions/gas_alarm_response.yaml")
 SHORT_LAP = ("--param", "laps=1", "--param", "route=[[2.75, -0.8], [3.5, 0.25]]")
@@ -142,3 +142,17 @@ def test_watch_answers_status_pause_and_cancel(tmp_path: Path, eva_run) -> None:
     returncode, stderr = run.finish(60)
     assert returncode == 130, stderr
     assert read_json(tmp_path / "report" / "watch.json")["status"] == "CANCELLED"
+
+
+def test_a_second_watch_on_the_same_report_folder_is_refused(tmp_path: Path) -> None:
+    # two watchers writing one journal and one state file tore each other's lines
+    report = tmp_path / "report"
+    first = EvaRun(*MISSIONS, report=report, speed="1", command="watch")
+    try:
+        assert wait_until(lambda: (report / ".eva.lock").exists(), 60)
+        second = eva("watch", *MISSIONS, "--report", str(report), timeout=60)
+        assert second.returncode == 2, second.stderr
+        assert f"--report {report}: in use by another eva run or eva watch (pid " in second.stderr
+        assert first.process.poll() is None  # the first goes on
+    finally:
+        first.stop()
