@@ -18,7 +18,14 @@ from collections.abc import Callable
 from typing import Any
 from urllib.parse import urlsplit
 
-KINDS = ("alarm_confirmed", "intervention_needed", "lockdown", "repeated_failures")
+KINDS = (
+    "alarm_confirmed",
+    "intervention_needed",
+    "lockdown",
+    "repeated_failures",
+    "state_write_failed",
+    "watch_failed",
+)
 POST_TIMEOUT_S = 3.0
 
 
@@ -86,6 +93,7 @@ class Webhook:
         self.backoff_s = backoff_s
         self.log: list[dict[str, Any]] = []
         self._queue: queue.Queue[dict[str, Any] | None] = queue.Queue()
+        self._current: dict[str, Any] | None = None  # the alert being delivered
         self._thread = threading.Thread(target=self._run, name="eva-webhook", daemon=True)
         self._thread.start()
 
@@ -93,24 +101,46 @@ class Webhook:
         self._queue.put(dict(alert))
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Deliver what is queued (within ``timeout_s``), then stop the thread."""
+        """Deliver what is queued (within ``timeout_s``), then stop the thread. What is
+        still undelivered then is logged so (``ok`` false): the record says so, and a
+        restarted watch sends it again."""
         self._queue.put(None)
         self._thread.join(timeout_s)
+        if not self._thread.is_alive():
+            return
+        left = [self._current] if self._current is not None else []
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if item is not None:
+                left.append(item)
+        for alert in left:
+            self.log.append(
+                {"id": alert["id"], "attempts": None, "ok": False, "error": "watch ended first"}
+            )
 
     def _run(self) -> None:
         while True:
             alert = self._queue.get()
             if alert is None:
                 return
+            self._current = alert
             self.log.append(self._deliver(alert))
+            self._current = None
 
     def _deliver(self, alert: dict[str, Any]) -> dict[str, Any]:
         body = json.dumps({"source": "eva watch", "alert": alert}).encode()
         error = None
         for attempt in range(1, self.attempts + 1):
-            request = urllib.request.Request(
-                self.url, data=body, headers={"Content-Type": "application/json"}, method="POST"
-            )
+            headers = {
+                "Content-Type": "application/json",
+                # the same alert may come twice (a reply slower than POST_TIMEOUT_S, a
+                # restart): this names it for the receiver to drop the repeat
+                "Idempotency-Key": f"eva-alert-{alert['id']}-{alert.get('at', '')}",
+            }
+            request = urllib.request.Request(self.url, data=body, headers=headers, method="POST")
             try:
                 with urllib.request.urlopen(request, timeout=POST_TIMEOUT_S) as response:
                     if 200 <= response.status < 300:

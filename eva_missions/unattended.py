@@ -130,6 +130,7 @@ class UnattendedWatcher(Watcher):
         self.lockdown = Lockdown.from_record(saved.get("lockdown"))
         self.homing.restore(saved.get("homing", {}))
         self.alerts.items = list(saved.get("alerts", []))
+        self._resend_undelivered(saved.get("webhook") or [])
         self.counter = int(saved.get("counter", 0))
         self.alarms = list(saved.get("alarms", []))
         self.runs = list(saved.get("runs", []))
@@ -170,6 +171,7 @@ class UnattendedWatcher(Watcher):
             "runs": self.runs,
             "round_failures": self.round_failures,
             "state_seconds": self.state_seconds,
+            "webhook": list(self.webhook.log) if self.webhook is not None else [],
         }
 
     def save(self) -> None:
@@ -200,8 +202,10 @@ class UnattendedWatcher(Watcher):
     # -- journal, audit, alerts ------------------------------------------------------------------
     def _event(self, type_: str, **detail: Any) -> None:
         super()._event(type_, **detail)
+        # The watch clock on every event: after a restart the backend's t starts again at 0.
+        record = self.events[-1]
+        record["at"] = iso(self.now()) if hasattr(self, "epoch") else None
         if hasattr(self, "_journal"):
-            record = {**self.events[-1], "at": iso(self.now()) if hasattr(self, "epoch") else None}
             self._journal.write(json.dumps(record, default=str) + "\n")
             self._journal.flush()
         self._dirty = True
@@ -227,6 +231,24 @@ class UnattendedWatcher(Watcher):
     def _alert_out(self, alert: dict[str, Any]) -> None:
         if self.webhook is not None:
             self.webhook.send(alert)
+
+    def _resend_undelivered(self, deliveries: list[dict[str, Any]]) -> None:
+        """After a restart: the earlier deliveries stay on record, and every open alert
+        the receiver has not taken (down, or the watcher killed before it was sent) is
+        sent again. Delivery is at least once: a receiver dedupes on the alert's id."""
+        if self.webhook is None:
+            return
+        self.webhook.log[:0] = [d for d in deliveries if isinstance(d, dict)]
+        delivered = {d.get("id") for d in self.webhook.log if d.get("ok")}
+        for alert in self.alerts.open():
+            if alert["id"] not in delivered:
+                self.webhook.send(alert)
+
+    def finish_outputs(self) -> None:
+        """Before watch.json is written: the webhook delivers what is queued (within its
+        close's timeout), so the record lists every delivery, failed ones included."""
+        if self.webhook is not None:
+            self.webhook.close()
 
     # -- the loop -------------------------------------------------------------------------------
     def _finished(self) -> bool:
@@ -641,6 +663,10 @@ class UnattendedWatcher(Watcher):
             self.home_run = None
             self.homing.state = DRIVE  # a restart drives home again
         super()._shutdown(status)
+        if status == FAILURE:  # nobody would hear of it otherwise: the robot is unattended
+            lost = next((e for e in reversed(self.events) if e["type"] == "backend_lost"), None)
+            why = lost["detail"].get("message", "") if lost else ""
+            self._alert("watch_failed", f"eva watch stopped: the backend was lost ({why})")
         self._event("watch_stopped", status=status)
         self.save()
 

@@ -156,6 +156,9 @@ class Watcher:
         self._shutdown(status)
         return status
 
+    def finish_outputs(self) -> None:
+        """Before watch.json is written: what the record must hold is settled."""
+
     def _finished(self) -> bool:
         """Nothing left to do (the background mission ended, no alarm pending)."""
         return self.background_done and self.active is None and not len(self.alarm_queue)
@@ -418,6 +421,7 @@ def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
             finally:
                 restore_signals(previous)
             report_dir.mkdir(parents=True, exist_ok=True)
+            watcher.finish_outputs()
             (report_dir / "watch.json").write_text(
                 json.dumps(watcher.record(status), indent=1, default=str)
             )

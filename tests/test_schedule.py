@@ -297,6 +297,21 @@ def test_webhook_posts_each_alert_and_retries() -> None:
         alerts.acknowledge(7, "local:op", "t")
 
 
+def test_an_alert_still_undelivered_when_the_watch_ends_is_logged_so() -> None:
+    from eva_missions.transport.session import free_loopback_endpoint
+
+    port = int(free_loopback_endpoint().rsplit(":", 1)[1])  # nothing listens there
+    hook = Webhook(f"http://127.0.0.1:{port}/", backoff_s=1.0)
+    alerts = Alerts(on_new=hook.send)
+    alerts.raise_alert("lockdown", "first", "2026-12-14T06:00:00+00:00", 1.0)
+    alerts.raise_alert("lockdown", "second", "2026-12-14T06:00:01+00:00", 2.0)
+    hook.close(timeout_s=0.5)  # the first is between tries, the second queued
+    assert [(d["id"], d["ok"], d["error"]) for d in hook.log] == [
+        (1, False, "watch ended first"),
+        (2, False, "watch ended first"),
+    ]
+
+
 def test_webhook_url_is_checked() -> None:
     with pytest.raises(ValueError, match="expected an http"):
         Webhook("ftp://example/x")

@@ -313,3 +313,93 @@ def test_the_watch_ending_in_the_tick_a_round_starts_cancels_the_round(tmp_path:
     ]
     assert runs[1]["reason"] == "watch_ended"
     assert _types(report)[-1] == "watch_stopped"
+
+
+class _Keeper(BaseHTTPRequestHandler):
+    """A receiver that takes every alert, with its Idempotency-Key."""
+
+    received: list[tuple[dict, str | None]] = []
+
+    def do_POST(self) -> None:  # noqa: N802 (the http.server API)
+        body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+        type(self).received.append((body["alert"], self.headers.get("Idempotency-Key")))
+        self.send_response(200)
+        self.end_headers()
+
+    def log_message(self, *args) -> None:
+        pass
+
+
+def test_an_alert_the_receiver_missed_is_sent_after_a_restart(tmp_path: Path) -> None:
+    # the receiver is down when the lockdown's alert is raised, and the watcher is killed
+    # while it retries: the restarted watcher sends it again once the receiver is up
+    from eva_missions.transport.session import free_loopback_endpoint
+
+    port = int(free_loopback_endpoint().rsplit(":", 1)[1])
+    schedule = _schedule(tmp_path, "  - name: patrol\n    mission: PATROL\n    times: ['23:00']\n")
+    report = tmp_path / "report"
+    args = (
+        ALARM, "--schedule", str(schedule), "--clock-start", CLOCK,
+        "--webhook", f"http://127.0.0.1:{port}/", *STALLS,
+    )  # fmt: skip
+    started: list[EvaRun] = []
+
+    def start() -> EvaRun:
+        started.append(EvaRun(*args, report=report, speed="1", command="watch"))
+        return started[-1]
+
+    server = None
+    try:
+        run = start()
+        assert wait_until(lambda: "watch_started" in _types(report), 60)
+        assert eva("lockdown", "--reason", "drill", "--connect", run.control).returncode == 0
+        assert wait_until(
+            lambda: (
+                (report / "watch-state.json").exists()
+                and read_json(report / "watch-state.json")["alerts"]
+            ),
+            30,
+        )
+        run.process.kill()  # SIGKILL while the webhook retries
+        run.process.wait()
+        server = HTTPServer(("127.0.0.1", port), _Keeper)
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        run = start()
+        assert wait_until(lambda: _Keeper.received, 30), "the missed alert never came"
+        assert eva("cancel", "--connect", run.control).returncode == 0
+        returncode, stderr = run.finish(60)
+        assert returncode == 130, stderr
+    finally:
+        for proc in started:
+            proc.stop()
+        if server is not None:
+            server.shutdown()
+            server.server_close()
+    (alert, key), *_ = _Keeper.received
+    assert alert["id"] == 1 and alert["kind"] == "lockdown"
+    assert key == f"eva-alert-1-{alert['at']}"
+    watch = read_json(report / "watch.json")
+    assert {"id": 1, "attempts": 1, "ok": True, "error": None} in watch["webhook"]
+    assert all(e.get("at") for e in watch["events"])  # the watch clock on every event
+
+
+def test_a_watch_that_loses_its_backend_raises_an_alert(tmp_path: Path, sim_process) -> None:
+    # an unattended watch that dies says so: an alert (and the webhook), not only exit 1
+    sim = sim_process()
+    schedule = _schedule(tmp_path, "  - name: patrol\n    mission: PATROL\n    times: ['23:00']\n")
+    report = tmp_path / "report"
+    run = EvaRun(
+        ALARM, "--connect", sim.endpoint, "--schedule", str(schedule), "--clock-start", CLOCK,
+        report=report, speed="max", command="watch", ride_out_stalls=False,
+    )  # fmt: skip
+    try:
+        assert wait_until(lambda: "watch_started" in _types(report), 60)
+        sim.process.kill()
+        returncode, stderr = run.finish(60)
+    finally:
+        run.stop()
+    assert returncode == 1, stderr
+    watch = read_json(report / "watch.json")
+    (alert,) = [a for a in watch["alerts"] if a["kind"] == "watch_failed"]
+    assert alert["message"].startswith("eva watch stopped: the backend was lost")
+    assert read_json(report / "watch-state.json")["alerts"][-1]["kind"] == "watch_failed"
