@@ -94,6 +94,7 @@ class Round:
     missed: str
     battery_min: float
     where: str  # FILE:LINE:COL of the round, for messages
+    param_where: dict[str, str] = field(default_factory=dict)  # FILE:LINE:COL of each value
 
     def occurrences(
         self, tz: ZoneInfo, anchor: datetime, after: datetime, until: datetime
@@ -323,9 +324,14 @@ def _round(node: Node, schedule_path: Path, battery_min: float, errors: _Errors)
     mission = _mission(node, schedule_path, errors)
     params_node = node.get("params")
     params: dict[str, Any] = {}
+    param_where: dict[str, str] = {}
     if params_node is not None:
         if isinstance(params_node, MapNode):
             params = params_node.to_python()
+            for key in params:
+                value = params_node.get(str(key))
+                if value is not None:
+                    param_where[str(key)] = f"{value.file}:{value.line}:{value.col}"
         else:
             errors.add(params_node, "params must be a mapping of NAME: VALUE")
     every, times = _recurrence(node, errors)
@@ -348,6 +354,7 @@ def _round(node: Node, schedule_path: Path, battery_min: float, errors: _Errors)
         missed=missed,
         battery_min=_fraction(node.get("battery_min"), battery_min, "battery_min", errors),
         where=f"{node.file}:{node.line}:{node.col}",
+        param_where=param_where,
     )
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import threading
 from contextlib import ExitStack
@@ -453,12 +454,9 @@ def _unattended_inputs(args: argparse.Namespace) -> tuple[Any, Path, Any, Any]:
             f"{IDLE_TICK_MAX_S:g} s"
         )
     schedule = load_schedule(args.schedule)
-    for rnd in schedule.rounds:  # each round's mission and parameters, checked up front
-        try:
-            compile_mission(str(rnd.mission), rnd.params)
-        except MissionError as exc:
-            first = str(exc).splitlines()[0]
-            raise InputError(f"{rnd.where}: round '{rnd.name}': {first}") from None
+    problems = [p for p in map(_round_problem, schedule.rounds) if p]
+    if problems:  # every round's, as a mission file's errors are all reported
+        raise InputError("\n".join(problems))
     state_path = Path(args.state) if args.state else Path(args.report) / "watch-state.json"
     if args.state:  # (the report folder, the default's, is made later)
         _check_state_path(state_path)
@@ -471,6 +469,21 @@ def _unattended_inputs(args: argparse.Namespace) -> tuple[Any, Path, Any, Any]:
     except ValueError as exc:
         raise InputError(f"eva watch: {exc}") from None
     return schedule, state_path, saved, webhook
+
+
+def _round_problem(rnd: Any) -> str | None:
+    """Why a round's mission does not compile with its parameters, at the place to fix:
+    the parameter's value in the schedule when the mission refuses one, else the round."""
+    try:
+        compile_mission(str(rnd.mission), rnd.params)
+    except MissionError as exc:
+        message = exc.diagnostics[0].message
+        refused = re.match(r"--param (\w+): (.*)", message)
+        if refused and refused.group(1) in rnd.param_where:
+            name, why = refused.groups()
+            return f"{rnd.param_where[name]}: round '{rnd.name}': params.{name}: {why}"
+        return f"{rnd.where}: round '{rnd.name}': {str(exc).splitlines()[0]}"
+    return None
 
 
 def _check_state_path(path: Path) -> None:

@@ -78,12 +78,20 @@ def test_eva_watch_rejects_a_bad_schedule_with_exit_2(tmp_path: Path) -> None:
     assert f"{bad}:4:20: every_minutes must be a whole number from 1" in result.stderr
     assert "Traceback" not in result.stderr
     # a round whose parameters the mission refuses is bad input too, named by the round
+    # and pinned at the value (it read "--param laps", and the user gave no --param), for
+    # every such round at once
     bad.write_text(
         f"rounds:\n  - name: p\n    mission: {PATROL}\n    params: {{laps: x}}\n"
-        "    every_minutes: 5\n"
+        f"    every_minutes: 5\n  - name: q\n    mission: {PATROL}\n"
+        "    params: {nope: 1}\n    every_minutes: 5\n"
     )
     result = eva("watch", "--schedule", str(bad), "--report", str(tmp_path / "r"))
-    assert result.returncode == 2 and f"{bad}:2:5: round 'p':" in result.stderr
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        f"{bad}:4:20: round 'p': params.laps: 'laps' must be an integer, got 'x'",
+        f"{bad}:8:20: round 'q': params.nope: the mission has no parameter 'nope' "
+        "(parameters: route, laps, battery_low, charge_to, comms_timeout)",
+    ]
 
 
 def test_times_of_day_follow_the_time_zone_across_daylight_saving(tmp_path: Path) -> None:
