@@ -291,6 +291,10 @@ def test_teleop_camera_pause_and_capture_from_the_page(
     click(browser, "capture")
     assert wait_until(lambda: any((report / "photos").glob("frame-*.png")), 15)
     assert errors(browser) == []
+    # a click goal the mission refuses (it has no goto_queue) says so, not "sending..."
+    click_world(browser, 0.5, 0.0)
+    assert wait_until(lambda: "refused" in text_of(browser, "goal-status"), 10)
+    assert "goto_queue" in text_of(browser, "goal-status"), text_of(browser, "goal-status")
     click(browser, "cancel")
     returncode, stderr = run.finish(30)
     assert returncode == 130, stderr[-2000:]

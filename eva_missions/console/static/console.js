@@ -401,6 +401,11 @@
     $("goal-status").textContent = `goal (${target.x.toFixed(2)}, ${target.y.toFixed(2)}): sending...`;
     const answer = await command("goto", { x: target.x, y: target.y, replace: !event.shiftKey });
     if (answer.goal) { s.goals.set(answer.goal.id, answer.goal); renderGoal(); dirty(); }
+    else {  // refused (no goto_queue in the mission, no mission): say so, not "sending..."
+      const where = `(${target.x.toFixed(2)}, ${target.y.toFixed(2)})`;
+      $("goal-status").textContent = `goal ${where}: refused (${answer.error || "no answer"})`;
+      $("goal-status").dataset.state = "refused";
+    }
   });
 
   // Esc: no more click goals (the one being driven stops, the queued ones are dropped).
@@ -501,7 +506,10 @@
         const button = document.createElement("button");
         button.textContent = option;
         button.dataset.answer = option;
-        button.onclick = () => command("answer", { text: option, qid: q.qid });
+        button.onclick = async () => {
+          const answer = await command("answer", { text: option, qid: q.qid });
+          if (answer.ok) notice(`answered ${answer.qid || q.qid}: ${option}`);
+        };
         div.append(button);
       }
       box.append(div);
@@ -545,7 +553,10 @@
   });
 
   for (const name of ["pause", "resume", "cancel"]) {
-    $(name).addEventListener("click", () => command(name));
+    $(name).addEventListener("click", async () => {
+      const answer = await command(name);
+      if (answer.ok === false) notice(`${name}: nothing to do (${answer.state || "already so"})`);
+    });
   }
   $("capture").addEventListener("click", async () => {
     const answer = await command("capture");
