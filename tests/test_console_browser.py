@@ -269,6 +269,7 @@ def test_teleop_camera_pause_and_capture_from_the_page(
     )
     assert camera.screenshot_as_png != first_image
     assert "TELEOP" in text_of(browser, "teleop-cmd")
+    assert wait_until(lambda: "(taken over)" in text_of(browser, "mission-state"), 10)
 
     # closing the page stops the robot within 0.5 s of robot time (the console releases
     # at once; the robot's own dead-man would stop it 0.5 s after the last command)

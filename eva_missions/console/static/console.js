@@ -448,7 +448,9 @@
     links.className = `badge ${s.backendAlive ? "ok" : "bad"}`;
     const state = $("mission-state");
     if (s.executiveAlive && s.status) {
-      state.textContent = `${s.status.mission}: ${s.status.state}, t=${Number(s.status.t).toFixed(1)} s`;
+      // taken over, a mission waits (teleop_override) or its skill has failed: say so
+      const held = s.status.teleop ? " (taken over)" : "";
+      state.textContent = `${s.status.mission}: ${s.status.state}${held}, t=${Number(s.status.t).toFixed(1)} s`;
       state.className = `badge ${s.status.state}`;
     } else {
       state.textContent = "no mission"; state.className = "badge";
