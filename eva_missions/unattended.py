@@ -70,6 +70,7 @@ class UnattendedWatcher(Watcher):
         self.schedule = schedule
         self.state_path = state_path
         self._save_failed = False
+        self._saved_deliveries = 0  # webhook deliveries in the state file
         self.homing = Homing(schedule.home_attempts)
         self.lockdown = Lockdown()
         self.webhook = webhook
@@ -142,6 +143,9 @@ class UnattendedWatcher(Watcher):
             if run["outcome"] == "running":
                 run["outcome"], run["end"] = "interrupted", now
                 run["skipped"] = "eva watch stopped during the run; recorded as interrupted"
+                folder = self._round_folder(run)
+                if folder.is_dir():  # its journal, up to the stop
+                    run["report"] = folder.name
         for alarm in self.alarms:
             if alarm["outcome"] is None:
                 alarm["outcome"] = "interrupted"
@@ -179,8 +183,10 @@ class UnattendedWatcher(Watcher):
         watch: the robot still answers alarms, and the next save tries again."""
         self._dirty = False  # (a failed save is tried again at the next change or period)
         self._next_save = self.backend.time + SAVE_EVERY_S
+        state = self._state()
+        self._saved_deliveries = len(state["webhook"])
         try:
-            save_state(self.state_path, self._state())
+            save_state(self.state_path, state)
         except OSError as exc:
             if not self._save_failed:
                 self._save_failed = True
@@ -227,6 +233,10 @@ class UnattendedWatcher(Watcher):
     def _alert(self, kind: str, message: str, **detail: Any) -> None:
         alert = self.alerts.raise_alert(kind, message, iso(self.now()), self.backend.time, **detail)
         self._event("alert", id=alert["id"], kind=kind, message=message)
+
+    def _stamp_alarm(self, record: dict[str, Any]) -> None:
+        # raised_at is backend seconds, which start again at 0 after a restart
+        record["raised_clock"] = iso(self.now())
 
     def _alert_out(self, alert: dict[str, Any]) -> None:
         if self.webhook is not None:
@@ -293,8 +303,13 @@ class UnattendedWatcher(Watcher):
         self._homing_step()
         self._dispatch()
         self._publish_status()
-        if self._dirty or self.backend.time >= self._next_save:
+        if self._dirty or self.backend.time >= self._next_save or self._new_deliveries():
             self.save()
+
+    def _new_deliveries(self) -> bool:
+        """The webhook's thread logged a delivery since the last save: save it soon, or a
+        restart sends the alert again."""
+        return self.webhook is not None and len(self.webhook.log) != self._saved_deliveries
 
     def _count_state_time(self) -> None:
         t = self.backend.time
@@ -389,12 +404,15 @@ class UnattendedWatcher(Watcher):
             self._round_failed(rnd.name, run["skipped"])
             return
         self._stop_homing("round")
-        directory = self.report_dir / f"round-{run['id']:03d}-{rnd.name}"
+        directory = self._round_folder(run)
         self.scheduler.start(run, self.now())
         self.round = run
         self.save()  # before the robot moves: a restart must know this run started
         self.background = self._start(compiled, directory, None)
         self._event("round_started", round=rnd.name, id=run["id"], scheduled=run["scheduled"])
+
+    def _round_folder(self, run: dict[str, Any]) -> Path:
+        return self.report_dir / f"round-{run['id']:03d}-{run['round']}"
 
     def _end_round(self, status: str, reason: str | None) -> None:
         assert self.background is not None and self.round is not None

@@ -241,7 +241,11 @@ class Watcher:
         )
         if accepted:
             self.alarms.append(alarm.open_record(self.triggered[alarm.trigger].path))
+            self._stamp_alarm(alarm.record)
             self._publish_alarm(alarm.record, "queued")
+
+    def _stamp_alarm(self, record: dict[str, Any]) -> None:
+        """Add to a new alarm's record what this kind of watch knows (its clock)."""
 
     def _publish_alarm(self, record: dict[str, Any], state: str) -> None:
         self._alarm_pub.put(protocol.encode({**record, "state": state}))

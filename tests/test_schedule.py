@@ -249,7 +249,7 @@ def test_a_state_file_that_cannot_be_written_is_one_alert(tmp_path: Path) -> Non
     watcher.state_path = tmp_path / "state.json"
     watcher.backend = SimpleNamespace(time=0.0)  # type: ignore[assignment]
     watcher._save_failed = False
-    watcher._state = lambda: {"clock": {}}  # type: ignore[method-assign]
+    watcher._state = lambda: {"clock": {}, "webhook": []}  # type: ignore[method-assign]
     watcher._alert = lambda kind, message, **_: seen.append((kind, message))  # type: ignore
     watcher._event = lambda kind, **_: seen.append((kind,))  # type: ignore[method-assign]
     watcher.state_path.mkdir()  # in the way: the rename fails as on a full disk

@@ -93,6 +93,7 @@ def test_a_scheduled_day_charges_first_and_alarms_preempt_rounds(tmp_path: Path)
     assert second["outcome"] == "SUCCESS", second
     # the alarm came while the first round drove: it preempted the round, which finished
     assert [a["outcome"] for a in watch["alarms"]] == ["dismissed"]
+    assert watch["alarms"][0]["raised_clock"].startswith("2026-12-14T06:")  # the watch clock
     round_report = read_json(report / first["report"] / "report.json")
     kinds = [e["type"] for e in round_report["events"]]
     assert kinds.index("preempted") < kinds.index("resumed_after_alarm")
@@ -182,7 +183,8 @@ def test_lockdown_holds_across_sigkill_and_release_lets_rounds_go_on(
     runs = watch["schedule"]
     _no_duplicates(runs)
     assert runs[0]["outcome"] == "CANCELLED" and runs[0]["reason"] == "lockdown"
-    assert any(r["outcome"] == "interrupted" for r in runs)
+    (interrupted,) = [r for r in runs if r["outcome"] == "interrupted"]
+    assert (report / interrupted["report"] / "events.jsonl").is_file()  # its journal, kept
     assert not watch["lockdown"]["active"]
     assert [a["kind"] for a in watch["alerts"]] == ["lockdown"]
     audit = [json.loads(line) for line in (report / "audit.jsonl").read_text().splitlines()]
@@ -245,7 +247,9 @@ def test_return_home_that_fails_needs_intervention_and_keeps_it_across_restart(
         assert status["intervention_needed"] and status["state"].startswith("intervention_needed")
         assert status["home"]["failures"] >= 2 and "unreachable" in status["home"]["last_failure"]
         assert wait_until(lambda: len(_Receiver.received) >= 2, 30)  # refused once, retried
-        run.process.kill()
+        state = report / "watch-state.json"
+        assert wait_until(lambda: any(d["ok"] for d in read_json(state)["webhook"]), 30)
+        run.process.kill()  # (had the delivery not reached the state, a restart resends it)
         run.process.wait()
         started.append(EvaRun(*args, report=report, speed="max", command="watch"))
         run = started[-1]
