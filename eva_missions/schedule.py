@@ -341,13 +341,20 @@ def _round(node: Node, schedule_path: Path, battery_min: float, errors: _Errors)
     if missed not in MISSED_POLICIES:
         errors.add(missed_node or node, "missed must be 'skip' or 'run_once'")
     window = _integer(node.get("window_minutes"), 30, 1, 7 * 24 * 60, "window_minutes", errors)
+    weekdays = _weekdays(node.get("weekdays"), errors)
+    if times and blackouts and _never_starts(times, weekdays, window, blackouts):
+        errors.add(
+            node,
+            f"round '{name}' can never start: each of its times falls in a blackout "
+            "for the whole of its launch window",
+        )
     return Round(
         name=name,
         mission=mission,
         params=params,
         every_minutes=every,
         times=times,
-        weekdays=_weekdays(node.get("weekdays"), errors),
+        weekdays=weekdays,
         window=timedelta(minutes=window),
         blackouts=blackouts,
         priority=_integer(node.get("priority"), 0, -1000, 1000, "priority", errors),
@@ -383,6 +390,22 @@ def _recurrence(node: MapNode, errors: _Errors) -> tuple[int | None, tuple[time,
         return None, ()
     clocks = [_clock(item, errors) for item in times_node]
     return None, tuple(sorted({c for c in clocks if c is not None}))
+
+
+def _never_starts(
+    times: tuple[time, ...], weekdays: tuple[int, ...], window: int, blackouts: tuple[Blackout, ...]
+) -> bool:
+    """Whether every launch window of a ``times`` round (``window`` minutes from each
+    time, on each of its days) lies inside blackouts: a round that would only be skipped."""
+    monday = datetime(2026, 12, 14)  # any Monday: a week of local wall-clock times
+    for day in weekdays or range(7):
+        for at in times:
+            start = datetime.combine(monday + timedelta(days=day), at)
+            for minute in range(window + 1):
+                moment = start + timedelta(minutes=minute)
+                if not any(b.covers(moment) for b in blackouts):
+                    return False
+    return True
 
 
 def _blackouts(node: Node | None, errors: _Errors) -> tuple[Blackout, ...]:

@@ -195,6 +195,17 @@ def test_blackout_and_battery_delay_then_the_window_ends(tmp_path: Path) -> None
     assert run["skipped"] == "launch window ended while delayed: battery: 0.3"
 
 
+def test_a_round_that_can_never_start_is_refused(tmp_path: Path) -> None:
+    never = "    times: ['23:30']\n    blackouts: [{from: '23:00', to: '01:00'}]\n"
+    with pytest.raises(MissionError) as info:
+        _schedule(tmp_path, "rounds:\n" + _round(never))
+    (diagnostic,) = info.value.diagnostics
+    assert diagnostic.message.startswith("round 'patrol' can never start: each of its times")
+    assert (diagnostic.line, diagnostic.col) == (2, 5)
+    # a launch window that outlasts the blackout lets it start late: fine
+    assert _schedule(tmp_path, "rounds:\n" + _round(never + "    window_minutes: 120\n"))
+
+
 def test_higher_priority_starts_first(tmp_path: Path) -> None:
     body = "rounds:\n" + _round("    every_minutes: 60\n    priority: 1\n", "low")
     body += _round("    every_minutes: 60\n    priority: 5\n", "high")
