@@ -340,9 +340,15 @@ class Robot(RobotInterface):
     def _connect(self) -> Backend:
         with self._lock:
             backend, alive = self._backend, self._alive.poll()
+        # A backend that went away and came back (restarted) is a new backend: its clock,
+        # world and goals start afresh, and a client of the old one fails every mission.
         if backend is not None and alive:
-            return backend
+            backend.liveliness.poll()  # (its own watch: did its token go away meanwhile?)
+            if not backend.liveliness.lost:
+                return backend
         if backend is not None:
+            with self._lock:
+                self._backend = None
             backend.close()
         if self._closed.is_set():
             raise RobotCommunicationException("the adapter is closed")

@@ -95,8 +95,14 @@ class Mosquitto:
 class Simulator:
     """``eva sim`` on a loopback endpoint; ``speed`` None: lockstep."""
 
-    def __init__(self, folder: Path, world: str | None = None, speed: float | None = None) -> None:
-        self.port = free_port()
+    def __init__(
+        self,
+        folder: Path,
+        world: str | None = None,
+        speed: float | None = None,
+        port: int | None = None,
+    ) -> None:
+        self.port = port or free_port()  # a port of its own: a backend restarted in place
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         folder.mkdir(parents=True, exist_ok=True)
         eva = shutil.which("eva") or str(Path(sys.executable).parent / "eva")

@@ -219,4 +219,20 @@ def test_robot_is_offline_without_the_backends_liveliness(tmp_path: Path, monkey
     while robot.robot_status() != RobotStatus.Offline:
         assert time.monotonic() < deadline, robot.robot_status()
         time.sleep(0.1)
-    robot.close()
+    try:
+        # the backend restarted in place: the adapter connects to it afresh (the client
+        # of the old one, reused, failed every later mission with backend_lost)
+        old = robot._backend
+        sim = Simulator(
+            tmp_path / "sim2", world=str(write_world(tmp_path / "world")), port=sim.port
+        )
+        deadline = time.monotonic() + 20.0
+        while robot.robot_status() != RobotStatus.Available:
+            assert time.monotonic() < deadline, robot.robot_status()
+            time.sleep(0.1)
+        backend = robot._connected_backend()
+        assert backend is not old and not backend.liveliness.lost
+        assert backend.advance(0.1)["t"] > 0.0  # it answers
+    finally:
+        sim.close()
+        robot.close()
