@@ -16,6 +16,10 @@ class DetectObstacles(Skill):
     outputs them while mapping goes on. Every obstacle also goes into the report.
     """
 
+    # Without scans the mapping finds nothing, and "no obstacles" would read as a result
+    # (a ROS robot whose scan topic is misnamed): fail unsupported instead.
+    needs = ("scan",)
+
     def on_tick(self) -> Status:
         action = self.args["action"]
         request = {"op": action}
