@@ -353,7 +353,7 @@ class BackendServer:
         """Accept (None) or reject (a reason) a goal; an accepted one preempts the old."""
         from eva_backend.velocity_goals import velocity_goal
 
-        if not goal_id:
+        if not goal_id or _far_off(goal):
             return Reason.INVALID_GOAL
         if self.goals.known(goal_id):
             return Reason.DUPLICATE_GOAL
@@ -603,6 +603,22 @@ class BackendServer:
     def _publish_clock(self) -> None:
         # A lockstep executive steps instead of listening: often nobody does.
         self._put("clock", lambda: {"t": self.driver.now()})
+
+
+# No map is this large: a goal point beyond it is off every map, and the grid arithmetic
+# of a driver would overflow on it (1e308 m became an OverflowError, not invalid_goal).
+MAX_GOAL_COORD_M = 1e5
+
+
+def _far_off(goal: Mapping[str, Any]) -> bool:
+    """Whether a goal's point (``pose``, ``center``) lies beyond any map."""
+    for key in ("pose", "center"):
+        point = goal.get(key)
+        if isinstance(point, list) and any(
+            isinstance(v, (int, float)) and abs(v) > MAX_GOAL_COORD_M for v in point[:2]
+        ):
+            return True
+    return False
 
 
 def _warm_up() -> None:

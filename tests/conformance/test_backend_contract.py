@@ -151,6 +151,12 @@ def test_goal_in_a_wall_is_rejected_with_a_reason(backend_proc, client_of) -> No
     backend = client_of(backend_proc)
     _, reason = backend.send_goal("navigate", {"pose": [*IN_A_WALL, 0.0]})
     assert reason == Reason.INVALID_GOAL
+    # far beyond any map: invalid, where a driver's grid arithmetic overflowed (a
+    # backend error on the ROS 1 bridge)
+    _, reason = backend.send_goal("navigate", {"pose": [1e308, -1e308, 0.0]})
+    assert reason == Reason.INVALID_GOAL
+    _, reason = backend.send_goal("circle", {"center": [1e300, 0.0], "radius": 0.5})
+    assert reason == Reason.INVALID_GOAL
 
 
 def test_duplicate_goal_ids_are_rejected(backend_proc, client_of) -> None:
