@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Mapping
 from datetime import datetime, timezone
+from pathlib import Path
 from queue import Queue
 from threading import Thread
 from typing import Any
@@ -99,6 +100,25 @@ def _settings() -> AdapterSettings:
         raise SystemExit(2) from None
 
 
+def _driven(state: Mapping[str, Any]) -> bool:
+    """Whether the robot is taken over or has a goal under way. Called when no mission of
+    this adapter runs: that goal is another executive's (an ``eva run`` on the same
+    backend), which a mission from ISAR would preempt."""
+    goals = state.get("goals") or {}
+    active = (protocol.ACCEPTED, protocol.EXECUTING)
+    return bool(state.get("teleop")) or any(g.get("status") in active for g in goals.values())
+
+
+def _fresh_folder(folder: Path) -> Path:
+    """``folder``, or ``folder-2``, ``-3``... if it holds a report already: ISAR may send
+    a mission id again, and the earlier run's journal and photos must stay."""
+    candidate, n = folder, 1
+    while candidate.exists():
+        n += 1
+        candidate = folder.with_name(f"{folder.name}-{n}")
+    return candidate
+
+
 class Robot(RobotInterface):
     def __init__(self, robot_name: str | None = None, isar_id: str | None = None) -> None:
         self.settings = _settings()
@@ -135,6 +155,19 @@ class Robot(RobotInterface):
         with self._lock:
             if self._run is not None and self._run.running:
                 raise RobotException(ErrorReason.RobotActionException, "a mission is running")
+        ids = [task.id for task in mission.tasks]
+        repeated = sorted({i for i in ids if ids.count(i) > 1})
+        if repeated:  # task statuses are asked by id: two tasks of one id would be one
+            raise RobotInfeasibleMissionException(f"task ids used twice: {', '.join(repeated)}")
+        try:
+            driven = _driven(self._robot_state())
+        except RobotCommunicationException:
+            driven = False  # connecting below says what is wrong
+        if driven:
+            raise RobotException(
+                ErrorReason.RobotActionException,
+                "another Eva mission or an operator is driving the robot",
+            )
         only_home = [task.type for task in mission.tasks] == [TaskTypes.ReturnToHome]
         if only_home and self.robot_status() == RobotStatus.Home:
             raise RobotAlreadyHomeException("the robot is already on its dock")
@@ -145,7 +178,7 @@ class Robot(RobotInterface):
         except (translate.TranslationError, MissionError) as exc:
             raise RobotInfeasibleMissionException(" ".join(str(exc).split())[:500]) from None
         backend = self._connected_backend()
-        report_dir = self.settings.reports / safe_stem(mission.id)
+        report_dir = _fresh_folder(self.settings.reports / safe_stem(mission.id))
         run = MissionRun(mission.id, specs, compiled, backend, report_dir)
         with self._lock:
             self._run = run
@@ -245,6 +278,8 @@ class Robot(RobotInterface):
             state = self._robot_state()
         except RobotCommunicationException:
             return RobotStatus.Offline
+        if _driven(state):  # another Eva mission, or an operator, has the robot
+            return RobotStatus.Busy
         dock = self._info.get("dock")
         pose = state.get("pose") or {}
         if dock and "x" in pose:
@@ -316,7 +351,12 @@ class Robot(RobotInterface):
         if pose is not None and kind != translate.HOME:
             frame = pose.position.frame.name
             x, y = align.to_map(pose.position.x, pose.position.y, frame)
-            yaw = float(pose.orientation.to_euler_array()[0])  # ZYX: yaw first
+            try:
+                yaw = float(pose.orientation.to_euler_array()[0])  # ZYX: yaw first
+            except ValueError as exc:  # a zero-norm quaternion, say: no heading at all
+                raise RobotInfeasibleMissionException(
+                    f"task {task.id}: bad orientation ({' '.join(str(exc).split())[:200]})"
+                ) from None
             xyyaw = (x, y, align.yaw_to_map(yaw, pose.orientation.frame.name))
         xy = None
         if target is not None:
