@@ -99,8 +99,8 @@ class Skill(py_trees.behaviour.Behaviour):
             # The backend answered: it is there. "unsupported: ..." names what this robot
             # lacks (a camera topic that never appeared); anything else is its error.
             text = str(exc).split(": ", 1)[-1]
-            if text.startswith("unsupported:"):
-                return self.fail("unsupported", text)
+            if text.startswith("unsupported:"):  # (the reason says it: not twice)
+                return self.fail("unsupported", text.removeprefix("unsupported:").strip())
             return self.fail("backend_error", text)
         except TransportError as exc:
             return self.fail("backend_lost", str(exc))

@@ -28,3 +28,26 @@ def test_detect_obstacles_without_scans_is_unsupported(tmp_path: Path) -> None:
     assert end["detail"]["reason"] == "unsupported"
     (failure,) = runner.events("skill_failure")
     assert failure["detail"]["message"] == "this robot has no scan"
+
+
+class NoCameraBackend(FakeBackend):
+    """A backend that answers a call with "unsupported: ..." (a ROS robot's camera topic
+    that never delivered, say)."""
+
+    info: dict[str, Any] = {"capabilities": ["navigate", "velocity", "scan"]}
+
+    def call(self, service: str, request: dict[str, Any]) -> dict[str, Any]:
+        from eva_missions.transport.errors import RemoteError
+
+        raise RemoteError(
+            f"eva/eva/srv/{service}: unsupported: camera/rgb: no image ever arrived on /nope"
+        )
+
+
+def test_unsupported_from_the_backend_is_said_once(tmp_path: Path) -> None:
+    runner = Runner(compile_text(tmp_path, MISSION))
+    runner.backend = runner.ctx.backend = NoCameraBackend()  # type: ignore[assignment]
+    runner.run(5)
+    (failure,) = runner.events("skill_failure")
+    assert failure["detail"]["reason"] == "unsupported"
+    assert failure["detail"]["message"] == "camera/rgb: no image ever arrived on /nope"
