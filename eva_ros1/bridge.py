@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         protocol.check_robot_name(args.robot)
         validate_endpoint(args.listen)
         check_exposed_listeners([args.listen])  # a real robot: as guarded as the simulator
-        config = load_config(args.config)
+        config = with_node_name(load_config(args.config), args.robot)
     except (ConfigError, ValueError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
@@ -75,6 +75,19 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     return _serve(args, config, uri)
+
+
+def with_node_name(config: BridgeConfig, robot: str) -> BridgeConfig:
+    """The default node name carries a robot name other than the default: ROS evicts a
+    node whose name another takes, so a second robot's bridge started with the default
+    name shut the first one down, and its mission."""
+    from dataclasses import replace
+
+    from eva_ros1.config import DEFAULTS
+
+    if config.node_name != DEFAULTS.node_name or robot == protocol.DEFAULT_ROBOT:
+        return config
+    return replace(config, node_name=f"{DEFAULTS.node_name}_{robot}")
 
 
 def _serve(args: argparse.Namespace, config: BridgeConfig, uri: str) -> int:

@@ -179,3 +179,16 @@ def test_a_topic_that_never_appears_is_unsupported_never_a_hang(tmp_path: Path) 
             alive.close()
     finally:
         backend.stop()
+
+
+def test_a_second_robot_s_bridge_gets_a_node_name_of_its_own(tmp_path: Path) -> None:
+    # ROS evicts a node whose name another takes: two robots' bridges on one master with
+    # the one default name shut the first down, and its mission
+    from dataclasses import replace
+
+    from eva_ros1.bridge import with_node_name
+
+    assert with_node_name(DEFAULTS, "eva").node_name == "eva_bridge"
+    assert with_node_name(DEFAULTS, "x3").node_name == "eva_bridge_x3"
+    named = replace(DEFAULTS, node_name="my_bridge")  # a config that names it: kept
+    assert with_node_name(named, "x3").node_name == "my_bridge"
