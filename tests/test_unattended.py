@@ -52,6 +52,18 @@ def _status(run: EvaRun) -> dict:
     return json.loads(result.stdout)
 
 
+def _sigkill(run: EvaRun) -> None:
+    run.process.kill()
+    run.process.wait()
+
+
+def _cancel(run: EvaRun) -> None:
+    """``eva cancel``: the watch ends CANCELLED (exit 130)."""
+    assert eva("cancel", "--connect", run.control).returncode == 0
+    returncode, stderr = run.finish(60)
+    assert returncode == 130, stderr
+
+
 def _no_duplicates(schedule: list[dict]) -> None:
     keys = [(r["round"], r["scheduled"]) for r in schedule]
     assert len(keys) == len(set(keys)), keys
@@ -143,8 +155,7 @@ def test_lockdown_holds_across_sigkill_and_release_lets_rounds_go_on(
         status = _status(run)
         assert status["lockdown"]["active"] and status["lockdown"]["source"] == "platform"
         assert status["state"].startswith("lockdown, home")
-        run.process.kill()  # SIGKILL
-        run.process.wait()
+        _sigkill(run)
         run = start()
         assert wait_until(lambda: "watch_restarted" in _types(report), 60)
         status = _status(run)
@@ -169,13 +180,10 @@ def test_lockdown_holds_across_sigkill_and_release_lets_rounds_go_on(
         assert release.returncode == 0 and "ok=True" in release.stdout, release.stderr
         assert wait_until(lambda: "round_started" in _types(report)[restarted:], 60)
         # killed during a round: the run is recorded as interrupted, never started twice
-        run.process.kill()
-        run.process.wait()
+        _sigkill(run)
         run = start()
         assert wait_until(lambda: _types(report).count("watch_restarted") == 2, 60)
-        assert eva("cancel", "--connect", run.control).returncode == 0
-        returncode, stderr = run.finish(60)
-        assert returncode == 130, stderr
+        _cancel(run)
     finally:
         for proc in started:
             proc.stop()
@@ -249,8 +257,7 @@ def test_return_home_that_fails_needs_intervention_and_keeps_it_across_restart(
         assert wait_until(lambda: len(_Receiver.received) >= 2, 30)  # refused once, retried
         state = report / "watch-state.json"
         assert wait_until(lambda: any(d["ok"] for d in read_json(state)["webhook"]), 30)
-        run.process.kill()  # (had the delivery not reached the state, a restart resends it)
-        run.process.wait()
+        _sigkill(run)  # (had the delivery not reached the state, a restart resends it)
         started.append(EvaRun(*args, report=report, speed="max", command="watch"))
         run = started[-1]
         assert wait_until(lambda: "watch_restarted" in _types(report), 60)
@@ -272,9 +279,7 @@ def test_return_home_that_fails_needs_intervention_and_keeps_it_across_restart(
         assert ack.returncode == 0 and "acknowledged=[1]" in ack.stdout, ack.stderr
         bad = eva("alerts", "--ack", "9", "--connect", run.control)
         assert bad.returncode == 1 and "there is no alert 9" in bad.stderr
-        assert eva("cancel", "--connect", run.control).returncode == 0
-        returncode, stderr = run.finish(60)
-        assert returncode == 130, stderr
+        _cancel(run)
     finally:
         for proc in started:
             proc.stop()
@@ -364,15 +369,12 @@ def test_an_alert_the_receiver_missed_is_sent_after_a_restart(tmp_path: Path) ->
             ),
             30,
         )
-        run.process.kill()  # SIGKILL while the webhook retries
-        run.process.wait()
+        _sigkill(run)  # SIGKILL while the webhook retries
         server = HTTPServer(("127.0.0.1", port), _Keeper)
         threading.Thread(target=server.serve_forever, daemon=True).start()
         run = start()
         assert wait_until(lambda: _Keeper.received, 30), "the missed alert never came"
-        assert eva("cancel", "--connect", run.control).returncode == 0
-        returncode, stderr = run.finish(60)
-        assert returncode == 130, stderr
+        _cancel(run)
     finally:
         for proc in started:
             proc.stop()
