@@ -156,6 +156,7 @@ def test_a_command_the_mission_refuses_is_409(sim: SimProcess, loopback: Console
     from eva_missions.transport.rpc import reply_error
 
     # stands in for an executive with no open question (its ControlServer refuses so)
+    sim.wait_listening()  # (this test may be a worker's first: the simulator still starts)
     with open_tool_session(sim.endpoint, mode="client") as session:
         queryable = session.declare_queryable(
             "eva/eva/mission/answer", lambda query: reply_error(query, "no open question")
@@ -319,6 +320,46 @@ def test_one_page_drives_at_a_time_and_leaving_releases(
             while speed() != 0.0 and time.monotonic() < stopped:
                 time.sleep(0.02)
             assert speed() == 0.0
+
+
+def test_a_robot_another_tool_drives_is_not_taken_over_from_the_page(
+    sim: SimProcess, loopback: ConsoleProcess
+) -> None:
+    from eva_missions import protocol
+    from eva_missions.protocol import Keys
+    from eva_missions.transport.errors import BackendMissing
+    from eva_missions.transport.rpc import RpcClient
+    from eva_missions.transport.session import open_session
+
+    keys = Keys("eva")
+    ws = loopback.base.replace("http", "ws") + "/ws?robot=eva"
+    sim.wait_listening()
+    with open_session(connect=[sim.endpoint]) as session:  # eva teleop, say
+        rpc = RpcClient(session, 3.0)
+
+        def drive(seconds: float) -> None:  # a live tool: commands at 10 Hz hold it
+            until = time.monotonic() + seconds
+            while time.monotonic() < until:
+                session.put(keys.cmd_vel, protocol.encode({"linear": 0.0, "angular": 0.0}))
+                time.sleep(0.1)
+
+        def taken_over() -> bool:
+            session.put(keys.teleop_takeover, protocol.encode({"active": True}))
+            try:  # (until this session has linked to the simulator)
+                return bool(rpc.call(keys.service("state"))["teleop"])
+            except BackendMissing:
+                return False
+
+        try:
+            assert wait_until(taken_over, 10.0)
+            with open_ws(ws) as page:
+                drive(1.5)  # the console reads the backend's state every 0.5 s
+                page.send(json.dumps({"type": "takeover", "active": True}))
+                notice = _until(page, "notice")
+                assert notice["text"].startswith("another tool (eva teleop or another console)")
+                assert _until(page, "teleop") == {"type": "teleop", "driving": True, "mine": False}
+        finally:
+            session.put(keys.teleop_takeover, protocol.encode({"active": False}))
 
 
 def test_mission_events_become_checkpoints_and_photos_on_the_page(

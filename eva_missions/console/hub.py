@@ -136,6 +136,8 @@ class RobotView:
     teleop_owner: int | None = None
     teleop_heard: float = 0.0  # wall clock of the owner's last message
     heard: bool = False  # a liveliness token came: a robot, not a name a page asked for
+    backend_teleop: bool = False  # the backend's own word (its state, every PLAN_S)...
+    backend_teleop_at: float = 0.0  # ...read at this wall clock (stale while unwatched)
     world_pending: bool = False
     seen_goal_ids: set[str] = field(default_factory=set)
 
@@ -543,6 +545,14 @@ class Hub:
                 client.send({"type": "notice", "text": "another page drives this robot"})
                 client.send({"type": "teleop", "driving": True, "mine": False})
                 return
+            fresh = time.monotonic() - view.backend_teleop_at <= 2 * PLAN_S
+            if active and view.teleop_owner is None and view.backend_teleop and fresh:
+                # taken over by a tool outside this console (eva teleop, another console):
+                # two drivers' commands would interleave, and one's release end the other's
+                text = "another tool (eva teleop or another console) drives this robot"
+                client.send({"type": "notice", "text": text})
+                client.send({"type": "teleop", "driving": True, "mine": False})
+                return
             if active:
                 view.teleop_owner = client.cid
                 view.teleop_heard = time.monotonic()
@@ -565,6 +575,7 @@ class Hub:
         self._publish(keys.cmd_vel, {"linear": 0.0, "angular": 0.0})
         self._publish(keys.teleop_takeover, {"active": False})
         view.teleop_owner = None
+        view.backend_teleop = False  # (until the next state says otherwise)
         self._tell_teleop(view)
 
     def _tell_teleop(self, view: RobotView) -> None:
@@ -640,6 +651,7 @@ class Hub:
             state = await asyncio.to_thread(self.rpc.call, Keys(view.robot).service("state"))
         except TransportError:
             return
+        view.backend_teleop, view.backend_teleop_at = bool(state.get("teleop")), time.monotonic()
         goals = state.get("goals") or {}
         if any(g.state in ("queued", "driving") for g in view.goals):
             self._track_goals(view, goals)
