@@ -53,7 +53,15 @@ from eva_missions.progress import finish_line
 from eva_missions.runner import new_context
 from eva_missions.signals import cancel_on_signals, restore_signals
 from eva_missions.transport.errors import TransportError
-from eva_missions.watch import GATHER_S, ActiveRun, TriggeredMission, close_alarm_record, end_run
+from eva_missions.watch import (
+    GATHER_S,
+    ActiveRun,
+    TriggeredMission,
+    alarm_tally,
+    close_alarm_record,
+    cut_alarm_record,
+    end_run,
+)
 
 # The embedded fleet simulator runs free (several executives cannot share a lockstep
 # clock); the fleet loop keeps up with a few robots at this real-time factor.
@@ -141,8 +149,10 @@ class FleetWatcher:
 
     @property
     def time(self) -> float:
-        """Backend time: the latest any live robot has reported."""
-        return max((s.backend.time for s in self.slots.values() if not s.lost), default=0.0)
+        """Backend time: the latest any live robot has reported (when all are lost, the
+        last any reported: the record's end was 0.0)."""
+        live = [s.backend.time for s in self.slots.values() if not s.lost]
+        return max(live or [s.backend.time for s in self.slots.values()], default=0.0)
 
     def alive(self) -> list[RobotSlot]:
         return [slot for slot in self.slots.values() if not slot.lost]
@@ -449,6 +459,7 @@ class FleetWatcher:
                     continue
                 if not slot.lost:
                     run.executive.halt()
+                cut_alarm_record(run, self.report_dir)  # first: the run's report holds it
                 self.record.runs.append(
                     end_run(
                         run,
@@ -459,8 +470,6 @@ class FleetWatcher:
                         robot=slot.name,
                     )
                 )
-                if is_alarm and run.alarm is not None:
-                    run.alarm.record["outcome"] = run.alarm.record["outcome"] or "failed"
             slot.active = None
             slot.background_done = True
 
@@ -510,12 +519,11 @@ def parse_robots(text: str) -> list[str]:
 
 
 def fleet_finish_line(watcher: FleetWatcher, status: str) -> str:
-    handled = sum(1 for a in watcher.record.alarms if a["outcome"])
     lost = [s.name for s in watcher.slots.values() if s.lost]
     return (
         f"watch: {status}, {len(watcher.slots)} robots"
         + (f" ({', '.join(lost)} lost)" if lost else "")
-        + f", {len(watcher.record.alarms)} alarm(s), {handled} handled"
+        + f", {alarm_tally(watcher.record.alarms)}"
     )
 
 
@@ -580,12 +588,16 @@ def _load_fleet(
 ) -> tuple[dict[str, CompiledMission | None], list[TriggeredMission]]:
     """Each robot's background mission compiled with its own parameters; the triggered
     missions (compiled with defaults, to check them up front)."""
+    from eva_missions.runner import InputError
     from eva_missions.watch import load_missions
 
     background: dict[str, CompiledMission | None] = {}
     triggered: list[TriggeredMission] = []
     for robot, params in per_robot.items():
-        background[robot], triggered = load_missions(files, params)
+        try:
+            background[robot], triggered = load_missions(files, params)
+        except MissionError as exc:  # which robot's parameters (ROBOT:NAME=VALUE or all)
+            raise InputError(f"eva watch: robot {robot}: {str(exc).splitlines()[0]}") from None
     return background, triggered
 
 

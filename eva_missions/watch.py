@@ -310,10 +310,8 @@ class Watcher:
     def _shutdown(self, status: str) -> None:
         if self.active is not None:
             self.active.executive.halt()
+            cut_alarm_record(self.active, self.report_dir)  # first: the report holds it
             self._end_run(self.active, CANCELLED, "watch_ended")
-            if self.active.alarm is not None:
-                record = self.active.alarm.record
-                record["outcome"] = record["outcome"] or "failed"
             self.active = None
         if self.background is not None and not self.background_done:
             self.background.executive.halt()
@@ -358,6 +356,14 @@ def end_run(
     if robot is not None:
         entry["robot"] = robot
     return entry
+
+
+def cut_alarm_record(run: ActiveRun, report_dir: Path) -> None:
+    """An alarm response the watch's end cut off: ``failed``, and where its report is."""
+    if run.alarm is not None:
+        record = run.alarm.record
+        record["outcome"] = record["outcome"] or "failed"
+        record["report"] = str(run.directory.relative_to(report_dir))
 
 
 def close_alarm_record(run: ActiveRun, status: str, report_dir: Path) -> dict[str, Any]:
@@ -433,11 +439,9 @@ def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
-    handled = sum(1 for a in watcher.alarms if a["outcome"])
     finish_line(
         sys.stderr,
-        f"watch: {status}, {len(watcher.alarms)} alarm(s), {handled} handled, "
-        f"report in {report_dir}/watch.json",
+        f"watch: {status}, {alarm_tally(watcher.alarms)}, report in {report_dir}/watch.json",
     )
     if status == CANCELLED:
         return EXIT_INTERRUPTED
@@ -504,6 +508,14 @@ def _check_state_path(path: Path) -> None:
         raise InputError(f"eva watch: --state {path}: cannot write in the folder {folder}")
 
 
+def alarm_tally(alarms: list[dict[str, Any]]) -> str:
+    """``N alarm(s), M handled`` for the last line, and how many failed: a failed response
+    (the robot never measured) is not a handled alarm."""
+    handled = sum(1 for a in alarms if a["outcome"] in OUTCOMES)
+    failed = sum(1 for a in alarms if a["outcome"] == "failed")
+    return f"{len(alarms)} alarm(s), {handled} handled" + (f", {failed} failed" if failed else "")
+
+
 def load_missions(
     files: list[str], params: dict[str, Any], scheduled: bool = False
 ) -> tuple[CompiledMission | None, list[TriggeredMission]]:
@@ -513,7 +525,11 @@ def load_missions(
     for file in files:
         probe = compile_mission(file, {})
         declared.update(probe.mission.params)
+        own = {k: v for k, v in params.items() if k in probe.mission.params}
         if probe.mission.triggers:  # checked as the compiler read them (each at its field)
+            # and with the --param values it will run with: a bad one found when an
+            # alarm comes would drop that alarm
+            compile_mission(file, own)
             triggered.append(TriggeredMission(file, probe))
         elif scheduled:
             raise InputError(
@@ -526,7 +542,6 @@ def load_missions(
                 "(there is one background mission)"
             )
         else:
-            own = {k: v for k, v in params.items() if k in probe.mission.params}
             background = compile_mission(file, own)
     if not triggered and not scheduled:
         raise InputError("eva watch: none of the files has a 'triggers' section")

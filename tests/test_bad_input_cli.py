@@ -203,6 +203,22 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
             ["watch", *FLEET_FILES, "--robots", "a,b", "--robot", "a"],
             "--robot does not go with --robots",
         ),
+        # a response mission's parameter is checked at the start, not when an alarm comes
+        # (the alarm was dropped then, and the watch still ended SUCCESS)
+        (["watch", *FLEET_FILES, "--param", "standoff=-5"], "'standoff' must be >= 0.2 m"),
+        (
+            [
+                "watch",
+                *FLEET_FILES,
+                "--world",
+                "worlds/vg12_fleet/world.yaml",
+                "--robots",
+                "alpha,bravo",
+                "--param",
+                "bravo:samples=1000",
+            ],
+            "eva watch: robot bravo: missions/gas_alarm_response.yaml:1:1: --param samples",
+        ),
         (
             [
                 "watch",

@@ -156,3 +156,18 @@ def test_a_second_watch_on_the_same_report_folder_is_refused(tmp_path: Path) -> 
         assert first.process.poll() is None  # the first goes on
     finally:
         first.stop()
+
+
+def test_the_last_line_counts_failed_responses_apart(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from eva_missions.watch import alarm_tally, cut_alarm_record
+
+    alarms = [{"outcome": "confirmed"}, {"outcome": "failed"}, {"outcome": None}]
+    assert alarm_tally(alarms) == "3 alarm(s), 1 handled, 1 failed"  # failed: not handled
+    assert alarm_tally(alarms[:1]) == "1 alarm(s), 1 handled"
+    # a response the watch's end cut off: failed, and its report folder named
+    record = {"outcome": None, "report": None}
+    run = SimpleNamespace(alarm=SimpleNamespace(record=record), directory=tmp_path / "alarm-01")
+    cut_alarm_record(run, tmp_path)  # type: ignore[arg-type]
+    assert record == {"outcome": "failed", "report": "alarm-01"}
