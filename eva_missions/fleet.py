@@ -512,7 +512,10 @@ def parse_robots(text: str) -> list[str]:
     """``a,b,c`` -> names, each a valid robot name, no repeats (ValueError otherwise)."""
     names = [part.strip() for part in text.split(",")]
     for name in names:
-        protocol.check_robot_name(name)
+        try:
+            protocol.check_robot_name(name)
+        except ValueError as exc:  # ("alpha," has an empty name: say where it came from)
+            raise ValueError(f"--robots {text}: {exc}") from None
     if len(set(names)) != len(names):
         raise ValueError(f"--robots {text}: a robot is named twice")
     return names

@@ -192,8 +192,8 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path: Path, args: list[str], mes
             "--state goes with --schedule",
         ),
         (
-            ["watch", "missions/patrol.yaml", "missions/gas_alarm_response.yaml", "--robots", ""],
-            "robot name ''",
+            ["watch", "missions/patrol.yaml", "missions/gas_alarm_response.yaml", "--robots", "a,"],
+            "--robots a,: robot name ''",
         ),
         (
             ["watch", *FLEET_FILES, "--robots", "a,b", "--connect", ",".join(THREE_ENDPOINTS)],
