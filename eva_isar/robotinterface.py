@@ -14,6 +14,7 @@ import math
 import sys
 import threading
 import time
+from collections import Counter
 from collections.abc import Mapping
 from datetime import datetime, timezone
 from pathlib import Path
@@ -155,8 +156,7 @@ class Robot(RobotInterface):
         with self._lock:
             if self._run is not None and self._run.running:
                 raise RobotException(ErrorReason.RobotActionException, "a mission is running")
-        ids = [task.id for task in mission.tasks]
-        repeated = sorted({i for i in ids if ids.count(i) > 1})
+        repeated = sorted(i for i, n in Counter(t.id for t in mission.tasks).items() if n > 1)
         if repeated:  # task statuses are asked by id: two tasks of one id would be one
             raise RobotInfeasibleMissionException(f"task ids used twice: {', '.join(repeated)}")
         try:

@@ -528,8 +528,9 @@ def load_missions(
         own = {k: v for k, v in params.items() if k in probe.mission.params}
         if probe.mission.triggers:  # checked as the compiler read them (each at its field)
             # and with the --param values it will run with: a bad one found when an
-            # alarm comes would drop that alarm
-            compile_mission(file, own)
+            # alarm comes would drop that alarm (without any, the probe was that check)
+            if own:
+                compile_mission(file, own)
             triggered.append(TriggeredMission(file, probe))
         elif scheduled:
             raise InputError(
