@@ -4,15 +4,21 @@ Every robot whose backend is alive is a candidate, with its state:
 
 * ``idle``: no mission (its background mission ended, or it has none);
 * ``patrolling``: running the background mission (suspended in place to answer);
-* ``responding``: answering another alarm.
+* ``responding``: answering another alarm;
+* ``paused``: its background mission paused by an operator (``eva pause``);
+* ``taken_over``: driven by an operator (teleop).
+
+A robot taken over is never sent (its alarm waits for another robot, or for the
+release); a paused one only when no free robot can go (the gas comes before the pause,
+as for one robot; its background mission stays paused after the response).
 
 Free robots (idle or patrolling) are ranked idle first, then by time to arrive: the
 length of the path the robot's own planner would drive (the backend's ``plan``
 service) over the fleet's nominal speed. A robot whose planner finds no path is not a
 candidate; a backend without a planner gets the straight-line distance times
-``DETOUR_FACTOR`` (marked ``planned: false`` in the record). When no robot is free, a
-responding robot is taken off its alarm only for an alarm of a higher level (the
-alarm it leaves goes back to the queue); otherwise the alarm waits.
+``DETOUR_FACTOR`` (marked ``planned: false`` in the record). When no robot is free (nor
+paused), a responding robot is taken off its alarm only for an alarm of a higher level
+(the alarm it leaves goes back to the queue); otherwise the alarm waits.
 """
 
 from __future__ import annotations
@@ -30,7 +36,9 @@ ROBOT_SPEED_M_S = 0.22
 # backend's estimate is inflated by this so that a robot with a real plan of the same
 # straight distance is preferred (its number is trustworthy).
 DETOUR_FACTOR = 1.5
-STATES = ("idle", "patrolling", "responding")
+STATES = ("idle", "patrolling", "responding", "paused", "taken_over")
+FREE = ("idle", "patrolling")  # the states a robot is sent from first
+HELD = "paused"  # sent from only when no free robot can go
 PLAN_TIMEOUT_S = 2.0  # wall seconds for one robot's plan; past it, the straight line
 STANDOFF_M = 0.5  # where gas_alarm_response stands to measure (its default standoff)
 
@@ -92,21 +100,32 @@ class Choice:
 
 def may_answer(level: float, state: str, handling_level: float | None) -> bool:
     """Whether a robot could be chosen for an alarm of ``level`` at all, by :func:`choose`'s
-    rule: it is not responding, or it is answering a lower alarm. While no robot may, the
-    fleet need not ask any planner (a waiting alarm would re-plan every tick)."""
-    return state != "responding" or (handling_level is not None and handling_level < level)
+    rule: it is free, or it is answering a lower alarm. While no robot may, the fleet
+    need not ask any planner (a waiting alarm would re-plan every tick)."""
+    if state in FREE or state == HELD:
+        return True
+    return state == "responding" and handling_level is not None and handling_level < level
 
 
 def choose(level: float, candidates: list[Candidate]) -> Choice | None:
     """The robot to answer an alarm of ``level``, or None: the alarm waits."""
     reachable = [c for c in candidates if c.reachable]
-    free = [c for c in reachable if c.state != "responding"]
+    free = [c for c in reachable if c.state in FREE]
     if free:
         best = min(free, key=lambda c: (c.state != "idle", c.eta_s, c.robot))
         others = [c for c in free if c is not best]
         why = _why(best, others)
         return Choice(best.robot, False, why, tuple(candidates))
-    lower = [c for c in reachable if c.handling_level is not None and c.handling_level < level]
+    held = [c for c in reachable if c.state == HELD]
+    if held:
+        best = min(held, key=lambda c: (c.eta_s, c.robot))
+        why = f"{_reach(best)}; no free robot can go, so a paused one does"
+        return Choice(best.robot, False, why, tuple(candidates))
+    lower = [
+        c
+        for c in reachable
+        if c.state == "responding" and c.handling_level is not None and c.handling_level < level
+    ]
     if lower:
         best = min(lower, key=lambda c: (c.eta_s, c.robot))
         why = (
@@ -114,11 +133,12 @@ def choose(level: float, candidates: list[Candidate]) -> Choice | None:
             f"({best.handling_level:g} < {level:g}) and it is {best.eta_s:.0f} s away"
         )
         return Choice(best.robot, True, why, tuple(candidates))
-    unplanned = [c for c in candidates if c.state != "responding" and not c.reachable]
+    unplanned = [c for c in candidates if c.state in (*FREE, HELD) and not c.reachable]
     if not reachable and unplanned:
         # No planner found a way (a map that is out of date, a detector deep in plant):
         # the response mission still tries, from the robot nearest in a straight line.
-        best = min(unplanned, key=lambda c: (c.state != "idle", c.straight_m, c.robot))
+        rank = {"idle": 0, "patrolling": 1, HELD: 2}
+        best = min(unplanned, key=lambda c: (rank[c.state], c.straight_m, c.robot))
         why = (
             f"no robot's planner found a path; {best.robot} is the nearest in a straight "
             f"line ({best.straight_m:.1f} m)"
@@ -127,9 +147,13 @@ def choose(level: float, candidates: list[Candidate]) -> Choice | None:
     return None
 
 
-def _why(best: Candidate, others: list[Candidate]) -> str:
+def _reach(best: Candidate) -> str:
     how = "planned path" if best.planned else "straight line (no planner)"
-    text = f"{best.state}, {best.distance_m:.1f} m by {how}, about {best.eta_s:.0f} s away"
+    return f"{best.state}, {best.distance_m:.1f} m by {how}, about {best.eta_s:.0f} s away"
+
+
+def _why(best: Candidate, others: list[Candidate]) -> str:
+    text = _reach(best)
     if not others:
         return text + "; the only free robot"
     if best.state == "idle" and any(c.state != "idle" for c in others):

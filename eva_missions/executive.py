@@ -348,8 +348,7 @@ class Executive:
             except TransportError as exc:
                 return self._backend_lost(exc)
             if self.paused:
-                self._sample_path()
-                self._publish()
+                self.hold()
                 continue
             self.tick()
             if self.ctx.journal_failed is not None:  # even where a node caught it
@@ -374,6 +373,12 @@ class Executive:
         self._publish()
         if self.progress is not None:
             self.progress(self)
+
+    def hold(self) -> None:
+        """A tick of a paused mission: none of its nodes run, but the path is sampled and
+        the tree and status still go out (a monitor that joins now sees the pause)."""
+        self._sample_path()
+        self._publish()
 
     def _watch_halt(self) -> None:
         """The stop after a skill halted inside the tree (:class:`HaltWatch`)."""

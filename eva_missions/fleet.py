@@ -83,13 +83,22 @@ class RobotSlot:
 
     @property
     def state(self) -> str:
+        """``lost``, or one of :data:`eva_missions.dispatch.STATES`. A response cut by a
+        takeover is withdrawn (``FleetWatcher._step``), so ``responding`` comes first."""
         if self.lost:
             return "lost"
         if self.active is not None:
             return "responding"
+        if self.backend.snapshot.get("teleop"):
+            return "taken_over"
         if self.background is not None and not self.background_done:
-            return "patrolling"
+            return "paused" if self.background.executive.paused else "patrolling"
         return "idle"
+
+    @property
+    def background_running(self) -> bool:
+        """Whether its background mission is under way (patrolling or paused)."""
+        return self.background is not None and not self.background_done
 
 
 @dataclass
@@ -204,13 +213,18 @@ class FleetWatcher:
                 self._lose(slot, str(exc))
 
     def _step(self, slot: RobotSlot) -> None:
+        if slot.active is not None and slot.backend.snapshot.get("teleop"):
+            # The operator took the robot: its response cannot go on, but the alarm
+            # still needs an answer, from another robot or from this one once released.
+            self._withdraw(slot, f"{slot.name} was taken over by an operator", "taken_over")
         if slot.active is not None:
             slot.active.executive.tick()
             if slot.active.executive.outcome() is not None:
                 self._finish_alarm(slot)
             return
-        if slot.background is not None and not slot.background_done:
+        if slot.background_running and slot.background is not None:
             if slot.background.executive.paused:
+                slot.background.executive.hold()
                 return
             slot.background.executive.tick()
             done = slot.background.executive.outcome()
@@ -229,7 +243,7 @@ class FleetWatcher:
                     slot.control.answer(query, {"ok": True, "state": "cancelling"})
                 elif name == "status":
                     slot.control.answer(query, self.status_record(slot))
-                elif slot.state == "patrolling" and slot.background is not None:
+                elif slot.active is None and slot.background_running and slot.background:
                     slot.background.executive.handle_command(name, query, request)
                 elif name != "heartbeat":
                     slot.control.refuse(
@@ -256,6 +270,8 @@ class FleetWatcher:
             return f"alarm {slot.active.alarm.detector}: {skill}"
         if slot.state == "patrolling" and slot.background is not None:
             return f"background: {slot.background.executive.ctx.active_skill or '-'}"
+        if slot.state == "paused":
+            return "background: paused"
         return slot.state
 
     # -- detectors and alarms ----------------------------------------------------------------
@@ -330,7 +346,9 @@ class FleetWatcher:
         slot = self.slots[choice.robot]
         if choice.preempts and slot.active is not None:
             self._withdraw(
-                slot, f"preempted by the alarm of {alarm.detector} (level {alarm.level:g})"
+                slot,
+                f"preempted by the alarm of {alarm.detector} (level {alarm.level:g})",
+                "preempted",
             )
         mission = self.triggered[alarm.trigger]
         params = {**self._own_params(slot, mission), "alarm": alarm.params()}
@@ -343,7 +361,7 @@ class FleetWatcher:
             )
             self.alarm_queue.done(alarm)
             return
-        if slot.state == "patrolling" and slot.background is not None:
+        if slot.background_running and slot.background is not None:
             # Suspended in place (its goals cancelled); the response's first goal takes
             # over the motion, so the fleet loop does not wait for the robot to stop.
             suspend_tree(slot.background.executive.tree.root)
@@ -396,8 +414,9 @@ class FleetWatcher:
                 "resumed_after_alarm", None, detector=alarm.detector
             )
 
-    def _withdraw(self, slot: RobotSlot, why: str) -> None:
-        """Take ``slot`` off its alarm (it goes back to the queue, first of its level)."""
+    def _withdraw(self, slot: RobotSlot, why: str, reason: str) -> None:
+        """Take ``slot`` off its alarm (it goes back to the queue, first of its level);
+        ``reason``: the run's (``preempted``, ``taken_over``, ``backend_lost``)."""
         run = slot.active
         assert run is not None and run.alarm is not None
         if not slot.lost:
@@ -406,7 +425,7 @@ class FleetWatcher:
             end_run(
                 run,
                 CANCELLED if not slot.lost else FAILURE,
-                "preempted" if not slot.lost else "backend_lost",
+                reason,
                 slot.backend,
                 self.report_dir,
                 robot=slot.name,
@@ -426,7 +445,7 @@ class FleetWatcher:
         slot.lost = True
         self._event("backend_lost", slot.name, message=message)
         if slot.active is not None:
-            self._withdraw(slot, f"{slot.name}'s backend was lost ({message})")
+            self._withdraw(slot, f"{slot.name}'s backend was lost ({message})", "backend_lost")
         if slot.background is not None and not slot.background_done:
             self.record.runs.append(
                 end_run(
@@ -446,8 +465,9 @@ class FleetWatcher:
     ) -> ActiveRun:
         stack = ExitStack()
         context = new_context(slot.backend, directory, compiled, stack)
-        control = slot.control if alarm is None else None
-        executive = Executive(compiled, slot.backend, context, self.args.tick, None, control)
+        # An alarm response publishes its tree and status on the robot's control keys too
+        # (the monitor and the console follow it), but the fleet keeps its commands.
+        executive = Executive(compiled, slot.backend, context, self.args.tick, None, slot.control)
         executive.setup()
         executive.begin()
         return ActiveRun(executive, directory, alarm, stack)

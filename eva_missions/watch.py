@@ -217,6 +217,7 @@ class Watcher:
             return
         if self.background is not None and not self.background_done:
             if self.background.executive.paused:
+                self.background.executive.hold()
                 return
             self.background.executive.tick()
             done = self.background.executive.outcome()
@@ -254,8 +255,9 @@ class Watcher:
     def _start(self, compiled: CompiledMission, directory: Path, alarm: Alarm | None) -> ActiveRun:
         stack = ExitStack()
         context = new_context(self.backend, directory, compiled, stack)
-        control = self.control if alarm is None else None
-        executive = Executive(compiled, self.backend, context, self.args.tick, None, control)
+        # An alarm response publishes its tree and status on the control keys too (the
+        # monitor and the console follow it), but the watcher keeps its commands.
+        executive = Executive(compiled, self.backend, context, self.args.tick, None, self.control)
         executive.setup()
         executive.begin()
         return ActiveRun(executive, directory, alarm, stack)

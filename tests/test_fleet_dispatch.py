@@ -66,6 +66,9 @@ def test_no_robot_may_answer_exactly_when_choose_finds_none(level: float) -> Non
         [("responding", 22.0), ("patrolling", None)],
         [("idle", None)],
         [("responding", None)],
+        [("taken_over", None), ("responding", 30.0)],
+        [("paused", None), ("responding", 30.0)],
+        [("taken_over", None)],
     ):
         candidates = [_c(f"r{i}", st, 3.0, handling=h) for i, (st, h) in enumerate(states)]
         unplanned = [
@@ -117,3 +120,30 @@ def test_when_no_planner_finds_a_way_the_nearest_in_a_straight_line_goes() -> No
     )
     assert choice is not None and choice.robot == "b"
     assert "no robot's planner found a path" in choice.why
+
+
+def test_a_robot_taken_over_is_never_sent() -> None:
+    # nearest and idle otherwise, but an operator drives it
+    assert choose(25.0, [_c("a", "taken_over", 1.0)]) is None
+    assert not may_answer(25.0, "taken_over", None)
+    choice = choose(25.0, [_c("a", "taken_over", 1.0), _c("b", "patrolling", 30.0)])
+    assert choice is not None and choice.robot == "b"
+    assert [c["state"] for c in choice.record()["candidates"]] == ["taken_over", "patrolling"]
+    # nor when no planner finds a way
+    assert choose(25.0, [_c("a", "taken_over", None, straight=1.0)]) is None
+
+
+def test_a_paused_robot_goes_only_when_no_free_robot_can() -> None:
+    choice = choose(25.0, [_c("a", "paused", 1.0), _c("b", "patrolling", 30.0)])
+    assert choice is not None and choice.robot == "b"
+    choice = choose(25.0, [_c("a", "paused", 1.0), _c("b", "patrolling", None)])
+    assert choice is not None and choice.robot == "a" and not choice.preempts
+    assert "no free robot can go" in choice.why
+    # before a responding robot is taken off a lower alarm
+    choice = choose(25.0, [_c("a", "paused", 9.0), _c("b", "responding", 1.0, handling=21.0)])
+    assert choice is not None and choice.robot == "a" and not choice.preempts
+    # and, with no planner finding a way, after the free ones
+    choice = choose(
+        25.0, [_c("a", "paused", None, straight=1.0), _c("b", "idle", None, straight=5.0)]
+    )
+    assert choice is not None and choice.robot == "b"

@@ -8,16 +8,19 @@ map; only robot a's simulator simulates the platform's detector (the platform ha
 from __future__ import annotations
 
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 from conftest import ROOT, SimProcess, read_json, wait_until, write_world
 
-from eva_missions.transport.session import free_loopback_endpoint
+from eva_missions import protocol
+from eva_missions.transport.session import free_loopback_endpoint, open_session
 
 LEAK = "gas_leaks: [{center: [1.3, 0.2], spread: 2.0, noise: 0.5}]\n"
 DETECTOR = "gas_detectors: [{id: gd-1, position: [0.15, 0.84]}]\n"
@@ -39,7 +42,9 @@ def _fleet(tmp_path: Path, starts: dict[str, str]) -> dict[str, SimProcess]:
     return sims
 
 
-def _watch(report: Path, sims: dict[str, SimProcess], *extra: str) -> subprocess.Popen[str]:
+def _watch(
+    report: Path, sims: dict[str, SimProcess], *extra: str, control: str | None = None
+) -> subprocess.Popen[str]:
     connect = ",".join(sim.endpoint for sim in sims.values())
     return subprocess.Popen(
         [
@@ -55,7 +60,7 @@ def _watch(report: Path, sims: dict[str, SimProcess], *extra: str) -> subprocess
             "--report",
             str(report),
             "--control",
-            free_loopback_endpoint(),
+            control or free_loopback_endpoint(),
             # a robot whose link stalls under load for a moment is not lost; a killed one
             # still is, within the 5 s the fleet has to hand its alarm on (a loaded CI run
             # lost c to a 1.4 s stall after b was killed, and the alarm went on to a)
@@ -126,6 +131,70 @@ def test_the_nearest_robot_answers_and_a_lost_one_is_replaced(tmp_path: Path) ->
     runs = {(r["robot"], r["mission"]): r for r in record["runs"]}
     assert runs[("b", "gas_alarm_response")]["reason"] == "backend_lost"
     assert runs[("c", "gas_alarm_response")]["status"] == "SUCCESS"
+
+
+def test_a_robot_taken_over_hands_its_alarm_on_and_its_response_was_on_show(
+    tmp_path: Path,
+) -> None:
+    # b stands beside the detector and answers; its status and tree go out on its control
+    # keys (what eva monitor --robot b shows). An operator then takes b over: the alarm
+    # goes to a, which confirms it, and b is not sent again while taken over.
+    sims = _fleet(tmp_path, {"a": "3.5, 0.25", "b": "0.6, 0.3"})
+    report, control = tmp_path / "report", free_loopback_endpoint()
+    watch = _watch(report, sims, "--duration", "120", control=control)
+    statuses: queue.SimpleQueue[dict] = queue.SimpleQueue()
+    release = threading.Event()
+    try:
+        with (
+            open_session(connect=[control]) as monitor,
+            open_session(connect=[sims["b"].endpoint]) as teleop,
+        ):
+            keys = protocol.Keys("b")
+            subscriber = monitor.declare_subscriber(
+                keys.mission("status"),
+                lambda s: statuses.put(protocol.decode(s.payload.to_bytes())),
+            )
+            answered = wait_until(lambda: any(report.glob("alarm-*-gd-1-b")), 120)
+            assert answered, _story(watch, report)
+            assert wait_until(lambda: _shows(statuses, "gas_alarm_response"), 20)
+
+            def hold() -> None:  # eva teleop: the takeover, and cmd_vel at 10 Hz
+                teleop.put(keys.teleop_takeover, protocol.encode({"active": True}))
+                while not release.wait(0.1):
+                    teleop.put(keys.cmd_vel, protocol.encode({"linear": 0.0, "angular": 0.0}))
+                teleop.put(keys.teleop_takeover, protocol.encode({"active": False}))
+
+            holder = threading.Thread(target=hold, daemon=True)
+            holder.start()
+            handed_on = wait_until(lambda: any(report.glob("alarm-*-gd-1-a")), 60)
+            release.set()
+            holder.join(5)
+            subscriber.undeclare()
+        assert handed_on, _story(watch, report)
+        code, stderr = _finish(watch)
+    finally:
+        release.set()
+        if watch.poll() is None:
+            watch.kill()
+        for sim in sims.values():
+            sim.stop()
+    assert code == 0, stderr
+    record = read_json(report / "watch.json")
+    (alarm,) = record["alarms"]
+    assert alarm["chosen"]["robot"] == "b"
+    (move,) = alarm["reassignments"]
+    assert move["from"] == "b" and move["to"] == "a" and "taken over" in move["reason"]
+    assert alarm["robot"] == "a" and alarm["outcome"] == "confirmed"
+    runs = {(r["robot"], r["mission"]): r for r in record["runs"]}
+    assert runs[("b", "gas_alarm_response")]["reason"] == "taken_over"
+    assert runs[("a", "gas_alarm_response")]["status"] == "SUCCESS"
+
+
+def _shows(statuses: queue.SimpleQueue[dict], mission: str) -> bool:
+    while not statuses.empty():
+        if statuses.get().get("mission") == mission:
+            return True
+    return False
 
 
 def test_bad_fleet_arguments_are_one_line(tmp_path: Path) -> None:

@@ -3,9 +3,13 @@ the robot's own measurement, and hand the patrol back. Real simulator over zenoh
 
 from __future__ import annotations
 
+import queue
 from pathlib import Path
 
 from conftest import EvaRun, eva, read_json, wait_until, write_world
+
+from eva_missions import protocol
+from eva_missions.transport.session import open_session
 
 MISSIONS = ("missions/patrol.yaml", "missions/gas_alarm_response.yaml")
 SHORT_LAP = ("--param", "laps=1", "--param", "route=[[2.75, -0.8], [3.5, 0.25]]")
@@ -138,6 +142,18 @@ def test_watch_answers_status_pause_and_cancel(tmp_path: Path, eva_run) -> None:
     assert '"background"' in status.stdout
     assert eva("pause", "--connect", run.control, *REMOTE_WAIT).returncode == 0
     assert "mission_paused" in background.read_text()
+    # paused, the patrol still shows itself to monitors that join now (once a second)
+    statuses: queue.SimpleQueue[dict] = queue.SimpleQueue()
+    with open_session(connect=[run.control]) as monitor:
+        subscriber = monitor.declare_subscriber(
+            protocol.Keys(protocol.DEFAULT_ROBOT).mission("status"),
+            lambda sample: statuses.put(protocol.decode(sample.payload.to_bytes())),
+        )
+        try:
+            seen = statuses.get(timeout=15)
+        finally:
+            subscriber.undeclare()
+    assert seen["mission"] == "patrol" and seen["state"] == "paused", seen
     assert eva("cancel", "--connect", run.control, *REMOTE_WAIT).returncode == 0
     returncode, stderr = run.finish(60)
     assert returncode == 130, stderr
