@@ -89,6 +89,11 @@ class GridMap:
     def is_free(self, x: float, y: float) -> bool:
         return self.value_at(x, y) == FREE
 
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the map point ``(x, y)`` lies on the grid (any finite size: no cast)."""
+        xmin, xmax, ymin, ymax = self.extent()
+        return xmin <= x < xmax and ymin <= y < ymax
+
     def extent(self) -> tuple[float, float, float, float]:
         """``(xmin, xmax, ymin, ymax)`` of the whole grid in map coordinates."""
         x0, y0 = self.origin

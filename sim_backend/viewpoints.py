@@ -95,6 +95,10 @@ def line_of_sight(
     reach = length - clearance
     if reach <= 0.0:
         return True
+    # Both ends on the (rectangular) map, or no sight: that also bounds the samples.
+    end = (ox + (tx - ox) * reach / length, oy + (ty - oy) * reach / length)
+    if not (costmap.map.contains(ox, oy) and costmap.map.contains(*end)):
+        return False
     s = np.linspace(0.0, reach, max(2, int(math.ceil(reach / (0.5 * costmap.resolution))) + 1))
     px, py = ox + (tx - ox) * s / length, oy + (ty - oy) * s / length
     ix, iy = costmap.map.world_to_cell(px, py)

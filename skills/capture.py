@@ -62,6 +62,12 @@ def line_of_sight(
     reach = length - clearance
     if reach <= 0.0:
         return True
+    # The map is a rectangle: with both ends on it, so is the whole segment, and the
+    # samples below are bounded by its size (a target 1e6 m away took gigabytes).
+    end_x = origin[0] + (target[0] - origin[0]) * reach / length
+    end_y = origin[1] + (target[1] - origin[1]) * reach / length
+    if not (grid.contains(*origin) and grid.contains(end_x, end_y)):
+        return False
     steps = max(2, int(math.ceil(reach / (0.5 * grid.resolution))) + 1)
     s = np.linspace(0.0, reach, steps)
     px = origin[0] + (target[0] - origin[0]) * s / length

@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from eva_missions.language.expressions import (
+    MAX_INT_BITS,
     MAX_SEQUENCE_ITEMS,
     Expression,
     ExpressionError,
@@ -333,10 +334,17 @@ class Opaque:
         ("[name * 5000] * 3", "result too long"),  # the text, before the list
         ("route * 100000", "result too large"),
         ("[0] * 99999999999999999999999999", "result too large"),
+        # products of products: millions of digits, seconds per operation
+        (" * ".join(["99999999999999999999"] * 10), "whole number too large in '*'"),
+        ("count * 2 ** 3", "'**' is not allowed"),
+        ("big * big // 3", "more than 128 bits (budget MAX_INT_BITS)"),
+        ("huge // 7", "whole number too large in '//'"),
+        ("huge % 7", "whole number too large in '%'"),
+        ("huge - 1", "whole number too large in '-'"),
     ],
 )
 def test_runtime_faults_raise_expression_error(source: str, message: str) -> None:
-    scope = {**SCOPE, "obj": Opaque()}
+    scope = {**SCOPE, "obj": Opaque(), "big": 2**100, "huge": 7**4000}
     start = time.process_time()
     with pytest.raises(ExpressionError) as info:
         parse_expression(source).evaluate(scope)
@@ -366,12 +374,19 @@ def test_repetition_at_the_cap_is_allowed() -> None:
     assert value("[] * 99999999999999999999999999") == []
 
 
-def test_huge_int_literal_arithmetic_stays_fast() -> None:
+def test_whole_numbers_up_to_the_cap_are_exact_and_beyond_it_refused() -> None:
+    top = 2**MAX_INT_BITS - 1
+    assert value(f"{2**64} * {2**63}") == 2**127
+    assert value(f"{top} - 1 + 1") == top
+    assert value(f"{top} // 3") == top // 3
+    assert value(f"{2**127} * 4.0") == float(2**129)  # a float product is a float
     big = "9" * 300
     start = time.process_time()
-    result = value(f"{big} * {big} * {big}")
+    with pytest.raises(ExpressionError, match="budget MAX_INT_BITS"):
+        value(f"{big} * {big} * {big}")
+    with pytest.raises(ExpressionError, match="budget MAX_INT_BITS"):
+        value(f"{top} + 1")
     assert time.process_time() - start < 0.5
-    assert result == int(big) ** 3
 
 
 # --------------------------------------------------------------------------- property

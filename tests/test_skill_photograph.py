@@ -4,6 +4,7 @@ ranking by path length; end to end against the real simulator process over zenoh
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import cv2
@@ -124,3 +125,16 @@ def test_target_that_no_candidate_sees_fails_with_no_view(tmp_path: Path) -> Non
     assert report["reason"] == "no_view"
     assert not (tmp_path / "r" / "photos").exists()
     assert read_json(tmp_path / "r" / "sim_truth.json")["distance_m"] < 0.01
+
+
+def test_a_target_far_off_the_map_has_no_sight_at_once(costmap: Costmap) -> None:
+    # A mission (or an ISAR task) can name any finite target: sampling the segment to
+    # 1e6 m took gigabytes. Off the map there is no sight, found from the ends.
+    from skills.capture import line_of_sight as capture_sight
+
+    for target in ((1.0e6, 1.0), (1.0, -1.0e300), (40.0, 0.0)):
+        started = time.perf_counter()
+        assert not line_of_sight(costmap, (1.0, -1.0), target, 0.33)
+        assert not capture_sight(costmap.map, (1.0, -1.0), target, 0.33)
+        assert time.perf_counter() - started < 0.5
+    assert capture_sight(costmap.map, (1.0, -1.0), BOX, 0.33)  # on the map it still looks

@@ -17,8 +17,9 @@ handed to ``eval``).  Allowed:
 Rejected when parsing: names and attributes starting with ``_``, ``**``, bitwise operators,
 ``is``, lambdas, comprehensions, f-strings, conditional expressions, dict/set literals,
 slices, starred or keyword arguments, ``:=``, every other function; sources longer than
-:data:`MAX_SOURCE_CHARS` or nested deeper than :data:`MAX_DEPTH`.  Evaluation is bounded: no
-exponentiation exists, and ``sequence * n``, ``a + b`` and list literals may produce at most
+:data:`MAX_SOURCE_CHARS` or nested deeper than :data:`MAX_DEPTH`.  Evaluation is
+bounded: no exponentiation exists, whole numbers stay within :data:`MAX_INT_BITS`, and
+``sequence * n``, ``a + b`` and list literals may produce at most
 :data:`MAX_SEQUENCE_ITEMS` items (nested items counted) or :data:`MAX_STRING_CHARS`
 characters, and a rendered template is at most :data:`MAX_STRING_CHARS` long, so an
 expression cannot hang, exhaust memory or flood the journal.
@@ -50,6 +51,10 @@ MAX_STRING_CHARS = 10_000
 """Longest string an expression may build (``+``, ``*``) and longest rendered template."""
 MAX_ROUND_DIGITS = 15
 """``round(x, n)`` accepts ``-15 <= n <= 15`` (huge ``n`` costs huge powers of ten)."""
+MAX_INT_BITS = 128
+"""Largest whole number arithmetic takes or makes, in bits (about 3.4e38): Python's
+integers have no bound, and products of products reach millions of digits, each
+operation then taking seconds."""
 
 _CONSTANT_NAMES: dict[str, Any] = {"true": True, "false": False, "null": None}
 
@@ -581,12 +586,16 @@ def _arithmetic(op: type[ast.operator], left: Any, right: Any, fail: _Fail) -> A
     """One binary operation on numbers (and ``+``/``*`` on strings and lists), bounded."""
     symbol = _BINARY_OPS[op]
     if _is_number(left) and _is_number(right):
+        _bounded_int(left, right, op, fail)
         try:
-            return _NUMERIC_OPS[op](left, right)
+            result = _NUMERIC_OPS[op](left, right)
         except ZeroDivisionError:
             raise fail("division by zero") from None
         except OverflowError:
             raise fail(f"number too large in '{symbol}'") from None
+        if isinstance(result, int) and result.bit_length() > MAX_INT_BITS:
+            raise fail(_too_large(symbol))
+        return result
     if op is ast.Add and _same_sequence_type(left, right):
         if isinstance(left, str):
             if len(left) + len(right) > MAX_STRING_CHARS:
@@ -601,6 +610,22 @@ def _arithmetic(op: type[ast.operator], left: Any, right: Any, fail: _Fail) -> A
     if op is ast.Mult and (_is_int(left) and _is_sequence(right)):
         return _repeat(right, left, fail)
     raise fail(f"unsupported operand types for '{symbol}': {_kind(left)} and {_kind(right)}")
+
+
+def _bounded_int(left: Any, right: Any, op: type[ast.operator], fail: _Fail) -> None:
+    """Refuse whole-number operands, or a product, beyond MAX_INT_BITS (checked before
+    the operation: the product of two huge numbers is itself the cost)."""
+    bits = [v.bit_length() for v in (left, right) if isinstance(v, int)]
+    if any(b > MAX_INT_BITS for b in bits) or (
+        op is ast.Mult and len(bits) == 2 and sum(bits) > MAX_INT_BITS + 1
+    ):
+        raise fail(_too_large(_BINARY_OPS[op]))
+
+
+def _too_large(symbol: str) -> str:
+    return (
+        f"whole number too large in '{symbol}': more than {MAX_INT_BITS} bits (budget MAX_INT_BITS)"
+    )
 
 
 _NUMERIC_OPS: dict[type[ast.operator], Callable[[Any, Any], Any]] = {

@@ -42,6 +42,9 @@ ref_goal: {file: run/ref_goal.yaml, mode: run, exit: 1, reason: invalid_argument
 ref_waypoints: {file: run/ref_waypoints.yaml, mode: run, exit: 1, reason: invalid_argument}
 set_doubling: {file: run/set_doubling.yaml, mode: run, exit: 1, reason: invalid_argument,
                journal: "budget MAX_VALUE_ELEMENTS"}
+set_squaring: {file: run/set_squaring.yaml, mode: run, exit: 1, reason: invalid_argument,
+               journal: "budget MAX_INT_BITS"}
+capture_far: {file: run/capture_far.yaml, mode: run, exit: 1, reason: no_line_of_sight}
 log_flood: {file: run/log_flood.yaml, mode: run, exit: 1, reason: budget_exceeded,
             journal: "budget MAX_JOURNAL_BYTES"}
 expr_concat: {file: run/expr_concat.yaml, mode: run, exit: 1, reason: check_error,
