@@ -5,8 +5,9 @@ Semantics (pinned by the conformance suite):
 * A goal id is unique among the backend's last ``MAX_KEPT`` accepted goals; a second
   ``send_goal`` with such an id is rejected (``duplicate_goal``). Older ids are forgotten.
 * One motion goal runs at a time. A new accepted goal preempts the running one, which
-  ends ``aborted`` with reason ``preempted`` before the new one starts. A rejected goal
-  preempts nothing.
+  ends ``aborted`` with reason ``preempted`` before the new one starts. A goal the
+  server refuses itself (id, action, teleop, capability) preempts nothing; one the
+  driver refuses in ``start_goal`` comes after the running goal was stopped.
 * A goal ends once: ``succeeded``, ``aborted`` (``result.reason``) or ``canceled``.
 * Every goal stays in snapshots while it runs and for ``RETENTION_S`` of backend time
   after it ends; ``result`` answers for any goal of the backend's lifetime (the last
@@ -17,6 +18,7 @@ Semantics (pinned by the conformance suite):
 
 from __future__ import annotations
 
+import logging
 from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -29,9 +31,12 @@ from eva_backend.messages import (
     TERMINAL_STATES,
     GoalRecord,
     GoalResult,
+    Progress,
     Reason,
 )
 from eva_backend.plans import PlanKeeper
+
+log = logging.getLogger("eva.backend")
 
 RETENTION_S = 5.0
 MAX_KEPT = 1000
@@ -105,13 +110,17 @@ class GoalTable:
         active = self._active
         try:
             progress = active.runner.poll()
+            if not isinstance(progress, Progress):
+                raise TypeError(f"poll() returned {type(progress).__name__}, not Progress")
         except Exception as exc:  # a driver bug must not kill the server: end the goal
-            active.runner.cancel()
+            log.exception("goal %s: the driver's poll() failed", active.record.goal_id)
+            _cancel_quietly(active.runner)
+            message = f"{type(exc).__name__}: {exc}"
             self._finish(
                 active.record,
                 now,
                 ABORTED,
-                {"reason": Reason.DRIVER_ERROR, "message": str(exc)[:200]},
+                {"reason": Reason.DRIVER_ERROR, "message": message.splitlines()[0][:200]},
             )
             return
         feedback = progress.feedback
@@ -129,3 +138,11 @@ class GoalTable:
         if self._active is not None and self._active.record is record:
             self._active = None
         self._on_end(record)
+
+
+def _cancel_quietly(runner: MotionGoal) -> None:
+    """Cancel a runner whose poll failed; its cancel may fail too (the same fault)."""
+    try:
+        runner.cancel()
+    except Exception:  # noqa: BLE001 - the goal ends driver_error either way
+        log.exception("the driver's cancel() failed after its poll() did")

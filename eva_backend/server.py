@@ -26,7 +26,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, TypeVar
 
 import zenoh
 
@@ -54,6 +54,7 @@ from eva_missions.transport.rpc import (
 )
 
 log = logging.getLogger("eva.backend")
+_T = TypeVar("_T")
 
 STEP_S = 0.05  # free-running loop period in backend time
 MAX_STEP_REQUEST_S = 10.0
@@ -115,6 +116,7 @@ class BackendServer:
         self._map_wire: MapWire | None = None
         self._perception: Any = None
         self._own_costmap: Any = None
+        self._driver_faults: set[tuple[str, str]] = set()  # (where, exception type) logged
         self.events: list[dict[str, Any]] = []  # what the server decided on its own, and why
 
     # -- set-up -------------------------------------------------------------------------
@@ -236,8 +238,21 @@ class BackendServer:
         self.goals.poll(now)
         self._teleop_deadman(now)
         self._watch_executives()
-        self._take_scans()
-        self._publish_periodic(now)
+        self._guarded("the scans", self._take_scans)
+        self._guarded("the publications", lambda: self._publish_periodic(now))
+
+    def _guarded(self, where: str, call: Callable[[], _T]) -> _T | None:
+        """``call()``, or None when the driver fails in it: a fault in a publication or a
+        sensor must not take the backend down (goals, the dead-man and the other data go
+        on). The first fault of each kind is logged with its traceback."""
+        try:
+            return call()
+        except Exception as exc:  # noqa: BLE001 - a driver bug, logged
+            kind = (where, type(exc).__name__)
+            if kind not in self._driver_faults:
+                self._driver_faults.add(kind)
+                log.exception("driver fault in %s (logged once; the backend goes on)", where)
+            return None
 
     def _watch_executives(self) -> None:
         if self._teleop and time.monotonic() - self._teleop_heard > TAKEOVER_LEASE_S:
@@ -361,16 +376,18 @@ class BackendServer:
             return Reason.UNKNOWN_ACTION
         if self._teleop:
             return Reason.TELEOP
+        own = action in self.driver.capabilities
+        if not own and not (
+            "velocity" in self.driver.capabilities and action in ("rotate", "circle", "recovery")
+        ):
+            return Reason.UNSUPPORTED  # before the preemption: it preempts nothing
         now = self.driver.now()
         if self.goals.active is not None:
+            # The driver drives one goal at a time: the running one stops before the new
+            # one is tried, so a goal the driver itself refuses has stopped it too.
             self.goals.end_active(now, ABORTED, Reason.PREEMPTED)
             self.driver.stop()
-        if action in self.driver.capabilities:
-            runner = self.driver.start_goal(action, goal)
-        elif "velocity" in self.driver.capabilities and action in ("rotate", "circle", "recovery"):
-            runner = velocity_goal(self, action, goal)
-        else:
-            return Reason.UNSUPPORTED
+        runner = self.driver.start_goal(action, goal) if own else velocity_goal(self, action, goal)
         if isinstance(runner, str):
             return runner
         self.goals.begin(GoalRecord(goal_id, action, owner, "accepted", started=now), runner)
@@ -478,8 +495,8 @@ class BackendServer:
     def snapshot(self) -> Snapshot:
         d = self.driver
         now = d.now()
-        battery = d.battery()
-        gas = d.gas()
+        battery = self._guarded("battery()", d.battery)
+        gas = self._guarded("gas()", d.gas)
         return {
             "t": now,
             "pose": d.pose().to_wire(),
@@ -567,7 +584,7 @@ class BackendServer:
             odom = getattr(d, "odometry", None)
             if odom is not None:
                 self._put("odom", odom)
-        gas = d.gas()
+        gas = self._guarded("gas()", d.gas)
         if gas is not None and self._last_pub.get("gas_t") != gas.t:
             self._last_pub["gas_t"] = gas.t
             self._put("gas", gas.to_wire)
@@ -575,7 +592,7 @@ class BackendServer:
             battery = d.battery()
             if battery is not None:
                 self._put("battery", battery.to_wire)
-        for reading in d.take_site_readings():
+        for reading in self._guarded("take_site_readings()", d.take_site_readings) or []:
             key = f"site:{reading.id}"
             if key not in self._publishers:
                 self._publishers[key] = self.session.declare_publisher(
@@ -598,7 +615,9 @@ class BackendServer:
         status = publisher.matching_status
         if not status.matching:  # type: ignore[attr-defined]
             return  # nobody listens: skip the encoding
-        publisher.put(protocol.encode(build()))
+        message = self._guarded(f"the {name} message", build)
+        if message is not None:
+            publisher.put(protocol.encode(message))
 
     def _publish_clock(self) -> None:
         # A lockstep executive steps instead of listening: often nobody does.

@@ -26,7 +26,7 @@ import py_trees
 from py_trees.common import Status
 
 from eva_missions import protocol
-from eva_missions.backend import Backend
+from eva_missions.backend import Backend, Rejected
 from eva_missions.context import RESERVED_NAMES, MissionContext
 from eva_missions.language.values import ResolveError, resolve
 from eva_missions.manifest import Manifest, check_value
@@ -247,7 +247,10 @@ class ActionSkill(Skill):
             return self.on_success(result)
         if state == protocol.CANCELED:
             return self.on_cancelled(str(result.get("reason") or "canceled"))
-        return self.on_aborted(str(result.get("reason", "aborted")))
+        # the backend's words for why go with the reason, as a rejection's do
+        return self.on_aborted(
+            Rejected(str(result.get("reason", "aborted")), result.get("message"))
+        )
 
     def send(self, goal: dict[str, Any], action: str | None = None) -> Status | None:
         """Send a goal; returns None when accepted, else the status of ``on_aborted``."""
