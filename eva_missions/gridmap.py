@@ -147,7 +147,9 @@ class GridMap:
 
     @classmethod
     def load(cls, yaml_path: str | Path) -> GridMap:
-        """Load a ROS map_server map (``map.yaml`` + image), honouring every field."""
+        """Load a ROS map_server map (``map.yaml`` + image): ``image``, ``resolution``,
+        ``origin`` (no rotation), ``negate``, the thresholds, and ``mode: trinary`` (the
+        only mode). The image is a PGM, PNG, BMP or JPEG of at most MAX_MAP_CELLS."""
         yaml_path = Path(yaml_path)
         try:
             meta = yaml.safe_load(yaml_path.read_text())
@@ -181,12 +183,35 @@ class GridMap:
             )
         if len(origin) > 2 and abs(origin[2]) > 1e-9:
             raise MapError(f"{yaml_path}: rotated map origins are not supported")
+        mode = meta.get("mode", "trinary")
+        if mode != "trinary":
+            raise MapError(
+                f"{yaml_path}: mode {mode!r} is not supported (maps are read as trinary: "
+                "free, occupied, unknown)"
+            )
         image_path = (yaml_path.parent / str(meta["image"])).resolve()
-        image = cv2.imread(str(image_path), cv2.IMREAD_GRAYSCALE) if image_path.is_file() else None
+        _check_image(yaml_path, image_path, str(meta["image"]))
+        image = cv2.imread(str(image_path), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise MapError(f"{yaml_path}: cannot read map image '{meta['image']}'")
         grid = occupancy_from_image(image, negate, occupied_thresh, free_thresh)
         return cls(np.flipud(grid).copy(), resolution, (origin[0], origin[1]))
+
+
+def _check_image(yaml_path: Path, image_path: Path, name: str) -> None:
+    """MapError unless ``image_path`` is a PNG, PNM, BMP or JPEG file of at most
+    MAX_MAP_CELLS pixels (found from its header, before any decoding)."""
+    if not image_path.is_file():
+        raise MapError(f"{yaml_path}: cannot read map image '{name}' (no such file)")
+    size = image_size(image_path)
+    if size is None:
+        raise MapError(f"{yaml_path}: map image '{name}' is not a PGM, PNG, BMP or JPEG image")
+    width, height = size
+    if width * height > MAX_MAP_CELLS:
+        raise MapError(
+            f"{yaml_path}: map image '{name}' is {width} x {height} cells; at most "
+            f"{MAX_MAP_CELLS} cells are supported (2048 x 2048)"
+        )
 
 
 def occupancy_from_image(
@@ -205,3 +230,57 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
     mark = getattr(exc, "problem_mark", None)
     problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
     return f"line {mark.line + 1}: {problem}" if mark else problem
+
+
+MAX_MAP_CELLS = 1 << 22
+"""Largest map accepted, in cells (2048 x 2048: a 100 m x 100 m deck at 0.05 m). The
+simulator needs a few hundred bytes a cell, so this bounds its memory near 1 GB; the
+image's header is read first, so a small file that would decode to gigabytes is refused
+before it is decoded."""
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """``(width, height)`` from a PNG, PNM (PGM, PPM, PBM), BMP or JPEG header, or None
+    for another format or a header that does not parse."""
+    try:
+        with path.open("rb") as handle:
+            head = handle.read(1 << 16)
+    except OSError:
+        return None
+    if head.startswith(b"\x89PNG\r\n\x1a\n") and head[12:16] == b"IHDR":
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if head[:1] == b"P" and head[1:2] in b"123456" and len(head) > 2:
+        return _pnm_size(head)
+    if head.startswith(b"BM") and len(head) >= 26:
+        width = int.from_bytes(head[18:22], "little", signed=True)
+        height = int.from_bytes(head[22:26], "little", signed=True)
+        return abs(width), abs(height)
+    if head.startswith(b"\xff\xd8"):
+        return _jpeg_size(head)
+    return None
+
+
+def _pnm_size(head: bytes) -> tuple[int, int] | None:
+    tokens: list[bytes] = []
+    for line in head[2:].split(b"\n"):
+        tokens += line.split(b"#", 1)[0].split()
+        if len(tokens) >= 2:
+            break
+    try:
+        return int(tokens[0]), int(tokens[1])
+    except (IndexError, ValueError):
+        return None
+
+
+def _jpeg_size(head: bytes) -> tuple[int, int] | None:
+    i = 2
+    while i + 9 < len(head):
+        if head[i] != 0xFF:
+            return None
+        marker = head[i + 1]
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            return int.from_bytes(head[i + 7 : i + 9], "big"), int.from_bytes(
+                head[i + 5 : i + 7], "big"
+            )
+        i += 2 + int.from_bytes(head[i + 2 : i + 4], "big")
+    return None

@@ -12,9 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from eva_missions.gridmap import GridMap, MapError
+from eva_missions.gridmap import FREE, GridMap, MapError
+from eva_missions.language.errors import MissionError
+from eva_missions.language.yaml_loader import load_yaml
+from eva_missions.robot import WAFFLE_PI
 from sim_backend.gas import Fault, GasDetector, GasLeak
 from sim_backend.geometry import MATERIALS, Obstacle
 from sim_backend.lidar import LidarConfig
@@ -33,7 +35,6 @@ WORLD_KEYS = {
     "gas_detectors",
     "dock",
     "odometry",
-    "ir_plume_radius",
     "wall_reflectivity",
 }
 OBSTACLE_KEYS = {
@@ -146,13 +147,13 @@ def load_world(path: str | Path) -> World:
     path = Path(path)
     if path.is_dir():
         path = path / "world.yaml"
-    text = read_text_file(path, "world file", WorldError)
+    read_text_file(path, "world file", WorldError)  # a folder, a device, too large
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        raise WorldError(f"{path}: not valid YAML{where}") from None
+        # The mission files' loader: a duplicate key, a tab or a bad byte is named with
+        # its line and column, and PyYAML's reason comes with it.
+        data = load_yaml(path, "world file").to_python()
+    except MissionError as exc:
+        raise WorldError(str(exc).splitlines()[0]) from None
     return _parse(path, data)
 
 
@@ -196,6 +197,10 @@ def _parse(path: Path, data: Any) -> World:
     if "wall_reflectivity" in data:
         world.wall_reflectivity = _fraction(data["wall_reflectivity"], "wall_reflectivity", fail)
     world.obstacles = [_obstacle(o, i, fail) for i, o in enumerate(_list(data, "obstacles", fail))]
+    names = [o["name"] for o in _list(data, "obstacles", fail) if o.get("name") is not None]
+    twice = next((name for i, name in enumerate(names) if name in names[:i]), None)
+    if twice is not None:
+        raise fail(f"obstacles: the name '{twice}' is given twice")
     world.gas_leaks = [_leak(o, i, fail) for i, o in enumerate(_list(data, "gas_leaks", fail))]
     world.gas_detectors = [
         _detector(o, i, fail) for i, o in enumerate(_list(data, "gas_detectors", fail))
@@ -330,9 +335,16 @@ def _obstacle(value: Any, index: int, fail) -> Obstacle:
     if (
         not isinstance(color, list)
         or len(color) != 3
-        or not all(isinstance(c, int) and 0 <= c <= 255 for c in color)
+        or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in color)
     ):
         raise fail(f"{what}.color must be [r, g, b] with integers 0..255")
+    name = value.get("name")
+    if name is not None and (not isinstance(name, str) or not name.strip()):
+        raise fail(f"{what}.name must be a non-empty string (a label for people)")
+    other_shape = {"box": ("radius",), "cylinder": ("size", "yaw")}[shape]
+    extra = [key for key in other_shape if key in value]
+    if extra:
+        raise fail(f"{what}: a {shape} has no '{extra[0]}'")
     kwargs: dict[str, Any] = {}
     if shape == "box":
         size = _point(value.get("size"), f"{what}.size", fail)
@@ -371,7 +383,7 @@ def _leak(value: Any, index: int, fail) -> GasLeak:
 
 def _detector(value: Any, index: int, fail) -> GasDetector:
     what = f"gas_detectors[{index}]"
-    if not isinstance(value, dict) or set(value) - {"id", "position", "fault", "noise"}:
+    if not isinstance(value, dict) or set(value) - {"id", "position", "fault"}:
         raise fail(f"{what} must be a mapping with id, position and optional fault")
     det_id = value.get("id")
     if not isinstance(det_id, str) or not det_id or "/" in det_id or "*" in det_id:
@@ -403,13 +415,22 @@ def _check_placement(world: World, fail) -> None:
 
     grid = world.grid
     for i, obstacle in enumerate(world.obstacles):
-        x, y = obstacle.center
-        if grid.value_at(x, y) == -1:
-            raise fail(f"obstacles[{i}] at ({x:g}, {y:g}) is outside the map")
+        _on_map(grid, obstacle.center, f"obstacles[{i}] at", fail)
+    for i, leak in enumerate(world.gas_leaks):
+        _on_map(grid, leak.center, f"gas_leaks[{i}].center", fail, unknown_ok=True)
     starts = [(f"robots[{i}].start", r.start) for i, r in enumerate(world.robots)]
-    for what, (x, y, _) in starts or [("robot.start", world.start)]:
+    docks = [(f"robots[{i}].dock", r.dock) for i, r in enumerate(world.robots) if r.dock]
+    if world.dock is not None and not any(r.dock for r in world.robots[:1]):
+        docks.insert(0, ("dock", world.dock))
+    for what, (x, y, _) in (starts or [("robot.start", world.start)]) + docks:
         if not grid.is_free(x, y):
             raise fail(f"{what} ({x:g}, {y:g}) is not in free space of the map")
+        clearance = _wall_clearance(grid, x, y)
+        if clearance < WAFFLE_PI.inscribed_radius:
+            raise fail(
+                f"{what} ({x:g}, {y:g}) is {clearance:.2f} m from a wall: the robot "
+                f"(inscribed radius {WAFFLE_PI.inscribed_radius:.2f} m) cannot stand there"
+            )
         for i, obstacle in enumerate(world.obstacles):
             reach = obstacle.bounding_radius() + 0.15
             near = math.hypot(obstacle.center[0] - x, obstacle.center[1] - y) < reach
@@ -424,8 +445,43 @@ def _check_placement(world: World, fail) -> None:
                     f"('{world.robots[j].name}') at its start"
                 )
     for det in world.gas_detectors:
-        if grid.value_at(*det.position) == -1:
-            raise fail(f"gas detector '{det.id}' at {det.position} is outside the map")
+        _on_map(grid, det.position, f"gas detector '{det.id}' at", fail)
+
+
+def _on_map(
+    grid: GridMap, point: tuple[float, float], what: str, fail, unknown_ok: bool = False
+) -> None:
+    """WorldError unless ``point`` is on the map (and, unless ``unknown_ok``, on a known
+    cell): the message says which, and where the map is."""
+    x, y = point
+    if not grid.contains(x, y):
+        xmin, xmax, ymin, ymax = grid.extent()
+        raise fail(
+            f"{what} ({x:g}, {y:g}) is outside the map (x {xmin:g} to {xmax:g}, "
+            f"y {ymin:g} to {ymax:g})"
+        )
+    if not unknown_ok and grid.value_at(x, y) == -1:
+        raise fail(f"{what} ({x:g}, {y:g}) is on an unknown cell of the map")
+
+
+def _wall_clearance(grid: GridMap, x: float, y: float) -> float:
+    """Distance (m) from ``(x, y)`` to the nearest cell that is not free (off the map
+    counts), as the costmap measures it (cell centres, less half a cell), looked for out
+    to a little beyond the robot's inscribed radius."""
+    res = grid.resolution
+    reach = int(math.ceil(WAFFLE_PI.inscribed_radius / res)) + 2
+    cell_x, cell_y = grid.world_to_cell(x, y)
+    ix, iy = int(cell_x), int(cell_y)
+    rows = np.arange(iy - reach, iy + reach + 1)
+    cols = np.arange(ix - reach, ix + reach + 1)
+    r, c = np.meshgrid(rows, cols, indexing="ij")
+    inside = grid.in_bounds(c, r)
+    solid = ~inside
+    solid[inside] = grid.grid[r[inside], c[inside]] != FREE
+    if not solid.any():
+        return math.inf
+    d = np.hypot(r[solid] - iy, c[solid] - ix).min() * res - 0.5 * res
+    return max(float(d), 0.0)
 
 
 def _robot_disc(x: float, y: float, radius: float = 0.15) -> tuple[np.ndarray, np.ndarray]:

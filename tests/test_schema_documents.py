@@ -105,6 +105,8 @@ def _classify(data: Any) -> str:
     list of those), or ``other`` (a schedule, settings...)."""
     if isinstance(data, dict) and {"mission", "root", "subtrees"} & set(data):
         return "mission"
+    if isinstance(data, dict) and "map" in data:  # a world file (docs/worlds.md)
+        return "world"
     if isinstance(data, dict) and NODE_KEYS & set(data):
         return "node"
     if isinstance(data, list) and data and all(_classify(item) == "node" for item in data):
@@ -113,7 +115,8 @@ def _classify(data: Any) -> str:
 
 
 DOC_BLOCKS = [(where, load_yaml_text(text, where).to_python()) for where, text in _doc_blocks()]
-DOC_MISSIONS = [(w, d) for w, d in DOC_BLOCKS if _classify(d) != "other"]
+DOC_MISSIONS = [(w, d) for w, d in DOC_BLOCKS if _classify(d) not in ("other", "world")]
+DOC_WORLDS = [(w, d) for w, d in DOC_BLOCKS if _classify(d) == "world"]
 
 
 def test_doc_examples_are_found() -> None:
@@ -136,6 +139,22 @@ def test_doc_example_passes(where: str, data: Any) -> None:
     # A fragment showing part of a mission (``root:`` only) gets the name it leaves out.
     document = data if "mission" in data else {"mission": "doc_example", **data}
     assert problems(document) == []
+
+
+@pytest.mark.parametrize(("where", "data"), DOC_WORLDS, ids=[w for w, _ in DOC_WORLDS])
+def test_doc_world_example_loads(where: str, data: Any, tmp_path: Path) -> None:
+    """A world example, as ``worlds/<name>/world.yaml`` beside the shipped worlds."""
+    from sim_backend.world import load_world
+
+    (tmp_path / "worlds" / "example").mkdir(parents=True)
+    (tmp_path / "worlds" / "vg12").symlink_to(ROOT / "worlds" / "vg12")
+    path = tmp_path / "worlds" / "example" / "world.yaml"
+    path.write_text(yaml.safe_dump(data))
+    load_world(path)
+
+
+def test_doc_world_examples_are_found() -> None:
+    assert {w.split(":")[0] for w, _ in DOC_WORLDS} >= {"docs/worlds.md"}
 
 
 # --------------------------------------------------------------------------- tests/corpus

@@ -123,3 +123,89 @@ def test_map_file_values_that_parse_but_mean_nothing(
     (tmp_path / "map.yaml").write_text("\n".join(lines) + "\n")
     with pytest.raises(MapError, match=message):
         GridMap.load(tmp_path / "map.yaml")
+
+
+VG12_START = "map: map.yaml\nrobot: {start: [2.0, 0.35, 0.0]}\n"
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        # where the robot cannot stand: the load says so, not a navigate's bare "unreachable"
+        ("map: map.yaml\nrobot: {start: [2.0, -0.15, 0.0]}\n", "robot.start (2, -0.15) is 0.0"),
+        (VG12_START + "dock: [-1.525, 0.875, 0.0]\n", "dock (-1.525, 0.875) is not in free"),
+        (VG12_START + "dock: [50.0, 50.0, 0.0]\n", "dock (50, 50) is not in free space"),
+        (VG12_START + "dock: [2.0, -0.15, 0.0]\n", "m from a wall: the robot (inscribed radius"),
+        (
+            VG12_START + "dock: [1.0, -2.3, 0.0]\n"
+            "obstacles: [{shape: cylinder, center: [1.0, -2.3], radius: 0.2}]\n",
+            "dock (1, -2.3) is inside obstacles[0]",
+        ),
+        (
+            VG12_START + "gas_leaks: [{center: [60.0, 1.5], spread: 2.0}]\n",
+            "gas_leaks[0].center (60, 1.5) is outside the map (x ",
+        ),
+        (
+            VG12_START + "obstacles: [{shape: box, center: [60.0, 1.5], size: [1, 1]}]\n",
+            "obstacles[0] at (60, 1.5) is outside the map (x ",
+        ),
+        # keys that were taken and then ignored
+        (VG12_START + "ir_plume_radius: 0.5\n", "unknown key 'ir_plume_radius'"),
+        (
+            VG12_START + "gas_detectors: [{id: gd-1, position: [0.15, 0.84], noise: 2}]\n",
+            "gas_detectors[0] must be a mapping with id, position and optional fault",
+        ),
+        (
+            VG12_START + "obstacles: [{shape: box, center: [3, 1], size: [.2, .2], radius: 1}]\n",
+            "obstacles[0]: a box has no 'radius'",
+        ),
+        (
+            VG12_START + "obstacles: [{shape: cylinder, center: [3, 1], radius: .1, yaw: 1}]\n",
+            "obstacles[0]: a cylinder has no 'yaw'",
+        ),
+        (
+            VG12_START + "obstacles: [{shape: cylinder, center: [3, 1], radius: .1, name: 7}]\n",
+            "obstacles[0].name must be a non-empty string",
+        ),
+        (
+            VG12_START + "obstacles: [{shape: cylinder, center: [3, 1], radius: .1, name: a},\n"
+            "  {shape: cylinder, center: [4, 1], radius: .1, name: a}]\n",
+            "obstacles: the name 'a' is given twice",
+        ),
+        (
+            VG12_START
+            + "obstacles: [{shape: cylinder, center: [3, 1], radius: .1, color: [true, 0, 0]}]\n",
+            "obstacles[0].color must be [r, g, b] with integers 0..255",
+        ),
+        # the mission files' loader: the line, and what is wrong there
+        (VG12_START + "dock: [0, 0, 0]\ndock: [1, 1, 0]\n", "duplicate key 'dock'"),
+        (VG12_START + "obstacles:\n\t- {shape: box}\n", "tab character in indentation"),
+        ("", "empty world file"),
+    ],
+)
+def test_world_mistakes_are_named_at_load(tmp_path: Path, body: str, message: str) -> None:
+    world = write_world(tmp_path / "w", body)
+    with pytest.raises(WorldError) as info:
+        load_world(world)
+    text = str(info.value)
+    assert message in text and str(world) in text and "\n" not in text, text
+
+
+def test_a_map_image_is_bounded_before_it_is_decoded(tmp_path: Path) -> None:
+    # 30000 x 30000 cells in a header of a few bytes: the decode alone took 7 GB
+    world = write_world(tmp_path / "w", VG12_START)
+    (tmp_path / "w" / "map.pgm").write_bytes(b"P5\n30000 30000\n255\n" + bytes(1000))
+    result = eva("validate", "--world", str(world), "missions/goto.yaml", timeout=30)
+    assert result.returncode == 2
+    line = _one_line(result.stderr)
+    assert "map image 'map.pgm' is 30000 x 30000 cells; at most 4194304" in line
+    (tmp_path / "w" / "map.tif").write_bytes(b"II*\x00" + bytes(100))
+    yaml_text = (tmp_path / "w" / "map.yaml").read_text().replace("map.pgm", "map.tif")
+    (tmp_path / "w" / "map.yaml").write_text(yaml_text)
+    with pytest.raises(WorldError, match="'map.tif' is not a PGM, PNG, BMP or JPEG image"):
+        load_world(world)
+    (tmp_path / "w" / "map.yaml").write_text(
+        yaml_text.replace("map.tif", "map.pgm") + "mode: scale\n"
+    )
+    with pytest.raises(WorldError, match="mode 'scale' is not supported"):
+        load_world(world)

@@ -476,14 +476,14 @@ def load_yaml(path: str | Path, what: str = "mission file") -> Node:
         raise MissionError.at(name, 1, 1, f"cannot read {what} '{name}': {reason}") from None
     if len(data) > MAX_FILE_BYTES:
         raise MissionError.at(name, 1, 1, FILE_TOO_LARGE)
-    return load_yaml_text(_decode(data, name), name)
+    return load_yaml_text(_decode(data, name), name, what)
 
 
-def load_yaml_text(text: str, filename: str) -> Node:
+def load_yaml_text(text: str, filename: str, what: str = "mission file") -> Node:
     """Load one YAML document from ``text``; diagnostics are reported against ``filename``."""
     if text.startswith("\ufeff"):
         text = text[1:]  # editors do not count a BOM as a column
-    _check_text(text, filename)
+    _check_text(text, filename, what)
     fast = _fast_compose(text, filename)
     if fast is not None:
         return fast
@@ -518,7 +518,7 @@ def _at_byte(data: bytes, offset: int, name: str, message: str) -> MissionError:
     return MissionError.at(name, line, col, message)
 
 
-def _check_text(text: str, filename: str) -> None:
+def _check_text(text: str, filename: str, what: str) -> None:
     """Size, character set and emptiness checks that PyYAML would report badly or not at all."""
     if len(text) > MAX_FILE_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
         raise MissionError.at(filename, 1, 1, FILE_TOO_LARGE)
@@ -533,7 +533,7 @@ def _check_text(text: str, filename: str) -> None:
         )
         raise MissionError.at(filename, line, col, message)
     if not text.strip():
-        raise MissionError.at(filename, 1, 1, "empty mission file")
+        raise MissionError.at(filename, 1, 1, f"empty {what}")
 
 
 # PyYAML's wording for the mistakes a mission writer makes most, and what each means.
