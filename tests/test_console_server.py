@@ -603,3 +603,45 @@ def test_a_cert_or_key_that_is_no_pem_pair_is_a_clear_error(tmp_path: Path, cont
     assert "not a PEM certificate and its private key" in result.stderr, result.stderr
     assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert "http" not in result.stdout
+
+
+def test_request_headers_that_never_end_are_cut_off(loopback: ConsoleProcess) -> None:
+    """Slowloris: connections that send a header byte now and then, and never finish,
+    are closed HEADER_TIMEOUT_S after they opened; the console serves meanwhile, and an
+    open WebSocket is not cut."""
+    from eva_missions.console.http_guard import HEADER_TIMEOUT_S
+
+    host, port = loopback.base.split("//", 1)[1].rsplit(":", 1)
+    ws = loopback.base.replace("http", "ws") + "/ws"
+    with websockets.sync.client.connect(ws, open_timeout=10) as link:
+        assert json.loads(link.recv(timeout=10))["type"] == "robots"
+        slow = [socket.create_connection((host, int(port)), timeout=10) for _ in range(20)]
+        opened = time.monotonic()
+        try:
+            for sock in slow:
+                sock.sendall(b"GET /api/robots HTTP/1.1\r\nHost: 127.0.0.1\r\nX-a: ")
+            closed: set[int] = set()
+            while len(closed) < len(slow) and time.monotonic() - opened < HEADER_TIMEOUT_S + 5:
+                for i, sock in enumerate(slow):
+                    if i in closed:
+                        continue
+                    try:
+                        sock.sendall(b"a")
+                        sock.settimeout(0.05)
+                        if sock.recv(1024) == b"":
+                            closed.add(i)
+                    except TimeoutError:
+                        pass
+                    except OSError:  # reset: closed too
+                        closed.add(i)
+                status, _, _ = request(f"{loopback.base}/api/robots")
+                assert status == 200  # served while they hang on
+                time.sleep(0.5)
+            took = time.monotonic() - opened
+        finally:
+            for sock in slow:
+                sock.close()
+        assert len(closed) == len(slow), f"{len(closed)} of {len(slow)} closed"
+        assert HEADER_TIMEOUT_S - 0.5 <= took <= HEADER_TIMEOUT_S + 5
+        link.send(json.dumps({"type": "hello"}))  # the WebSocket outlived the deadline
+        assert link.recv(timeout=10)

@@ -50,6 +50,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Receive, Scope, Send
 from starlette.websockets import WebSocket, WebSocketClose, WebSocketDisconnect
 
+from eva_missions.console.http_guard import GuardedH11Protocol, raise_open_file_limit
 from eva_missions.console.hub import ConsoleError, Hub, RobotView
 from eva_missions.protocol import ProtocolError, check_robot_name
 
@@ -518,8 +519,10 @@ def console_command(
             print(f"eva console: --http {http}: {exc.strerror}", file=sys.stderr)
             return 2
         _announce(settings, sock, robot)
+        raise_open_file_limit()
         config = uvicorn.Config(
             build_app(session, settings),
+            http=GuardedH11Protocol,  # a deadline on request headers (slowloris)
             log_level="warning",
             ws="websockets-sansio",
             lifespan="on",
