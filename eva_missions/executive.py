@@ -56,12 +56,16 @@ class RunResult:
         if self.reason and self.status != SUCCESS:
             detail = (self.cause or {}).get("detail") or ""
             parts.append(f"{self.reason}: {detail}" if detail else self.reason)
-        words = {"skipped": "skipped", "default_answers": "default answer", "retries": "retry"}
-        for key, word in words.items():
+        words = {
+            "skipped": ("skipped", "skipped"),
+            "default_answers": ("default answer", "default answers"),
+            "retries": ("retry", "retries"),
+            "checkpoints_skipped": ("checkpoint skipped", "checkpoints skipped"),
+        }
+        for key, (one, many) in words.items():
             count = self.handled.get(key, 0)
             if count:
-                plural = {"retry": "retries", "default answer": "default answers"}
-                parts.append(f"{count} {plural.get(word, word) if count > 1 else word}")
+                parts.append(f"{count} {many if count > 1 else one}")
         return ", ".join(parts)
 
 
@@ -306,11 +310,13 @@ class Executive:
 
     def _handled(self) -> dict[str, int]:
         """Counts of the failures the mission handled and went on from (from its events)."""
-        counts = {"skipped": 0, "default_answers": 0, "retries": 0}
+        counts = {"skipped": 0, "default_answers": 0, "retries": 0, "checkpoints_skipped": 0}
         for event in self.ctx.events:
             kind = event.get("type")
             if kind == "skipped":
                 counts["skipped"] += 1
+            elif kind == "checkpoint_skipped":  # follow_route's on_unreachable: skip
+                counts["checkpoints_skipped"] += 1
             elif kind == "retry":
                 counts["retries"] += 1
             elif kind == "operator_answer" and (event.get("detail") or {}).get("how") == "timeout":

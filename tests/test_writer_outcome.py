@@ -77,12 +77,32 @@ def test_result_line_and_report_show_the_cause_and_handled(tmp_path: Path) -> No
     assert line.startswith("skip: SUCCESS (2 skipped, 1 default answer) after"), line
     assert f"report in {tmp_path / 'b'}/report.json" in line
     report = read_json(tmp_path / "b" / "report.json")
-    assert report["handled"] == {"skipped": 2, "default_answers": 1, "retries": 0}
+    assert report["handled"] == {
+        "skipped": 2,
+        "default_answers": 1,
+        "retries": 0,
+        "checkpoints_skipped": 0,
+    }
     skipped = [e["detail"] for e in report["events"] if e["type"] == "skipped"]
     assert [(s["reason"], s["by"]) for s in skipped] == [
         ("no_gas", "default"),
         ("blocked", "policy"),
     ]
+
+
+def test_checkpoints_a_route_skipped_are_counted_on_the_result_line(tmp_path: Path) -> None:
+    # two points in walls: the route skips both, and SUCCESS must not read as a patrol done
+    route = tmp_path / "route.yaml"
+    route.write_text(
+        "mission: route\nroot:\n  follow_route:\n"
+        "    waypoints: [[-1.525, 0.875], [1.0, -2.3], [-1.525, 0.9]]\n"
+        "    on_unreachable: skip\n"
+    )
+    result = eva("run", str(route), "--report", str(tmp_path / "r"), "--speed", "max")
+    assert result.returncode == 0, result.stderr
+    line = result.stdout.strip().splitlines()[-1]
+    assert line.startswith("route: SUCCESS (2 checkpoints skipped) after"), line
+    assert read_json(tmp_path / "r" / "report.json")["handled"]["checkpoints_skipped"] == 2
 
 
 def test_state_entered_again_forgets_route_progress(tmp_path: Path) -> None:
