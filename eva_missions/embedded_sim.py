@@ -63,6 +63,7 @@ class EmbeddedSimulator:
         self.process = subprocess.Popen(
             command, stderr=subprocess.PIPE, text=True, start_new_session=True
         )
+        self._failure: str | None = None
 
     @classmethod
     def for_command(cls, args: argparse.Namespace, report_dir: Path) -> EmbeddedSimulator:
@@ -76,11 +77,16 @@ class EmbeddedSimulator:
         return self.process.poll() is not None
 
     def failure(self) -> str | None:
-        """The child's own error line when it has exited already."""
+        """The child's own error line when it has exited already (read once, kept)."""
         if self.process.poll() is None:
             return None
-        lines = (self.process.stderr.read() if self.process.stderr else "").strip().splitlines()
-        return lines[-1] if lines else f"simulator exited with status {self.process.returncode}"
+        if self._failure is None:
+            text = self.process.stderr.read() if self.process.stderr else ""
+            lines = text.strip().splitlines()
+            self._failure = (
+                lines[-1] if lines else f"simulator exited with status {self.process.returncode}"
+            )
+        return self._failure
 
     def begin_stop(self) -> None:
         """Ask the child to stop (it writes its truth and exits) without waiting: the

@@ -562,7 +562,7 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
                 "eva watch: --robots does not go with --schedule (one robot runs a schedule)"
             )
         per_robot = split_params(params, robots)
-        background, triggered = _load_fleet(args.files, per_robot)
+        background, triggered = _load_fleet(args.files, per_robot, params)
         endpoints = _endpoints(args)
         if len(endpoints) not in (0, 1, len(robots)):
             raise InputError(
@@ -607,10 +607,16 @@ def fleet_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
 
 
 def _load_fleet(
-    files: list[str], per_robot: dict[str, dict[str, Any]]
+    files: list[str], per_robot: dict[str, dict[str, Any]], given: dict[str, Any]
 ) -> tuple[dict[str, CompiledMission | None], list[TriggeredMission]]:
     """Each robot's background mission compiled with its own parameters; the triggered
-    missions (compiled with defaults, to check them up front)."""
+    missions (compiled with defaults, to check them up front). ``given``: --param as
+    given (``ROBOT:NAME`` keys included), for the messages."""
+    prefixed: dict[str, list[str]] = {}
+    for key in given:
+        if ":" in key:
+            robot, _, name = key.partition(":")
+            prefixed.setdefault(robot, []).append(name)
     from eva_missions.runner import InputError
     from eva_missions.watch import load_missions
 
@@ -618,7 +624,8 @@ def _load_fleet(
     triggered: list[TriggeredMission] = []
     for robot, params in per_robot.items():
         try:
-            background[robot], triggered = load_missions(files, params)
+            given_as = {name: f"{robot}:{name}" for name in prefixed.get(robot, ())}
+            background[robot], triggered = load_missions(files, params, given_as=given_as)
         except MissionError as exc:  # which robot's parameters (ROBOT:NAME=VALUE or all)
             raise InputError(f"eva watch: robot {robot}: {str(exc).splitlines()[0]}") from None
     return background, triggered
@@ -675,6 +682,12 @@ def connect_fleet(
     for robot in robots:
         backend = Backend(session, robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
         stack.callback(backend.close)
-        await_backend(backend, sim, f"eva watch: robot {robot}")
+        try:
+            await_backend(backend, sim, f"eva watch: robot {robot}")
+        except InputError:
+            refusal = sim.failure() if sim is not None else None
+            if refusal is not None:  # the fleet simulator's own (a robot its world lacks)
+                raise InputError(f"eva watch: {refusal.removeprefix('eva sim: ')}") from None
+            raise
         backends[robot] = backend
     return session, backends

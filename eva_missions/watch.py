@@ -26,6 +26,7 @@ import json
 import re
 import sys
 import threading
+from collections.abc import Mapping
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -519,8 +520,14 @@ def alarm_tally(alarms: list[dict[str, Any]]) -> str:
 
 
 def load_missions(
-    files: list[str], params: dict[str, Any], scheduled: bool = False
+    files: list[str],
+    params: dict[str, Any],
+    scheduled: bool = False,
+    given_as: Mapping[str, str] | None = None,
 ) -> tuple[CompiledMission | None, list[TriggeredMission]]:
+    """The background mission (None without one) and the triggered missions of ``files``,
+    compiled with ``params``; ``given_as``: how a parameter was spelled on the command
+    line where that differs (a fleet's ``ROBOT:NAME``), for the refusal of an unknown one."""
     background: CompiledMission | None = None
     triggered: list[TriggeredMission] = []
     declared: set[str] = set()
@@ -551,8 +558,9 @@ def load_missions(
     unknown = sorted(set(params) - declared)
     if unknown:  # eva run refuses it too: a typo must not pass for a setting
         known = ", ".join(sorted(declared - {"alarm"})) or "none"
+        given = (given_as or {}).get(unknown[0], unknown[0])
         raise InputError(
-            f"eva watch: --param {unknown[0]}: none of the missions has a parameter "
+            f"eva watch: --param {given}: none of the missions has a parameter "
             f"'{unknown[0]}' (their parameters: {known})"
         )
     return background, triggered

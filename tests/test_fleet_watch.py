@@ -25,6 +25,7 @@ from eva_missions.transport.session import free_loopback_endpoint, open_session
 LEAK = "gas_leaks: [{center: [1.3, 0.2], spread: 2.0, noise: 0.5}]\n"
 DETECTOR = "gas_detectors: [{id: gd-1, position: [0.15, 0.84]}]\n"
 SPEED = "2"
+FLEET_WORLD = str(ROOT / "worlds" / "vg12_fleet" / "world.yaml")
 
 pytestmark = pytest.mark.xdist_group("fleet")
 
@@ -202,6 +203,15 @@ def test_bad_fleet_arguments_are_one_line(tmp_path: Path) -> None:
         (("--robots", "a,a"), "named twice"),
         (("--robots", "a,b", "--param", "z:standoff=1"), "'z' is not one of --robots a,b"),
         (("--robots", "a", "--connect", "tcp/127.0.0.1:1,nonsense"), "--connect"),
+        # named as given: the robot's prefix kept, the fleet simulator's refusal as its own
+        (
+            ("--robots", "alpha,bravo", "--param", "alpha:lapz=1", "--world", FLEET_WORLD),
+            "eva watch: --param alpha:lapz: none of the missions has a parameter 'lapz'",
+        ),
+        (
+            ("--robots", "alpha,zulu", "--world", FLEET_WORLD),
+            "eva watch: --robots: no robot 'zulu' in ",
+        ),
     ):
         result = subprocess.run(
             [
