@@ -104,6 +104,8 @@ class ToyDriver(Driver):
         point = goal.get("pose") or goal.get("goal")
         if action != "navigate" or not isinstance(point, list) or len(point) < 2:
             return Reason.INVALID_GOAL
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in point[:2]):
+            return Reason.INVALID_GOAL
         if not self.map.is_free(float(point[0]), float(point[1])):
             return Reason.INVALID_GOAL
         return _Drive(self, float(point[0]), float(point[1]))
@@ -113,6 +115,45 @@ class ToyDriver(Driver):
 
     def stop(self) -> None:
         self.linear = self.angular = 0.0
+
+
+class ToyHandle:
+    """The toy served in a child process, as the conformance suite takes a driver:
+    ``EVA_CONFORMANCE_DRIVER=toy_driver:ToyHandle`` (``tests/`` on the path)."""
+
+    robot = "eva"
+
+    def __init__(self, tmp: Path) -> None:
+        import subprocess
+
+        from conformance.drivers import Site  # type: ignore[import-not-found]
+
+        from eva_missions.transport.session import free_loopback_endpoint
+
+        self.endpoint = free_loopback_endpoint()
+        self.site = Site(
+            home=(0.0, 0.0),
+            free_spot=(1.5, -1.0),
+            in_a_wall=(-2.975, 0.5),
+            circle_center=(1.0, 1.0),
+        )
+        self.process = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), self.endpoint],
+            stderr=(tmp / "toy.log").open("w"),
+        )
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+        try:
+            self.process.wait(10)
+        except Exception:  # noqa: BLE001 - a stuck child is killed
+            self.process.kill()
+            self.process.wait(10)
+
+    def kill(self) -> None:
+        self.process.kill()
+        self.process.wait(10)
 
 
 def main() -> None:

@@ -1,23 +1,64 @@
 """Drivers under the conformance suite: one fixture per driver, every contract test runs
-against each. A new driver is checked by adding one entry to ``DRIVERS``.
+against each. A new driver is checked by adding one entry to ``DRIVERS``, or, from
+outside the project, by naming its handle's factory in ``EVA_CONFORMANCE_DRIVER``
+(``module:attribute``, importable on ``PYTHONPATH``): the suite then runs against that
+driver alone (``docs/drivers.md``, "The conformance suite").
 
 (Not a conftest.py: the tests' folders are not packages, and a second ``conftest``
 module would shadow ``tests/conftest.py``. Test modules import these fixtures.)
 
-Each entry starts the driver's backend as real processes and returns a handle with
-``endpoint`` (its zenoh endpoint), ``robot`` and ``stop()``. Backends run free (real time
-or a small speed factor): the contract is stated in backend time, which the client's
-``advance`` waits on either way.
+Each entry is called with a fresh folder and starts the driver's backend as real
+processes; it returns a handle with ``endpoint`` (its zenoh endpoint), ``robot`` and
+``stop()``, optionally ``kill()`` (SIGKILL) and ``site`` (a :class:`Site`: the places on
+its map the tests drive to; VG12's by default). Backends run free (real time or a small
+speed factor) or in lockstep: the contract is stated in backend time, which the client's
+``advance`` waits on (or steps) either way. A test of a capability the driver does not
+declare is skipped with the capability named (``needs``).
 """
 
 from __future__ import annotations
 
+import importlib
+import os
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 from conftest import VG12, SimProcess
+
+DRIVER_ENV = "EVA_CONFORMANCE_DRIVER"
+
+
+@dataclass(frozen=True)
+class Site:
+    """Places on a driver's map that the contract tests use (map frame, metres)."""
+
+    home: tuple[float, float]  # where the robot starts: free, 0.4 m or more from walls
+    free_spot: tuple[float, float]  # free, 0.4 m or more from walls, 1-4 m from home
+    in_a_wall: tuple[float, float]  # in an occupied cell
+    circle_center: tuple[float, float]  # free 0.9 m around: a circle of 0.5 m fits
+
+
+VG12_SITE = Site(
+    home=(0.0, 0.0),
+    free_spot=(1.0, -2.3),  # a route checkpoint of vg12
+    in_a_wall=(-1.525, 0.875),
+    circle_center=(2.75, -0.8),
+)
+
+
+def site_of(handle: Any) -> Site:
+    return getattr(handle, "site", VG12_SITE)
+
+
+def needs(backend: Any, *capabilities: str) -> None:
+    """Skip the test unless the driver declares one of ``capabilities``: the contract of
+    a capability binds only drivers that claim it."""
+    declared = set(backend.info["capabilities"])
+    if not declared & set(capabilities):
+        pytest.skip(f"the driver declares none of {', '.join(capabilities)}")
 
 
 class SimBackend:
@@ -61,6 +102,20 @@ try:  # the ROS 1 driver, through eva ros1-sim and eva ros1-bridge on a real ros
     DRIVERS["ros1"] = Ros1Backend
 except ImportError:  # pragma: no cover - the harness ships with the ROS 1 driver
     pass
+
+
+def _outside_driver(spec: str) -> Callable[[Path], Any]:
+    module, _, attribute = spec.partition(":")
+    if not module or not attribute:
+        raise pytest.UsageError(f"{DRIVER_ENV}={spec!r}: expected module:attribute")
+    try:
+        return getattr(importlib.import_module(module), attribute)  # type: ignore[no-any-return]
+    except (ImportError, AttributeError) as exc:
+        raise pytest.UsageError(f"{DRIVER_ENV}={spec!r}: {exc}") from None
+
+
+if os.environ.get(DRIVER_ENV):  # an integrator's driver, checked alone
+    DRIVERS = {"outside": _outside_driver(os.environ[DRIVER_ENV])}
 
 
 @pytest.fixture(params=sorted(DRIVERS), scope="module")

@@ -18,18 +18,17 @@ from conformance.drivers import (  # noqa: F401 - fixtures
     client_of,
     driver_name,
     fresh_backend,
+    needs,
+    site_of,
 )
 
+from eva_backend.driver import CAPABILITIES
 from eva_backend.goals import RETENTION_S
 from eva_backend.messages import Reason
 from eva_missions import protocol
 from eva_missions.gridmap import GridMap
 from eva_missions.transport.errors import BackendLost, RemoteError
 from eva_missions.transport.session import open_session
-
-HOME = (0.0, 0.0)
-FREE_SPOT = (1.0, -2.3)  # a route checkpoint of vg12: free, 0.4 m or more from walls
-IN_A_WALL = (-1.525, 0.875)
 
 
 def _advance(backend: Any, seconds: float) -> dict[str, Any]:
@@ -95,7 +94,9 @@ def test_world_info_sends_the_map_over_the_wire(backend_proc, client_of) -> None
     assert grid.free.any() and grid.occupied.any()
     assert isinstance(info["lockstep"], bool) and isinstance(info["t"], (int, float))
     capabilities = set(info["capabilities"])
-    assert {"navigate", "rotate", "scan"} <= capabilities
+    # the vocabulary of drivers, and the server's "teleop" (on velocity)
+    assert "navigate" in capabilities, capabilities
+    assert capabilities <= {*CAPABILITIES, "teleop"}, capabilities
     assert isinstance(info["world"], str) and info["world"]
 
 
@@ -148,8 +149,9 @@ def test_malformed_requests_get_a_clear_error(backend_proc, client_of) -> None:
 
 # -- goals --------------------------------------------------------------------------------
 def test_goal_in_a_wall_is_rejected_with_a_reason(backend_proc, client_of) -> None:
+    site = site_of(backend_proc)
     backend = client_of(backend_proc)
-    _, reason = backend.send_goal("navigate", {"pose": [*IN_A_WALL, 0.0]})
+    _, reason = backend.send_goal("navigate", {"pose": [*site.in_a_wall, 0.0]})
     assert reason == Reason.INVALID_GOAL
     # far beyond any map: invalid, where a driver's grid arithmetic overflowed (a
     # backend error on the ROS 1 bridge)
@@ -161,6 +163,7 @@ def test_goal_in_a_wall_is_rejected_with_a_reason(backend_proc, client_of) -> No
 
 def test_duplicate_goal_ids_are_rejected(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    needs(backend, "rotate", "velocity")
     first = _raw_goal(backend, "rotate", "conf-dup", {"angle": 0.3, "speed": 0.5})
     assert first["accepted"] is True
     second = _raw_goal(backend, "rotate", "conf-dup", {"angle": 0.3, "speed": 0.5})
@@ -170,6 +173,7 @@ def test_duplicate_goal_ids_are_rejected(backend_proc, client_of) -> None:
 
 def test_a_new_motion_goal_preempts_the_running_one(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    needs(backend, "rotate", "velocity")
     first, reason = backend.send_goal("rotate", {"angle": 6.0, "speed": 0.5})
     assert reason is None
     _advance(backend, 0.5)
@@ -182,8 +186,9 @@ def test_a_new_motion_goal_preempts_the_running_one(backend_proc, client_of) -> 
 
 
 def test_cancel_stops_the_robot_within_half_a_second(backend_proc, client_of) -> None:
+    site = site_of(backend_proc)
     backend = client_of(backend_proc)
-    goal_id, reason = backend.send_goal("navigate", {"pose": [*FREE_SPOT, 0.0]})
+    goal_id, reason = backend.send_goal("navigate", {"pose": [*site.free_spot, 0.0]})
     assert reason is None
     _until_moving(backend, goal_id)
     backend.cancel_goal("navigate", goal_id)
@@ -200,8 +205,9 @@ def test_navigate_succeeds_and_results_are_retained(backend_proc, client_of) -> 
     that showed it done. Snapshots are sampled until the goal is gone, and every one
     must agree with the rule for any end in that interval: a free-running backend on a
     loaded machine may space the samples out, never bend the rule."""
+    site = site_of(backend_proc)
     backend = client_of(backend_proc)
-    goal_id, reason = backend.send_goal("navigate", {"pose": [*HOME, 0.0]})
+    goal_id, reason = backend.send_goal("navigate", {"pose": [*site.home, 0.0]})
     assert reason is None
     running_at, end = backend.time, backend.time + 90
     while backend.time < end:
@@ -212,7 +218,7 @@ def test_navigate_succeeds_and_results_are_retained(backend_proc, client_of) -> 
         running_at = backend.time
     assert status and status["status"] == protocol.SUCCEEDED, status
     seen_done = backend.time
-    assert math.dist(backend.pose[:2], HOME) <= 0.25
+    assert math.dist(backend.pose[:2], site.home) <= 0.25
     last_present = seen_done
     while backend.goal_status(goal_id) is not None:
         assert backend.goal_status(goal_id)["status"] == protocol.SUCCEEDED
@@ -230,9 +236,10 @@ def test_navigate_succeeds_and_results_are_retained(backend_proc, client_of) -> 
 
 # -- services -----------------------------------------------------------------------------
 def test_view_poses_ranks_reachable_views(backend_proc, client_of) -> None:
+    site = site_of(backend_proc)
     backend = client_of(backend_proc)
     answer = backend.call(
-        "view_poses", {"target": list(FREE_SPOT), "radius": 1.0, "candidates": 10}
+        "view_poses", {"target": list(site.free_spot), "radius": 1.0, "candidates": 10}
     )
     candidates = answer["candidates"]
     assert len(candidates) == 10
@@ -240,8 +247,8 @@ def test_view_poses_ranks_reachable_views(backend_proc, client_of) -> None:
     assert first["fits"] and first["path_length"] is not None
     assert set(first) >= {"pose", "path_length", "line_of_sight", "fits"}
     x, y, yaw = first["pose"]
-    assert math.isclose(math.dist((x, y), FREE_SPOT), 1.0, abs_tol=0.01)
-    facing = math.atan2(FREE_SPOT[1] - y, FREE_SPOT[0] - x)
+    assert math.isclose(math.dist((x, y), site.free_spot), 1.0, abs_tol=0.01)
+    facing = math.atan2(site.free_spot[1] - y, site.free_spot[0] - x)
     assert abs(math.remainder(yaw - facing, 2 * math.pi)) < 0.01
 
 
@@ -252,23 +259,24 @@ def test_plan_answers_within_a_bound_or_says_unsupported(backend_proc, client_of
     """``srv/plan``: a driver with ``plan`` answers the planned path length from the
     estimated pose within the bound (at least the straight line, and not absurdly
     more on this open room), refuses a point in a wall; one without says unsupported."""
+    site = site_of(backend_proc)
     backend = client_of(backend_proc)
     backend.advance(0.1)
     x, y, _ = backend.pose  # where the planner starts
     started = time.monotonic()
-    answer = backend.plan(FREE_SPOT, timeout_s=PLAN_BOUND_S)
+    answer = backend.plan(site.free_spot, timeout_s=PLAN_BOUND_S)
     elapsed = time.monotonic() - started
     if "plan" not in backend.info["capabilities"]:
         assert answer["reachable"] is False and answer["length"] is None
         assert answer["reason"] == Reason.UNSUPPORTED
-        assert backend.plan_length(FREE_SPOT) is None
+        assert backend.plan_length(site.free_spot) is None
         return
     assert elapsed < PLAN_BOUND_S
-    straight = math.dist((x, y), FREE_SPOT)
+    straight = math.dist((x, y), site.free_spot)
     assert answer["reachable"] is True and answer.get("reason") is None, answer
     assert straight - 0.1 <= answer["length"] <= 1.5 * straight + 1.0, (answer, straight)
-    assert backend.plan_length(FREE_SPOT) == pytest.approx(answer["length"], abs=0.2)
-    wall = backend.plan(IN_A_WALL, timeout_s=PLAN_BOUND_S)
+    assert backend.plan_length(site.free_spot) == pytest.approx(answer["length"], abs=0.2)
+    wall = backend.plan(site.in_a_wall, timeout_s=PLAN_BOUND_S)
     assert wall["reachable"] is False and wall["length"] is None
     assert wall["reason"] == Reason.INVALID_GOAL
     with pytest.raises(RemoteError, match="bad request"):
@@ -277,6 +285,7 @@ def test_plan_answers_within_a_bound_or_says_unsupported(backend_proc, client_of
 
 def test_perception_maps_the_driver_scans(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    needs(backend, "scan")
     # The contract is about a robot standing in the empty room: an earlier test on this
     # backend may have left it turning (a ROS robot's pose then lags its scans).
     assert _still_within(backend, 5.0), "the robot never stood still"
@@ -293,6 +302,7 @@ def test_perception_maps_the_driver_scans(backend_proc, client_of) -> None:
 
 def test_camera_frames_are_png_with_their_geometry(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    needs(backend, "camera/rgb")
     png, meta = backend.call_raw("camera/rgb")
     image = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
     assert image is not None and image.shape[1] == meta["width"]
@@ -303,6 +313,7 @@ def test_camera_frames_are_png_with_their_geometry(backend_proc, client_of) -> N
 # -- liveliness and the dead-men ----------------------------------------------------------
 def test_teleop_dead_man_stops_the_robot(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    needs(backend, "velocity")
     keys = backend.keys
     backend.session.put(keys.teleop_takeover, protocol.encode({"active": True}))
     try:
@@ -320,13 +331,14 @@ def test_teleop_dead_man_stops_the_robot(backend_proc, client_of) -> None:
 
 
 def test_executive_dead_man_stops_the_robot_within_a_second(fresh_backend, client_of) -> None:
+    site = site_of(fresh_backend)
     watcher = client_of(fresh_backend)  # a second client watches; it owns nothing
     session = open_session(connect=[fresh_backend.endpoint])
     from eva_missions.backend import Backend
 
     owner = Backend(session, fresh_backend.robot)
     owner.connect(30.0)
-    goal_id, reason = owner.send_goal("navigate", {"pose": [*FREE_SPOT, 0.0]})
+    goal_id, reason = owner.send_goal("navigate", {"pose": [*site.free_spot, 0.0]})
     assert reason is None
     _until_moving(owner, goal_id)
     session.close()  # the executive vanishes: its liveliness token goes with it
@@ -357,6 +369,7 @@ def test_a_killed_backend_is_backend_lost(fresh_backend, client_of) -> None:
 # -- closed-loop motion (native on the simulator, in the SDK on velocity-only drivers) ----
 def test_recovery_spin_turns_the_robot(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
+    needs(backend, "recovery", "velocity")
     goal_id, reason = backend.send_goal("recovery", {"kind": "spin"})
     assert reason is None
     turned, last = 0.0, backend.pose[2]
@@ -374,8 +387,10 @@ def test_recovery_spin_turns_the_robot(backend_proc, client_of) -> None:
 
 
 def test_circle_drives_around_a_point_closed_loop(backend_proc, client_of) -> None:
+    site = site_of(backend_proc)
     backend = client_of(backend_proc)
-    center, radius = (2.75, -0.8), 0.5
+    needs(backend, "circle", "velocity")
+    center, radius = site.circle_center, 0.5
     views = backend.call(
         "view_poses",
         {
