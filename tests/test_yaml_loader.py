@@ -398,3 +398,28 @@ def test_any_text_gives_a_tree_or_a_positioned_mission_error(text: str) -> None:
         return
     assert isinstance(node, Node)
     node.to_python()
+
+
+def test_the_slow_parser_reads_a_bounded_amount_per_mission(tmp_path: Path) -> None:
+    """A tab sends a file to PyYAML's pure-Python parser, ten times slower than libyaml's:
+    13 included libraries of 140 KB with a tab each took 41 s to validate. The careful
+    parser now reads at most MAX_SLOW_PARSE_CHARS per mission, includes counted."""
+    from eva_missions.language.compiler import compile_mission
+
+    params = "\n".join(f"  p{i}: {{type: list, default: [1, 2, 3, 4]}}" for i in range(2500))
+    for k in range(13):
+        (tmp_path / f"lib{k}.yaml").write_text(
+            f'mission: "lib\t{k}"\nparams:\n{params}\nsubtrees:\n'
+            f"  s{k}:\n    root: {{succeed: {{}}}}\n"
+        )
+    includes = "".join(f"    - include: lib{k}.yaml\n" for k in range(13))
+    (tmp_path / "main.yaml").write_text(f"mission: main\nroot:\n  sequence:\n{includes}")
+    started = time.process_time()
+    with pytest.raises(MissionError) as info:
+        compile_mission(tmp_path / "main.yaml", {})
+    assert time.process_time() - started < 8.0
+    assert "budget MAX_SLOW_PARSE_CHARS" in str(info.value)
+    assert "lib12.yaml:1:14: a tab here" in str(info.value)  # at the tab
+    # a small file with a tab still goes through the careful parser, and loads
+    (tmp_path / "small.yaml").write_text('mission: "a\tb"\nroot: {succeed: {}}\n')
+    assert compile_mission(tmp_path / "small.yaml", {}).mission.name == "a\tb"

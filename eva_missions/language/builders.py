@@ -687,7 +687,7 @@ def _load_included(compiler: Compiler, path: Path, file_node: ScalarNode) -> Nod
                 f"{MAX_INCLUDED_BYTES} bytes (budget MAX_INCLUDED_BYTES)",
             )
             return None
-        doc = load_yaml(path)
+        doc = load_yaml(path, budget=compiler.parse_budget)
     except MissionError as exc:
         for diagnostic in exc.diagnostics:
             compiler.add_diagnostic(diagnostic)

@@ -48,6 +48,7 @@ from eva_missions.language.yaml_loader import (
     MAX_FILE_BYTES,
     MapNode,
     Node,
+    ParseBudget,
     ScalarNode,
     SeqNode,
     load_yaml,
@@ -192,6 +193,7 @@ class Compiler:
         self.expansions = {"use": 0, "include": 0}
         self.included: dict[Path, Node | None] = {}  # each included file loaded once
         self.included_bytes = 0
+        self.parse_budget = ParseBudget()  # the slow parser's, main file and includes
         self.dropped_diagnostics = 0
         self.sizes = SizeMemo()
         # Memos by identity, so that a subtree expanded 5000 times costs its size once
@@ -205,7 +207,12 @@ class Compiler:
     # -- entry point ------------------------------------------------------------------------
     def compile(self) -> CompiledMission:
         # raises MissionError on YAML faults
-        doc = load_yaml(self.path) if self.text is None else load_yaml_text(self.text, self.file)
+        budget = self.parse_budget
+        doc = (
+            load_yaml(self.path, budget=budget)
+            if self.text is None
+            else load_yaml_text(self.text, self.file, budget=budget)
+        )
         if not isinstance(doc, MapNode):
             raise doc.error("a mission file must be a mapping with 'mission' and 'root'")
         self.include_stack = [self.path.resolve()]

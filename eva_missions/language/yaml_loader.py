@@ -59,6 +59,19 @@ FILE_TOO_LARGE = f"file too large: more than {MAX_FILE_BYTES} bytes (budget MAX_
 MAX_NUMBER_CHARS = 64
 """Longest plain scalar that is converted to a number (int parsing of long digit runs and
 sexagesimal ``1:2:3`` values is super-linear in Python)."""
+MAX_SLOW_PARSE_CHARS = 300_000
+"""Most characters that PyYAML's pure-Python parser reads in one compilation (the main
+file and its includes): it takes the documents libyaml's C parser cannot (a tab in the
+text, or a fault to diagnose) at about a tenth of the speed, and 3.3 MB of included
+files with a tab in each took 41 s to validate."""
+
+
+@dataclass
+class ParseBudget:
+    """What is left of MAX_SLOW_PARSE_CHARS in one compilation."""
+
+    slow_chars: int = MAX_SLOW_PARSE_CHARS
+
 
 Scalar = int | float | bool | str | None
 
@@ -446,22 +459,50 @@ if hasattr(yaml, "CSafeLoader"):
     _FastMissionLoader = _CMissionLoader
 
 
-def _fast_compose(text: str, filename: str) -> Node | None:
-    """The document via the C parser, or None when it is unavailable or anything fails."""
+def _fast_compose(text: str, filename: str) -> tuple[Node | None, Exception | None]:
+    """The document via the C parser, or None and why (None: it was not tried, as it is
+    unavailable or the text has a tab) when anything fails."""
     if _FastMissionLoader is None or "\t" in text:
-        return None  # libyaml accepts tabs where PyYAML (and so our messages) do not
+        return None, None  # libyaml accepts tabs where PyYAML (and so our messages) do not
     loader = _FastMissionLoader(text, filename)
     try:
-        return loader.compose_mission()
-    except (yaml.YAMLError, MissionError, RecursionError, ValueError):
-        return None
+        return loader.compose_mission(), None
+    except (yaml.YAMLError, MissionError, RecursionError, ValueError) as exc:
+        return None, exc
     finally:
         loader.dispose()
 
 
-def load_yaml(path: str | Path, what: str = "mission file") -> Node:
+def _too_slow(text: str, filename: str, fault: Exception | None) -> MissionError:
+    """A document too large for the slow parser: the C parser's own fault where it found
+    one, else the first tab (the reason the C parser was not used)."""
+    if "\t" in text:
+        line, col = _line_col(text, text.find("\t"))
+        return MissionError.at(
+            filename,
+            line,
+            col,
+            "a tab here, and more YAML with tabs in this mission and its includes than "
+            f"the careful parser reads ({MAX_SLOW_PARSE_CHARS} characters, budget "
+            "MAX_SLOW_PARSE_CHARS): use spaces",
+        )
+    if isinstance(fault, MissionError):
+        return fault
+    mark = getattr(fault, "problem_mark", None)
+    if mark is not None:
+        problem = getattr(fault, "problem", None) or "invalid YAML"
+        return MissionError.at(
+            filename, mark.line + 1, mark.column + 1, f"YAML syntax error: {problem}"
+        )
+    why = type(fault).__name__ if fault is not None else "no fast parser"
+    return MissionError.at(filename, 1, 1, f"cannot read this YAML ({why})")
+
+
+def load_yaml(
+    path: str | Path, what: str = "mission file", budget: ParseBudget | None = None
+) -> Node:
     """Read and load the YAML file at ``path`` (``what`` it is, for the messages); raises
-    MissionError (the file named in it)."""
+    MissionError (the file named in it). ``budget``: the compilation's (else its own)."""
     name = str(path)
     try:
         mode = os.stat(path).st_mode
@@ -476,17 +517,23 @@ def load_yaml(path: str | Path, what: str = "mission file") -> Node:
         raise MissionError.at(name, 1, 1, f"cannot read {what} '{name}': {reason}") from None
     if len(data) > MAX_FILE_BYTES:
         raise MissionError.at(name, 1, 1, FILE_TOO_LARGE)
-    return load_yaml_text(_decode(data, name), name, what)
+    return load_yaml_text(_decode(data, name), name, what, budget)
 
 
-def load_yaml_text(text: str, filename: str, what: str = "mission file") -> Node:
+def load_yaml_text(
+    text: str, filename: str, what: str = "mission file", budget: ParseBudget | None = None
+) -> Node:
     """Load one YAML document from ``text``; diagnostics are reported against ``filename``."""
     if text.startswith("\ufeff"):
         text = text[1:]  # editors do not count a BOM as a column
     _check_text(text, filename, what)
-    fast = _fast_compose(text, filename)
+    fast, fault = _fast_compose(text, filename)
     if fast is not None:
         return fast
+    budget = budget or ParseBudget()
+    if len(text) > budget.slow_chars:
+        raise _too_slow(text, filename, fault)
+    budget.slow_chars -= len(text)
     loader = _MissionLoader(text, filename)
     try:
         return loader.compose_mission()
