@@ -76,8 +76,12 @@ class Alerts:
 
 def check_webhook_url(url: str) -> str:
     """The URL if it is http(s) with a host; ValueError otherwise."""
-    parts = urlsplit(url)
-    if parts.scheme not in ("http", "https") or not parts.hostname:
+    try:
+        parts = urlsplit(url)
+        port_ok = parts.port is None or parts.port > 0  # reading it checks it too
+    except ValueError as exc:  # "Invalid IPv6 URL", a port that is no number
+        raise ValueError(f"--webhook '{url}': not a URL ({exc})") from None
+    if parts.scheme not in ("http", "https") or not parts.hostname or not port_ok:
         raise ValueError(f"--webhook '{url}': expected an http:// or https:// URL")
     return url
 

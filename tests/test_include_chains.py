@@ -102,3 +102,14 @@ def test_eva_validate_prints_the_chain_on_one_line(tmp_path: Path) -> None:
     (line,) = result.stderr.strip().splitlines()
     assert line.startswith(f"a.yaml:4:16: {HERE}") and "include cycle" in line
     assert "Traceback" not in result.stderr
+
+
+def test_an_included_pipe_is_not_a_regular_file(tmp_path: Path) -> None:
+    import os
+
+    os.mkfifo(tmp_path / "lib.yaml")  # reading it would wait for a writer
+    (tmp_path / "main.yaml").write_text(
+        "mission: main\nroot:\n  sequence:\n    - include: lib.yaml\n"
+    )
+    with pytest.raises(MissionError, match="cannot read included file 'lib.yaml': not a regular"):
+        compile_mission(tmp_path / "main.yaml", {})

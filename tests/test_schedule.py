@@ -334,3 +334,7 @@ def test_an_alert_still_undelivered_when_the_watch_ends_is_logged_so() -> None:
 def test_webhook_url_is_checked() -> None:
     with pytest.raises(ValueError, match="expected an http"):
         Webhook("ftp://example/x")
+    # urllib's own refusals, named as --webhook's (they were a bare "Invalid IPv6 URL")
+    for url, why in (("http://[::1", "Invalid IPv6 URL"), ("http://h:99999/", "Port out of")):
+        with pytest.raises(ValueError, match=rf"--webhook '{re.escape(url)}': not a URL \({why}"):
+            Webhook(url)

@@ -668,7 +668,10 @@ def _load_included(compiler: Compiler, path: Path, file_node: ScalarNode) -> Nod
         return compiler.included[path]
     text = str(file_node.value)
     if not path.is_file():
-        why = "a folder, not a file" if path.is_dir() else "no such file"
+        if path.is_dir():
+            why = "a folder, not a file"
+        else:  # a pipe or a device is there, or nothing
+            why = "not a regular file" if path.exists() else "no such file"
         compiler.error(file_node, f"cannot read included file '{text}': {why}")
         return None
     compiler.included[path] = None
