@@ -124,6 +124,21 @@ def test_snapshot_has_every_field(backend_proc, client_of) -> None:
     assert isinstance(snapshot["goals"], dict)
 
 
+def test_declared_sensors_report(backend_proc, client_of) -> None:
+    """A capability in world_info is a promise: a robot that declares gas or battery has
+    its reading in the snapshot within 3 s of backend time (a driver that declared them
+    and reported nothing left missions waiting for their timeout)."""
+    backend = client_of(backend_proc)
+    needs(backend, "gas", "battery")
+    declared = set(backend.info["capabilities"]) & {"gas", "battery"}
+    end = backend.time + 3.0
+    snapshot = backend.advance(0.1)
+    while any(snapshot[key] is None for key in declared) and backend.time < end:
+        snapshot = backend.advance(0.1)
+    for key in sorted(declared):
+        assert snapshot[key] is not None, f"{key} declared, but the snapshot's {key} is null"
+
+
 def test_clock_advances_with_backend_time(backend_proc, client_of) -> None:
     backend = client_of(backend_proc)
     t0 = backend.time
