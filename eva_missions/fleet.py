@@ -240,7 +240,9 @@ class FleetWatcher:
             for name, query, request in slot.control.pending():
                 if name == "cancel":
                     self.request_cancel()
-                    slot.control.answer(query, {"ok": True, "state": "cancelling"})
+                    slot.control.answer(
+                        query, {"ok": True, "state": "cancelling", "mission": "watch"}
+                    )
                 elif name == "status":
                     slot.control.answer(query, self.status_record(slot))
                 elif slot.active is None and slot.background_running and slot.background:
@@ -660,7 +662,12 @@ def connect_fleet(
     fleet simulator, a router the robots' backends reach, or each backend); a Backend
     per robot, each connected (InputError naming the robot that does not answer)."""
     from eva_missions.embedded_sim import spawn_embedded_sim
-    from eva_missions.runner import InputError, await_backend, open_executive_session
+    from eva_missions.runner import (
+        InputError,
+        await_backend,
+        check_robot_free,
+        open_executive_session,
+    )
 
     sim = None
     if not endpoints:
@@ -689,5 +696,7 @@ def connect_fleet(
             if refusal is not None:  # the fleet simulator's own (a robot its world lacks)
                 raise InputError(f"eva watch: {refusal.removeprefix('eva sim: ')}") from None
             raise
+        if sim is None:
+            check_robot_free(backend, "eva watch")
         backends[robot] = backend
     return session, backends

@@ -210,7 +210,27 @@ def connect_backend(
     backend = Backend(session, args.robot, reconnect_s=getattr(args, "reconnect_s", 0.0))
     stack.callback(backend.close)
     await_backend(backend, sim, f"eva {command}")
+    if sim is None:  # a robot of its own: a private simulator drives nothing else
+        check_robot_free(backend, f"eva {command}")
     return session, backend
+
+
+def check_robot_free(backend: Backend, prefix: str) -> None:
+    """InputError when another executive drives the robot now: this one has sent no goal
+    yet, so a goal under way is another's (an ``eva run`` or ``eva watch`` on the same
+    backend, or ISAR), which this run's first goal would preempt without a word."""
+    goals = backend.snapshot.get("goals") or {}
+    under_way = [
+        goal_id
+        for goal_id, goal in goals.items()
+        if goal.get("status") in (protocol.ACCEPTED, protocol.EXECUTING)
+    ]
+    if under_way:
+        raise InputError(
+            f"{prefix}: robot '{backend.keys.robot}' is busy: another executive's goal "
+            f"{under_way[0]} is under way (another eva run or eva watch, or ISAR, drives "
+            "it); stop that one first"
+        )
 
 
 def await_backend(backend: Backend, sim: EmbeddedSimulator | None, prefix: str) -> None:

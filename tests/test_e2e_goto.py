@@ -112,3 +112,43 @@ def test_killed_backend_fails_the_mission_with_backend_lost_within_2_s(
     assert report["reason"] == "backend_lost"
     failures = [e for e in report["events"] if e["type"] == "skill_failure"]
     assert failures and failures[-1]["detail"]["reason"] == "backend_lost"
+
+
+def test_a_second_run_on_a_robot_another_run_drives_is_refused(sim_process, tmp_path) -> None:
+    # It preempted the first run's goal without a word: the first failed "preempted" and
+    # the second said SUCCESS.
+    import subprocess
+    import sys
+
+    from conftest import ROOT, wait_until
+
+    sim = sim_process(speed="2")
+    sim.wait_listening()
+    first = subprocess.Popen(
+        [sys.executable, "-m", "eva_missions.cli", "run", "missions/route.yaml"]
+        + ["--connect", sim.endpoint, "--report", str(tmp_path / "a"), "--control", "none"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        journal = tmp_path / "a" / "events.jsonl"
+        assert wait_until(lambda: journal.exists() and "skill_start" in journal.read_text(), 60)
+        time.sleep(1.0)  # its first goal is under way
+        second = eva(
+            "run", "missions/goto.yaml", "--connect", sim.endpoint,
+            "--report", str(tmp_path / "b"), "--control", "none", timeout=60,
+        )  # fmt: skip
+        assert second.returncode == 2, second.stderr
+        line = second.stderr.strip().splitlines()[-1]
+        assert line.startswith("eva run: robot 'eva' is busy: another executive's goal "), line
+        assert first.poll() is None  # the first run goes on, undisturbed
+        assert "preempted" not in journal.read_text()
+    finally:
+        first.send_signal(signal.SIGINT)
+        try:
+            first.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            first.kill()
+            first.communicate()
