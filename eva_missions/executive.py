@@ -25,6 +25,7 @@ from eva_missions import protocol
 from eva_missions.backend import Backend
 from eva_missions.context import JournalWriteError, MissionContext
 from eva_missions.control import ControlServer
+from eva_missions.gridmap import FREE, UNKNOWN, GridMap
 from eva_missions.language.budgets import BudgetExceeded
 from eva_missions.language.compiler import CompiledMission
 from eva_missions.nodes.suspend import resume_tree, suspend_tree
@@ -61,6 +62,7 @@ class RunResult:
             "default_answers": ("default answer", "default answers"),
             "retries": ("retry", "retries"),
             "checkpoints_skipped": ("checkpoint skipped", "checkpoints skipped"),
+            "gotos_skipped": ("goto goal skipped", "goto goals skipped"),
         }
         for key, (one, many) in words.items():
             count = self.handled.get(key, 0)
@@ -160,6 +162,7 @@ class Executive:
         self._localisation = DivergenceWatch()
         self._halts = HaltWatch()
         self._skills: set[str] | None = None  # the tree's skills, read once
+        self._map: GridMap | None = None  # the robot's map, for goto goals (read once)
         self._tree_messages = TreeMessages()
         self._last_status_t = -1e9
         self.path: list[list[float]] = []
@@ -310,13 +313,21 @@ class Executive:
 
     def _handled(self) -> dict[str, int]:
         """Counts of the failures the mission handled and went on from (from its events)."""
-        counts = {"skipped": 0, "default_answers": 0, "retries": 0, "checkpoints_skipped": 0}
+        counts = {
+            "skipped": 0,
+            "default_answers": 0,
+            "retries": 0,
+            "checkpoints_skipped": 0,
+            "gotos_skipped": 0,
+        }
         for event in self.ctx.events:
             kind = event.get("type")
             if kind == "skipped":
                 counts["skipped"] += 1
             elif kind == "checkpoint_skipped":  # follow_route's on_unreachable: skip
                 counts["checkpoints_skipped"] += 1
+            elif kind == "goto_skipped":  # goto_queue: an operator's goal not driven
+                counts["gotos_skipped"] += 1
             elif kind == "retry":
                 counts["retries"] += 1
             elif kind == "operator_answer" and (event.get("detail") or {}).get("how") == "timeout":
@@ -434,6 +445,9 @@ class Executive:
         elif name == "goto":
             self._goto(query, request)
         elif name == "goto_cancel":
+            if not self._has_skill("goto_queue"):
+                control.refuse(query, "this mission takes no goto goals (no goto_queue skill)")
+                return
             dropped = self._withdraw_goto("cancelled")
             self.ctx.record("goto_cancel_received", None, dropped=dropped)
             self._reply(query, {"ok": True, "dropped": dropped})
@@ -455,11 +469,34 @@ class Executive:
         if not isinstance(replace, bool):
             self.control.refuse(query, "replace must be true or false")
             return
+        problem = self._goal_problem(goal)
+        if problem is not None:  # refused now: queued, it was dropped minutes later
+            self.control.refuse(query, f"goal ({goal[0]:g}, {goal[1]:g}) {problem}")
+            return
         dropped = self._withdraw_goto("replaced") if replace else 0
         queue = self.ctx.blackboard.setdefault("goto_goals", [])
         queue.append(goal)
         self.ctx.record("goto_received", None, goal=goal, replace=replace)
         self._reply(query, {"ok": True, "queued": len(queue), "dropped": dropped})
+
+    def _goal_problem(self, goal: list[float]) -> str | None:
+        """Why ``goal`` cannot be driven to on the robot's map (off it, in a wall, in
+        unknown space), else None; the backend checks the rest when the goal is sent."""
+        if self._map is None:
+            wire = self.backend.info.get("map") if self.backend.info else None
+            if wire is None:
+                return None
+            self._map = GridMap.from_wire(wire)
+        x, y = goal[0], goal[1]
+        if not self._map.contains(x, y):
+            xmin, xmax, ymin, ymax = self._map.extent()
+            return f"is off the map (x {xmin:g} to {xmax:g}, y {ymin:g} to {ymax:g})"
+        value = self._map.value_at(x, y)
+        if value == UNKNOWN:
+            return "is in unknown space of the map"
+        if value != FREE:
+            return "is in a wall"
+        return None
 
     def _has_skill(self, skill: str) -> bool:
         """Whether the mission's tree (guards and subtrees included) holds ``skill``."""

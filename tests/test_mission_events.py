@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 import threading
 import time
 from collections.abc import Iterator
@@ -268,3 +269,44 @@ def test_goto_and_capture_are_refused_by_a_mission_that_would_never_act_on_them(
     with pytest.raises(RemoteError, match="no save_frames skill"):
         p.command("capture")
     assert not p.events("goto_received")
+
+
+class MappedNavBackend(NavBackend):
+    """NavBackend on a 6 m x 4 m map (origin (-1, -2)) with a wall across x = 3."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        import numpy as np
+
+        from eva_backend.server import encode_map
+        from eva_missions.gridmap import FREE, OCCUPIED, UNKNOWN, GridMap
+
+        grid = np.full((80, 120), FREE, dtype=np.int8)
+        grid[:, 80:82] = OCCUPIED  # x from 3.0 to 3.1
+        grid[:10, :10] = UNKNOWN
+        self.info = {"map": encode_map(GridMap(grid, 0.05, (-1.0, -2.0))).to_wire()}
+
+
+@pytest.mark.parametrize(
+    ("goal", "words"),
+    [
+        ([3.05, 0.0], "goal (3.05, 0) is in a wall"),
+        ([50.0, 50.0], "goal (50, 50) is off the map (x -1 to 5, y -2 to 2)"),
+        ([-0.9, -1.9], "goal (-0.9, -1.9) is in unknown space of the map"),
+    ],
+)
+def test_a_goto_goal_the_map_rules_out_is_refused_at_once(plane, goal, words) -> None:
+    """Accepted, it was dropped minutes later as goto_skipped, and the run still said
+    plain SUCCESS."""
+    p = plane(GOTO_MISSION, MappedNavBackend()).start()
+    with pytest.raises(RemoteError, match=re.escape(words)):
+        p.command("goto", {"goal": goal})
+    assert p.command("goto", {"goal": [1.0, 0.0]})["ok"]  # a free one is queued
+    assert p.finish().status == SUCCESS
+    assert _goals(p.events("goto_received")) == [[1.0, 0.0]]
+
+
+def test_goto_cancel_is_refused_by_a_mission_without_a_goto_queue(plane) -> None:
+    p = plane("mission: still\nroot:\n  wait: 30\n", NavBackend()).start()
+    with pytest.raises(RemoteError, match=r"no goto_queue skill"):
+        p.command("goto_cancel")  # it said ok=True, dropped=0

@@ -82,6 +82,7 @@ def test_result_line_and_report_show_the_cause_and_handled(tmp_path: Path) -> No
         "default_answers": 1,
         "retries": 0,
         "checkpoints_skipped": 0,
+        "gotos_skipped": 0,
     }
     skipped = [e["detail"] for e in report["events"] if e["type"] == "skipped"]
     assert [(s["reason"], s["by"]) for s in skipped] == [
