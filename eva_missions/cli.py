@@ -196,7 +196,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     monitor.add_argument("--once", action="store_true", help="print one frame and quit")
 
-    teleop = sub.add_parser("teleop", help="drive the robot from the keyboard (t: take over)")
+    teleop = sub.add_parser(
+        "teleop",
+        help="drive the robot from the keyboard (t: take over)",
+        description=(
+            "Keys, one at a time: t takes over or releases, up/down change the speed by "
+            "0.125 m/s (up to 0.25), left/right the turn rate by 0.5 rad/s (up to 1), space "
+            "stops, q quits (releasing first). From a pipe (a script), the same one per "
+            "line: w/s/a/d, a space, t, q; the end of input quits, and nothing answering "
+            "for 10 s gives up. While taken over the command goes out at --rate; the "
+            "backend stops the robot 0.5 s after the last one (its dead-man)."
+        ),
+    )
     teleop.add_argument("--robot", default="eva", help="robot name")
     teleop.add_argument(
         "--connect",
@@ -204,6 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="a running executive's control endpoint, or a backend's endpoint",
     )
     teleop.add_argument("--rate", type=float, default=10.0, help="command rate in Hz")
+    teleop.add_argument(
+        "--duration",
+        type=arg_types.positive_seconds,
+        default=None,
+        help="quit (releasing) after this many wall seconds",
+    )
 
     console = sub.add_parser("console", help="the operator's console in a browser")
     console.add_argument("--robot", default="eva", help="robot shown first")
@@ -482,7 +499,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         if not 0 < args.rate <= 100:
             raise UsageError("eva teleop: --rate must be in (0, 100] Hz")
-        return teleop_command(args.robot, args.connect, args.rate)
+        return teleop_command(args.robot, args.connect, args.rate, duration=args.duration)
     if args.command == "console":
         from eva_missions.console.server import console_command
         from eva_missions.remote import DEFAULT_CONTROL_ENDPOINT

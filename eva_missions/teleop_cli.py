@@ -177,7 +177,8 @@ def teleop_command(
     """Teleoperate ``robot`` through the backend at ``connect`` until ``q``.
 
     Sends ``cmd_vel`` every ``1 / rate_hz`` wall seconds while taken over. ``duration``
-    (wall s) quits on its own, like ``q``. Exit status 0, or 2 for a bad argument.
+    (wall s) quits on its own, like ``q``. Exit status 0; 1 when no backend of ``robot``
+    ever answered (nothing was driven); 2 for a bad argument.
     """
     try:
         keys = Keys(robot)
@@ -212,6 +213,13 @@ def teleop_command(
         console.print(status_line(state, link, help_text=False))
     except OSError:
         pass
+    if not link.backend.seen:  # a wrong --robot or --connect: nothing was driven
+        print(
+            f"eva teleop: no backend of robot '{robot}' answered at {connect}: nothing was "
+            "driven (check --robot and --connect)",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

@@ -614,7 +614,7 @@ class UnattendedWatcher(Watcher):
             by = self._audit_command(name, request)
             if name == "cancel":
                 self.request_cancel()
-                self.control.answer(query, {"ok": True, "state": "cancelling"})
+                self.control.answer(query, {"ok": True, "state": "cancelling", "mission": "watch"})
             elif name == "status":
                 self.control.answer(query, self.status_record())
             elif name == "lockdown":

@@ -102,6 +102,7 @@ class Watcher:
         self.alarms: list[dict[str, Any]] = []
         self.runs: list[dict[str, Any]] = []
         self.events: list[dict[str, Any]] = []
+        self.failure: str | None = None  # why the watch ended FAILURE (its last line)
         self.detectors = DetectorFeed(self.watches)
         self._cancel = threading.Event()
         self.control = ControlServer(session, args.robot)
@@ -147,6 +148,7 @@ class Watcher:
                 self.backend.advance(dt)
             except TransportError as exc:
                 self._event("backend_lost", message=str(exc))
+                self.failure = "backend_lost"  # for the last line, beside watch.json's events
                 status = FAILURE
                 break
             self._read_detectors()
@@ -175,7 +177,7 @@ class Watcher:
         for name, query, request in self.control.pending():
             if name == "cancel":
                 self.request_cancel()
-                self.control.answer(query, {"ok": True, "state": "cancelling"})
+                self.control.answer(query, {"ok": True, "state": "cancelling", "mission": "watch"})
             elif name == "status":
                 self.control.answer(query, self.status_record())
             elif self.background is not None and not self.background_done and self.active is None:
@@ -442,9 +444,10 @@ def watch_command(args: argparse.Namespace, params: dict[str, Any]) -> int:
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
+    why = f" ({watcher.failure})" if status == FAILURE and watcher.failure else ""
     finish_line(
         sys.stderr,
-        f"watch: {status}, {alarm_tally(watcher.alarms)}, report in {report_dir}/watch.json",
+        f"watch: {status}{why}, {alarm_tally(watcher.alarms)}, report in {report_dir}/watch.json",
     )
     if status == CANCELLED:
         return EXIT_INTERRUPTED

@@ -20,10 +20,10 @@ from eva_missions.teleop_cli import Limits, TeleopState
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _teleop(endpoint: str, stdin: int) -> subprocess.Popen[bytes]:
+def _teleop(endpoint: str, stdin: int, *extra: str) -> subprocess.Popen[bytes]:
     """Started before the test opens its own zenoh session (no fork after opening one)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "eva_missions.teleop_cli", "--connect", endpoint],
+        [sys.executable, "-m", "eva_missions.teleop_cli", "--connect", endpoint, *extra],
         cwd=ROOT,
         stdin=stdin,
         stdout=subprocess.PIPE if stdin == subprocess.PIPE else stdin,
@@ -141,3 +141,20 @@ def test_a_scripted_teleop_with_nobody_there_gives_up_with_a_line() -> None:
             teleop.wait()
     assert teleop.returncode == 1, err
     assert f"nothing answers at {endpoint}".encode() in err and b"Traceback" not in err
+
+
+def test_a_teleop_of_a_robot_nobody_serves_fails_with_a_line(sim_process) -> None:
+    # The endpoint answers (a simulator of robot eva), but no backend of robot ghost: it
+    # said "no backend" on its status line and exited 0, as if it had driven.
+    sim = sim_process()
+    teleop = _teleop(sim.endpoint, subprocess.PIPE, "--robot", "ghost")
+    try:
+        out, err = teleop.communicate(b"t\nw\n", timeout=30)
+    finally:
+        if teleop.poll() is None:
+            teleop.kill()
+            teleop.wait()
+    assert teleop.returncode == 1, err
+    line = err.decode().strip().splitlines()[-1]
+    assert line.startswith("eva teleop: no backend of robot 'ghost' answered at "), err
+    assert "nothing was driven" in line and b"Traceback" not in err

@@ -187,3 +187,38 @@ def test_the_last_line_counts_failed_responses_apart(tmp_path: Path) -> None:
     run = SimpleNamespace(alarm=SimpleNamespace(record=record), directory=tmp_path / "alarm-01")
     cut_alarm_record(run, tmp_path)  # type: ignore[arg-type]
     assert record == {"outcome": "failed", "report": "alarm-01"}
+
+
+def test_a_watch_whose_backend_dies_says_why_on_its_last_line(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import ROOT, SimProcess
+
+    world = write_world(tmp_path / "world", "map: map.yaml\n")
+    sim = SimProcess(world, "2")
+    sim.wait_listening()
+    watch = subprocess.Popen(
+        [sys.executable, "-m", "eva_missions.cli", "watch", *MISSIONS, *SHORT_LAP]
+        + ["--connect", sim.endpoint, "--report", str(tmp_path / "r"), "--control", "none"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        background = tmp_path / "r" / "background" / "events.jsonl"
+        assert wait_until(
+            lambda: background.exists() and "skill_start" in background.read_text(), 60
+        )
+        sim.process.send_signal(signal.SIGKILL)
+        _, stderr = watch.communicate(timeout=60)
+    finally:
+        if watch.poll() is None:
+            watch.kill()
+            watch.communicate()
+        sim.stop()
+    assert watch.returncode == 1, stderr
+    line = stderr.strip().splitlines()[-1]
+    assert line.startswith("watch: FAILURE (backend_lost), 0 alarm(s)"), line
