@@ -67,7 +67,7 @@ def bench_compile_without_yaml(path: Path, runs: int = 15) -> float:
 
     doc = module.load_yaml(path)
     original = module.load_yaml
-    module.load_yaml = lambda _path: doc  # type: ignore[assignment]
+    module.load_yaml = lambda _path, **_: doc  # type: ignore[assignment]
     try:
         times = []
         for _ in range(runs):

@@ -448,9 +448,13 @@ class Executive:
             if not self._has_skill("goto_queue"):
                 control.refuse(query, "this mission takes no goto goals (no goto_queue skill)")
                 return
+            driving = self._goto_driving()
             dropped = self._withdraw_goto("cancelled")
             self.ctx.record("goto_cancel_received", None, dropped=dropped)
-            self._reply(query, {"ok": True, "dropped": dropped})
+            # ok=false when nothing was queued or driven: the order changed nothing
+            self._reply(
+                query, {"ok": bool(dropped or driving), "dropped": dropped, "driving": driving}
+            )
         # "heartbeat": the contact itself is all it says
 
     def _goto(self, query: zenoh.Query, request: dict[str, Any]) -> None:
@@ -497,6 +501,14 @@ class Executive:
         if value != FREE:
             return "is in a wall"
         return None
+
+    def _goto_driving(self) -> bool:
+        """Whether a ``goto_queue`` skill is driving to one of the operator's goals now."""
+        return any(
+            getattr(node, "current", None) is not None
+            for node in self.tree.root.iterate()
+            if getattr(getattr(node, "manifest", None), "name", None) == "goto_queue"
+        )
 
     def _has_skill(self, skill: str) -> bool:
         """Whether the mission's tree (guards and subtrees included) holds ``skill``."""

@@ -310,3 +310,10 @@ def test_goto_cancel_is_refused_by_a_mission_without_a_goto_queue(plane) -> None
     p = plane("mission: still\nroot:\n  wait: 30\n", NavBackend()).start()
     with pytest.raises(RemoteError, match=r"no goto_queue skill"):
         p.command("goto_cancel")  # it said ok=True, dropped=0
+
+
+def test_goto_cancel_with_nothing_queued_or_driven_changes_nothing(plane) -> None:
+    p = plane(GOTO_MISSION, NavBackend()).start()
+    answer = p.command("goto_cancel")  # eva goto --cancel then exits 1
+    assert answer["ok"] is False and answer["dropped"] == 0 and answer["driving"] is False
+    assert p.finish().status == SUCCESS

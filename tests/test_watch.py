@@ -222,3 +222,31 @@ def test_a_watch_whose_backend_dies_says_why_on_its_last_line(tmp_path: Path) ->
     assert watch.returncode == 1, stderr
     line = stderr.strip().splitlines()[-1]
     assert line.startswith("watch: FAILURE (backend_lost), 0 alarm(s)"), line
+
+
+def test_the_shipped_alarm_world_raises_and_confirms_its_alarm(tmp_path: Path) -> None:
+    """README mode 3's world: its leak keeps gd-1 above the threshold. (In the brief's
+    vg12 the detector reads 17, below it: the README's command on that world showed a
+    patrol and no alarm.)"""
+    from conftest import ROOT
+
+    from sim_backend.gas import GasField
+    from sim_backend.world import load_world
+
+    response = (ROOT / "missions" / "gas_alarm_response.yaml").read_text()
+    assert "threshold: 20.0" in response  # the trigger's
+    brief = load_world(ROOT / "worlds" / "vg12" / "world.yaml")
+    for name, above in (("vg12", False), ("vg12_obstacles", False), ("vg12_alarm", True)):
+        world = load_world(ROOT / "worlds" / name / "world.yaml")
+        (detector,) = world.gas_detectors
+        level = float(GasField(world.gas_leaks).mean(*detector.position))
+        assert (level > 20.0) is above, (name, level)
+    assert brief.gas_detectors[0].position == (0.15, 0.84)  # the brief's detector stays
+    report = tmp_path / "report"
+    result = eva(
+        "watch", *MISSIONS, *SHORT_LAP, "--world", "worlds/vg12_alarm/world.yaml",
+        "--duration", "120", "--report", str(report), "--control", "none", timeout=240,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    (alarm,) = read_json(report / "watch.json")["alarms"]
+    assert alarm["detector"] == "gd-1" and alarm["outcome"] == "confirmed"
