@@ -589,7 +589,7 @@ class BackendServer:
             self._last_pub["gas_t"] = gas.t
             self._put("gas", gas.to_wire)
         if self._due("battery", now, BATTERY_PERIOD_S):
-            battery = d.battery()
+            battery = self._guarded("battery()", d.battery)
             if battery is not None:
                 self._put("battery", battery.to_wire)
         for reading in self._guarded("take_site_readings()", d.take_site_readings) or []:

@@ -134,7 +134,8 @@ def choose(level: float, candidates: list[Candidate]) -> Choice | None:
         )
         return Choice(best.robot, True, why, tuple(candidates))
     unplanned = [c for c in candidates if c.state in (*FREE, HELD) and not c.reachable]
-    if not reachable and unplanned:
+    # (a robot taken over, reachable or not, tells nothing of the map: it is not sent)
+    if not [c for c in reachable if c.state != "taken_over"] and unplanned:
         # No planner found a way (a map that is out of date, a detector deep in plant):
         # the response mission still tries, from the robot nearest in a straight line.
         rank = {"idle": 0, "patrolling": 1, HELD: 2}

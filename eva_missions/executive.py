@@ -344,9 +344,15 @@ class Executive:
             return FAILURE, failure.get("reason")
         return None
 
-    def halt(self) -> None:
-        """Stop the tree (goals cancelled) and wait until the robot stands still."""
-        self._halt()
+    def halt(self, wait: bool = True) -> None:
+        """Stop the tree (goals cancelled) and wait until the robot stands still
+        (``wait=False``: not, when another hand drives it now, such as an operator's)."""
+        if wait:
+            self._halt()
+            return
+        self.tree.root.stop(Status.INVALID)
+        self._record_changes()
+        self._sample_path(force=True)
 
     def halt_motion(self) -> None:
         """After a suspend from outside: wait (backend time) until the robot stands still."""
@@ -505,7 +511,7 @@ class Executive:
     def _goto_driving(self) -> bool:
         """Whether a ``goto_queue`` skill is driving to one of the operator's goals now."""
         return any(
-            getattr(node, "current", None) is not None
+            getattr(node, "goal_id", None) is not None and node.status == Status.RUNNING
             for node in self.tree.root.iterate()
             if getattr(getattr(node, "manifest", None), "name", None) == "goto_queue"
         )

@@ -48,7 +48,7 @@ from eva_missions.executive import CANCELLED, FAILURE, Executive
 from eva_missions.exit_status import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK
 from eva_missions.language.compiler import CompiledMission, compile_mission
 from eva_missions.language.errors import MissionError
-from eva_missions.nodes.suspend import resume_tree, suspend_tree
+from eva_missions.nodes.suspend import suspend_tree
 from eva_missions.progress import finish_line
 from eva_missions.runner import new_context
 from eva_missions.signals import cancel_on_signals, restore_signals
@@ -61,6 +61,7 @@ from eva_missions.watch import (
     close_alarm_record,
     cut_alarm_record,
     end_run,
+    resume_after_alarm,
 )
 
 # The embedded fleet simulator runs free (several executives cannot share a lockstep
@@ -191,6 +192,7 @@ class FleetWatcher:
                 status = FAILURE
                 break
             self._read_detectors()
+            self._hand_on_taken_over()
             self._dispatch()
             for slot in self.alive():
                 self._step(slot)
@@ -212,11 +214,15 @@ class FleetWatcher:
             except TransportError as exc:
                 self._lose(slot, str(exc))
 
+    def _hand_on_taken_over(self) -> None:
+        """A responding robot an operator took: its response cannot go on, but the alarm
+        still needs an answer, from another robot or from this one once released. Before
+        dispatching, so that the robot counts as taken over there."""
+        for slot in self.alive():
+            if slot.active is not None and slot.backend.snapshot.get("teleop"):
+                self._withdraw(slot, f"{slot.name} was taken over by an operator", "taken_over")
+
     def _step(self, slot: RobotSlot) -> None:
-        if slot.active is not None and slot.backend.snapshot.get("teleop"):
-            # The operator took the robot: its response cannot go on, but the alarm
-            # still needs an answer, from another robot or from this one once released.
-            self._withdraw(slot, f"{slot.name} was taken over by an operator", "taken_over")
         if slot.active is not None:
             slot.active.executive.tick()
             if slot.active.executive.outcome() is not None:
@@ -411,18 +417,15 @@ class FleetWatcher:
 
     def _resume_background(self, slot: RobotSlot, alarm: Alarm) -> None:
         if slot.background is not None and not slot.background_done:
-            resume_tree(slot.background.executive.tree.root)
-            slot.background.executive.ctx.record(
-                "resumed_after_alarm", None, detector=alarm.detector
-            )
+            resume_after_alarm(slot.background.executive, alarm.detector)
 
     def _withdraw(self, slot: RobotSlot, why: str, reason: str) -> None:
         """Take ``slot`` off its alarm (it goes back to the queue, first of its level);
         ``reason``: the run's (``preempted``, ``taken_over``, ``backend_lost``)."""
         run = slot.active
         assert run is not None and run.alarm is not None
-        if not slot.lost:
-            run.executive.halt()
+        if not slot.lost:  # an operator's robot is theirs to stop: no wait for it
+            run.executive.halt(wait=reason != "taken_over")
         self.record.runs.append(
             end_run(
                 run,

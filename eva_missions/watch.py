@@ -304,10 +304,7 @@ class Watcher:
         self.alarm_queue.done(alarm)
         self.active = None
         if self.background is not None and not self.background_done:
-            resume_tree(self.background.executive.tree.root)
-            self.background.executive.ctx.record(
-                "resumed_after_alarm", None, detector=alarm.detector
-            )
+            resume_after_alarm(self.background.executive, alarm.detector)
 
     def _end_run(self, run: ActiveRun, status: str, reason: str | None) -> None:
         self.runs.append(end_run(run, status, reason, self.backend, self.report_dir))
@@ -512,6 +509,16 @@ def _check_state_path(path: Path) -> None:
         raise InputError(f"eva watch: --state {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(f"eva watch: --state {path}: cannot write in the folder {folder}")
+
+
+def resume_after_alarm(executive: Executive, detector: str) -> None:
+    """The background mission an alarm suspended goes on, unless an operator paused it
+    meanwhile: it then stays suspended (its timers stopped) until ``eva resume``."""
+    if executive.paused:
+        executive.ctx.record("alarm_ended_while_paused", None, detector=detector)
+        return
+    resume_tree(executive.tree.root)
+    executive.ctx.record("resumed_after_alarm", None, detector=detector)
 
 
 def alarm_tally(alarms: list[dict[str, Any]]) -> str:

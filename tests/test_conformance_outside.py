@@ -5,6 +5,7 @@ driver of ``tests/toy_driver.py``, which has neither scan nor camera."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -32,8 +33,8 @@ def test_an_outside_driver_is_checked_alone_and_its_missing_capabilities_skipped
     result = _suite("toy_driver:ToyHandle")
     assert result.returncode == 0, result.stdout[-3000:]
     summary = result.stdout.strip().splitlines()[-1]
-    assert "17 passed, 2 skipped" in summary, result.stdout[-3000:]
-    assert "[outside]" not in summary  # nothing failed
+    # every contract test passes but the two of capabilities the toy lacks
+    assert re.fullmatch(r"\d+ passed, 2 skipped in [\d.]+s( \(.*\))?", summary), summary
     assert "declares none of scan" in result.stdout
     assert "declares none of camera/rgb" in result.stdout
     assert "[sim]" not in result.stdout and "[ros1]" not in result.stdout
@@ -51,6 +52,7 @@ def test_a_driver_that_declares_sensors_it_does_not_report_fails() -> None:
     # the toy with TOY_FAULT=sensors declares gas and battery, and both raise
     result = _suite("toy_driver:ToyHandle", fault="sensors")
     assert result.returncode == 1, result.stdout[-3000:]
-    assert "1 failed, 16 passed, 2 skipped" in result.stdout.strip().splitlines()[-1]
+    summary = result.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(r"1 failed, \d+ passed, 2 skipped in [\d.]+s( \(.*\))?", summary), summary
     assert "_ test_declared_sensors_report[outside] _" in result.stdout
     assert "battery declared, but the snapshot's battery is null" in result.stdout

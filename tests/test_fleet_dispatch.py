@@ -131,6 +131,9 @@ def test_a_robot_taken_over_is_never_sent() -> None:
     assert [c["state"] for c in choice.record()["candidates"]] == ["taken_over", "patrolling"]
     # nor when no planner finds a way
     assert choose(25.0, [_c("a", "taken_over", None, straight=1.0)]) is None
+    # and one the planner reaches does not keep a free robot without a plan from going
+    choice = choose(25.0, [_c("a", "taken_over", 1.0), _c("b", "idle", None, straight=4.0)])
+    assert choice is not None and choice.robot == "b" and "straight line" in choice.why
 
 
 def test_a_paused_robot_goes_only_when_no_free_robot_can() -> None:
@@ -147,3 +150,33 @@ def test_a_paused_robot_goes_only_when_no_free_robot_can() -> None:
         25.0, [_c("a", "paused", None, straight=1.0), _c("b", "idle", None, straight=5.0)]
     )
     assert choice is not None and choice.robot == "b"
+
+
+def test_an_alarm_that_ends_while_the_patrol_is_paused_leaves_it_suspended() -> None:
+    """Resumed, its timers (wait, timeout, questions) ran on through the operator's pause."""
+    from types import SimpleNamespace
+
+    from eva_missions.watch import resume_after_alarm
+
+    class Leaf:
+        children: list = []
+        resumed = 0
+
+        def iterate(self):
+            yield self
+
+        def on_resume(self) -> None:
+            self.resumed += 1
+
+    events: list[str] = []
+    leaf = Leaf()
+    executive = SimpleNamespace(
+        paused=True,
+        tree=SimpleNamespace(root=leaf),
+        ctx=SimpleNamespace(record=lambda kind, *_, **__: events.append(kind)),
+    )
+    resume_after_alarm(executive, "gd-1")  # type: ignore[arg-type]
+    assert leaf.resumed == 0 and events == ["alarm_ended_while_paused"]
+    executive.paused = False
+    resume_after_alarm(executive, "gd-1")  # type: ignore[arg-type]
+    assert leaf.resumed == 1 and events[-1] == "resumed_after_alarm"

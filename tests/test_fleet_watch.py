@@ -137,10 +137,12 @@ def test_the_nearest_robot_answers_and_a_lost_one_is_replaced(tmp_path: Path) ->
 def test_a_robot_taken_over_hands_its_alarm_on_and_its_response_was_on_show(
     tmp_path: Path,
 ) -> None:
-    # b stands beside the detector and answers; its status and tree go out on its control
+    # b is the nearest and answers; its status and tree go out on its control
     # keys (what eva monitor --robot b shows). An operator then takes b over: the alarm
     # goes to a, which confirms it, and b is not sent again while taken over.
-    sims = _fleet(tmp_path, {"a": "3.5, 0.25", "b": "0.6, 0.3"})
+    # b 1.9 m from the detector, a 3.4 m: b answers, and its response lasts long enough
+    # (a drive, then the samples) for the takeover to come while it runs
+    sims = _fleet(tmp_path, {"a": "3.5, 0.25", "b": "2.0, 0.35"})
     report, control = tmp_path / "report", free_loopback_endpoint()
     watch = _watch(report, sims, "--duration", "120", control=control)
     statuses: queue.SimpleQueue[dict] = queue.SimpleQueue()

@@ -317,3 +317,12 @@ def test_goto_cancel_with_nothing_queued_or_driven_changes_nothing(plane) -> Non
     answer = p.command("goto_cancel")  # eva goto --cancel then exits 1
     assert answer["ok"] is False and answer["dropped"] == 0 and answer["driving"] is False
     assert p.finish().status == SUCCESS
+
+
+def test_goto_cancel_after_the_goal_was_reached_changes_nothing(plane) -> None:
+    p = plane(GOTO_MISSION, NavBackend()).start()
+    assert p.command("goto", {"goal": [1.0, 0.0]})["ok"]
+    assert wait_until(lambda: p.events("goto_reached"), 10)
+    answer = p.command("goto_cancel")
+    assert answer["ok"] is False and answer["driving"] is False, answer
+    assert p.finish().status == SUCCESS
