@@ -239,6 +239,9 @@ image's header is read first, so a small file that would decode to gigabytes is 
 before it is decoded."""
 
 
+JPEG_HEADER_BYTES = 4 << 20  # how far into a JPEG its frame header is looked for
+
+
 def image_size(path: Path) -> tuple[int, int] | None:
     """``(width, height)`` from a PNG, PNM (PGM, PPM, PBM), BMP or JPEG header, or None
     for another format or a header that does not parse."""
@@ -256,7 +259,12 @@ def image_size(path: Path) -> tuple[int, int] | None:
         height = int.from_bytes(head[22:26], "little", signed=True)
         return abs(width), abs(height)
     if head.startswith(b"\xff\xd8"):
-        return _jpeg_size(head)
+        # the frame header follows the metadata segments (EXIF, ICC: tens of KB or more)
+        size = _jpeg_size(head)
+        if size is None and len(head) == 1 << 16:
+            with path.open("rb") as handle:
+                size = _jpeg_size(handle.read(JPEG_HEADER_BYTES))
+        return size
     return None
 
 

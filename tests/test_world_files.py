@@ -209,3 +209,25 @@ def test_a_map_image_is_bounded_before_it_is_decoded(tmp_path: Path) -> None:
     )
     with pytest.raises(WorldError, match="mode 'scale' is not supported"):
         load_world(world)
+
+
+def test_map_image_sizes_come_from_their_headers(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    from eva_missions.gridmap import image_size
+
+    image = np.zeros((37, 53), np.uint8)
+    for ext in ("png", "pgm", "bmp", "jpg"):
+        cv2.imwrite(str(tmp_path / f"map.{ext}"), image)
+        assert image_size(tmp_path / f"map.{ext}") == (53, 37), ext
+    # a JPEG whose metadata (two APP1 segments of 65000 bytes) puts the frame header past
+    # the first 64 KiB is still read
+    jpeg = (tmp_path / "map.jpg").read_bytes()
+    app1 = b"\xff\xe1" + (65002).to_bytes(2, "big") + bytes(65000)
+    (tmp_path / "big.jpg").write_bytes(jpeg[:2] + app1 + app1 + jpeg[2:])
+    assert image_size(tmp_path / "big.jpg") == (53, 37)
+    (tmp_path / "map.pgm").write_bytes(b"P5\n# a comment\n53 37\n255\n" + bytes(53 * 37))
+    assert image_size(tmp_path / "map.pgm") == (53, 37)
+    (tmp_path / "junk.png").write_bytes(b"\x89PNG\r\n\x1a\n")
+    assert image_size(tmp_path / "junk.png") is None
