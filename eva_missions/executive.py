@@ -431,9 +431,13 @@ class Executive:
         control = self.control
         self.ctx.operator_seen = self.backend.time
         if name == "pause":
-            self._reply(query, {"ok": self._pause_now(), "state": self.state})
+            done = self._pause_now()
+            why = {} if done else {"why": "already paused"}
+            self._reply(query, {"ok": done, "state": self.state, **why})
         elif name == "resume":
-            self._reply(query, {"ok": self._resume_now(), "state": self.state})
+            done = self._resume_now()
+            why = {} if done else {"why": "not paused"}
+            self._reply(query, {"ok": done, "state": self.state, **why})
         elif name == "cancel":
             self.request_cancel()
             self._reply(query, {"ok": True, "state": "cancelling"})

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from eva_missions.arg_types import positive_seconds
 from eva_missions.protocol import DEFAULT_ROBOT, Keys
-from eva_missions.transport.errors import BackendMissing, TransportError
+from eva_missions.transport.errors import BackendMissing, RemoteError, TransportError
 from eva_missions.transport.rpc import RpcClient
 from eva_missions.transport.session import (
     access_hint,
@@ -85,6 +85,9 @@ def remote_command(args: argparse.Namespace) -> int:
             answer = RpcClient(session, args.timeout).call(key, request)
         except BackendMissing:
             print(f"eva {args.command}: {_nobody_answers(args)}{access_hint()}", file=sys.stderr)
+            return 1
+        except RemoteError as exc:  # the mission's refusal, in its words (not its key's)
+            print(f"eva {args.command}: {str(exc).removeprefix(f'{key}: ')}", file=sys.stderr)
             return 1
         except TransportError as exc:
             print(f"eva {args.command}: {exc}{access_hint()}", file=sys.stderr)

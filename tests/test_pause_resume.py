@@ -21,6 +21,12 @@ def test_pause_and_resume_continue_the_route_at_its_checkpoint(tmp_path: Path, e
     assert eva("pause", "--connect", run.control, *REMOTE_WAIT).returncode == 0
     again = eva("pause", "--connect", run.control, *REMOTE_WAIT)  # changes nothing: exit 1
     assert again.returncode == 1 and "ok=False" in again.stdout, again
+    assert "why=already paused" in again.stdout, again
+    refused = eva("goto", "1", "1", "--connect", run.control, *REMOTE_WAIT)  # a route's: no
+    assert refused.returncode == 1, refused
+    assert refused.stderr.strip() == (
+        "eva goto: this mission takes no goto goals (no goto_queue skill): none would run"
+    ), refused.stderr  # in the mission's words, without the key it came on
     time.sleep(1.0)  # 2 s of sim time paused
     status = eva("status", "--connect", run.control, *REMOTE_WAIT)
     assert '"state": "paused"' in status.stdout
