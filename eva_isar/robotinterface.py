@@ -105,9 +105,7 @@ def _driven(state: Mapping[str, Any]) -> bool:
     """Whether the robot is taken over or has a goal under way. Called when no mission of
     this adapter runs: that goal is another executive's (an ``eva run`` on the same
     backend), which a mission from ISAR would preempt."""
-    goals = state.get("goals") or {}
-    active = (protocol.ACCEPTED, protocol.EXECUTING)
-    return bool(state.get("teleop")) or any(g.get("status") in active for g in goals.values())
+    return bool(state.get("teleop")) or bool(protocol.goals_under_way(state))
 
 
 def _fresh_folder(folder: Path) -> Path:

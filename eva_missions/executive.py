@@ -38,6 +38,24 @@ PATH_PERIOD_S = 0.5
 STOP_WAIT_S = 0.5  # a halted skill's robot must be still within this much backend time
 
 
+# The failures a mission handled and went on from, as report.json's ``handled`` counts
+# them, with the words of the result line (one, many).
+HANDLED_WORDS = {
+    "skipped": ("skipped", "skipped"),
+    "default_answers": ("default answer", "default answers"),
+    "retries": ("retry", "retries"),
+    "checkpoints_skipped": ("checkpoint skipped", "checkpoints skipped"),
+    "gotos_skipped": ("goto goal skipped", "goto goals skipped"),
+}
+# The journal events counted one each (default answers: an operator_answer by timeout).
+HANDLED_EVENTS = {
+    "skipped": "skipped",
+    "retry": "retries",
+    "checkpoint_skipped": "checkpoints_skipped",  # follow_route's on_unreachable: skip
+    "goto_skipped": "gotos_skipped",  # goto_queue: an operator's goal not driven
+}
+
+
 @dataclass
 class RunResult:
     status: str
@@ -57,14 +75,7 @@ class RunResult:
         if self.reason and self.status != SUCCESS:
             detail = (self.cause or {}).get("detail") or ""
             parts.append(f"{self.reason}: {detail}" if detail else self.reason)
-        words = {
-            "skipped": ("skipped", "skipped"),
-            "default_answers": ("default answer", "default answers"),
-            "retries": ("retry", "retries"),
-            "checkpoints_skipped": ("checkpoint skipped", "checkpoints skipped"),
-            "gotos_skipped": ("goto goal skipped", "goto goals skipped"),
-        }
-        for key, (one, many) in words.items():
+        for key, (one, many) in HANDLED_WORDS.items():
             count = self.handled.get(key, 0)
             if count:
                 parts.append(f"{count} {many if count > 1 else one}")
@@ -313,23 +324,11 @@ class Executive:
 
     def _handled(self) -> dict[str, int]:
         """Counts of the failures the mission handled and went on from (from its events)."""
-        counts = {
-            "skipped": 0,
-            "default_answers": 0,
-            "retries": 0,
-            "checkpoints_skipped": 0,
-            "gotos_skipped": 0,
-        }
+        counts = dict.fromkeys(HANDLED_WORDS, 0)
         for event in self.ctx.events:
             kind = event.get("type")
-            if kind == "skipped":
-                counts["skipped"] += 1
-            elif kind == "checkpoint_skipped":  # follow_route's on_unreachable: skip
-                counts["checkpoints_skipped"] += 1
-            elif kind == "goto_skipped":  # goto_queue: an operator's goal not driven
-                counts["gotos_skipped"] += 1
-            elif kind == "retry":
-                counts["retries"] += 1
+            if kind in HANDLED_EVENTS:
+                counts[HANDLED_EVENTS[kind]] += 1
             elif kind == "operator_answer" and (event.get("detail") or {}).get("how") == "timeout":
                 counts["default_answers"] += 1
         return counts
@@ -347,12 +346,7 @@ class Executive:
     def halt(self, wait: bool = True) -> None:
         """Stop the tree (goals cancelled) and wait until the robot stands still
         (``wait=False``: not, when another hand drives it now, such as an operator's)."""
-        if wait:
-            self._halt()
-            return
-        self.tree.root.stop(Status.INVALID)
-        self._record_changes()
-        self._sample_path(force=True)
+        self._halt(wait)
 
     def halt_motion(self) -> None:
         """After a suspend from outside: wait (backend time) until the robot stands still."""
@@ -647,12 +641,13 @@ class Executive:
         self._halt()
         return FAILURE, "backend_lost"
 
-    def _halt(self) -> None:
+    def _halt(self, wait: bool = True) -> None:
         """Stop every running node; skills cancel their backend goals (the robot stops)."""
         self.tree.root.stop(Status.INVALID)
         self._record_changes()
         if not self.ctx.backend_lost:
-            self._wait_until_stopped()
+            if wait:
+                self._wait_until_stopped()
             self._sample_path(force=True)
 
     def _wait_until_stopped(self) -> None:

@@ -85,21 +85,22 @@ class RobotSlot:
     @property
     def state(self) -> str:
         """``lost``, or one of :data:`eva_missions.dispatch.STATES`. A response cut by a
-        takeover is withdrawn (``FleetWatcher._step``), so ``responding`` comes first."""
+        takeover is withdrawn (``FleetWatcher._hand_on_taken_over``), so ``responding`` comes
+        first."""
         if self.lost:
             return "lost"
         if self.active is not None:
             return "responding"
         if self.backend.snapshot.get("teleop"):
             return "taken_over"
-        if self.background is not None and not self.background_done:
-            return "paused" if self.background.executive.paused else "patrolling"
+        if self.running_background is not None:
+            return "paused" if self.running_background.executive.paused else "patrolling"
         return "idle"
 
     @property
-    def background_running(self) -> bool:
-        """Whether its background mission is under way (patrolling or paused)."""
-        return self.background is not None and not self.background_done
+    def running_background(self) -> ActiveRun | None:
+        """Its background mission while under way (patrolling or paused), else None."""
+        return self.background if not self.background_done else None
 
 
 @dataclass
@@ -228,15 +229,16 @@ class FleetWatcher:
             if slot.active.executive.outcome() is not None:
                 self._finish_alarm(slot)
             return
-        if slot.background_running and slot.background is not None:
-            if slot.background.executive.paused:
-                slot.background.executive.hold()
+        background = slot.running_background
+        if background is not None:
+            if background.executive.paused:
+                background.executive.hold()
                 return
-            slot.background.executive.tick()
-            done = slot.background.executive.outcome()
+            background.executive.tick()
+            done = background.executive.outcome()
             if done is not None:
                 self.record.runs.append(
-                    end_run(slot.background, *done, slot.backend, self.report_dir, robot=slot.name)
+                    end_run(background, *done, slot.backend, self.report_dir, robot=slot.name)
                 )
                 slot.background_done = True
 
@@ -251,8 +253,8 @@ class FleetWatcher:
                     )
                 elif name == "status":
                     slot.control.answer(query, self.status_record(slot))
-                elif slot.active is None and slot.background_running and slot.background:
-                    slot.background.executive.handle_command(name, query, request)
+                elif slot.active is None and (background := slot.running_background):
+                    background.executive.handle_command(name, query, request)
                 elif name != "heartbeat":
                     slot.control.refuse(
                         query,
@@ -369,11 +371,11 @@ class FleetWatcher:
             )
             self.alarm_queue.done(alarm)
             return
-        if slot.background_running and slot.background is not None:
+        if (background := slot.running_background) is not None:
             # Suspended in place (its goals cancelled); the response's first goal takes
             # over the motion, so the fleet loop does not wait for the robot to stop.
-            suspend_tree(slot.background.executive.tree.root)
-            slot.background.executive.ctx.record(
+            suspend_tree(background.executive.tree.root)
+            background.executive.ctx.record(
                 "preempted", None, by=compiled.mission.name, detector=alarm.detector
             )
         alarm.record["robot"] = slot.name
@@ -416,8 +418,8 @@ class FleetWatcher:
         self._resume_background(slot, run.alarm)
 
     def _resume_background(self, slot: RobotSlot, alarm: Alarm) -> None:
-        if slot.background is not None and not slot.background_done:
-            resume_after_alarm(slot.background.executive, alarm.detector)
+        if (background := slot.running_background) is not None:
+            resume_after_alarm(background.executive, alarm.detector)
 
     def _withdraw(self, slot: RobotSlot, why: str, reason: str) -> None:
         """Take ``slot`` off its alarm (it goes back to the queue, first of its level);
@@ -451,10 +453,10 @@ class FleetWatcher:
         self._event("backend_lost", slot.name, message=message)
         if slot.active is not None:
             self._withdraw(slot, f"{slot.name}'s backend was lost ({message})", "backend_lost")
-        if slot.background is not None and not slot.background_done:
+        if (background := slot.running_background) is not None:
             self.record.runs.append(
                 end_run(
-                    slot.background,
+                    background,
                     FAILURE,
                     "backend_lost",
                     slot.backend,

@@ -35,6 +35,12 @@ ACCEPTED, EXECUTING, SUCCEEDED, ABORTED, CANCELED = (
 TERMINAL_STATES = (SUCCEEDED, ABORTED, CANCELED)
 
 
+def goals_under_way(state: Mapping[str, Any]) -> list[str]:
+    """The ids of a backend state's goals that are accepted or executing."""
+    goals = state.get("goals") or {}
+    return [gid for gid, goal in goals.items() if goal.get("status") in (ACCEPTED, EXECUTING)]
+
+
 # -- message shapes ---------------------------------------------------------------------
 # The JSON objects of docs/protocol.md as the executive reads them and the backend SDK
 # writes them (eva_backend.messages builds them). They are TypedDicts: on the wire they

@@ -219,12 +219,7 @@ def check_robot_free(backend: Backend, prefix: str) -> None:
     """InputError when another executive drives the robot now: this one has sent no goal
     yet, so a goal under way is another's (an ``eva run`` or ``eva watch`` on the same
     backend, or ISAR), which this run's first goal would preempt without a word."""
-    goals = backend.snapshot.get("goals") or {}
-    under_way = [
-        goal_id
-        for goal_id, goal in goals.items()
-        if goal.get("status") in (protocol.ACCEPTED, protocol.EXECUTING)
-    ]
+    under_way = protocol.goals_under_way(backend.snapshot)
     if under_way:
         raise InputError(
             f"{prefix}: robot '{backend.keys.robot}' is busy: another executive's goal "

@@ -15,7 +15,7 @@ import numpy as np
 
 from eva_missions.gridmap import FREE, GridMap, MapError
 from eva_missions.language.errors import MissionError
-from eva_missions.language.yaml_loader import load_yaml
+from eva_missions.language.yaml_loader import load_yaml_text
 from eva_missions.robot import WAFFLE_PI
 from sim_backend.gas import Fault, GasDetector, GasLeak
 from sim_backend.geometry import MATERIALS, Obstacle
@@ -147,11 +147,11 @@ def load_world(path: str | Path) -> World:
     path = Path(path)
     if path.is_dir():
         path = path / "world.yaml"
-    read_text_file(path, "world file", WorldError)  # a folder, a device, too large
+    text = read_text_file(path, "world file", WorldError)  # a folder, a device, binary
     try:
         # The mission files' loader: a duplicate key, a tab or a bad byte is named with
         # its line and column, and PyYAML's reason comes with it.
-        data = load_yaml(path, "world file").to_python()
+        data = load_yaml_text(text, str(path), "world file").to_python()
     except MissionError as exc:
         raise WorldError(str(exc).splitlines()[0]) from None
     return _parse(path, data)
@@ -196,8 +196,9 @@ def _parse(path: Path, data: Any) -> World:
     world.lidar_name, world.lidar = _lidar(data.get("lidar", "standard"), fail)
     if "wall_reflectivity" in data:
         world.wall_reflectivity = _fraction(data["wall_reflectivity"], "wall_reflectivity", fail)
-    world.obstacles = [_obstacle(o, i, fail) for i, o in enumerate(_list(data, "obstacles", fail))]
-    names = [o["name"] for o in _list(data, "obstacles", fail) if o.get("name") is not None]
+    obstacles = _list(data, "obstacles", fail)
+    world.obstacles = [_obstacle(o, i, fail) for i, o in enumerate(obstacles)]
+    names = [o["name"] for o in obstacles if o.get("name") is not None]
     twice = next((name for i, name in enumerate(names) if name in names[:i]), None)
     if twice is not None:
         raise fail(f"obstacles: the name '{twice}' is given twice")
@@ -420,8 +421,8 @@ def _check_placement(world: World, fail) -> None:
         _on_map(grid, leak.center, f"gas_leaks[{i}].center", fail, unknown_ok=True)
     starts = [(f"robots[{i}].start", r.start) for i, r in enumerate(world.robots)]
     docks = [(f"robots[{i}].dock", r.dock) for i, r in enumerate(world.robots) if r.dock]
-    if world.dock is not None and not any(r.dock for r in world.robots[:1]):
-        docks.insert(0, ("dock", world.dock))
+    if world.dock is not None and world.dock not in [dock for _, dock in docks]:
+        docks.insert(0, ("dock", world.dock))  # (a fleet's first robot's, when it has one)
     for what, (x, y, _) in (starts or [("robot.start", world.start)]) + docks:
         if not grid.is_free(x, y):
             raise fail(f"{what} ({x:g}, {y:g}) is not in free space of the map")
